@@ -1,0 +1,1 @@
+"""User interfaces: the `panocomp` command line (cli.py) and, later, the Qt editor."""

@@ -1,0 +1,27 @@
+"""The one geometry module (see docs/conventions.md): equirect mapping, rotations, poses."""
+from .equirect import (
+    bearing_to_lonlat,
+    bearing_to_pixel,
+    lonlat_to_bearing,
+    pixel_grid_bearings,
+    pixel_to_bearing,
+    rotate_equirect,
+    sample_equirect,
+)
+from .rotations import (
+    angular_distance,
+    chord_error,
+    matrix_to_quat,
+    quat_canonical,
+    quat_multiply,
+    quat_to_matrix,
+    rotation_angle,
+    rotation_from_rotvec,
+    rotation_to_rotvec,
+    slerp,
+    tangential_error,
+)
+from .poses import Trajectory, read_tum, write_tum
+from .alignment import umeyama
+
+__all__ = [name for name in dir() if not name.startswith("_")]

@@ -1,0 +1,1 @@
+"""Lighting from the video: stabilisation, HDR recovery, probes, key light, ground plane (headless)."""

@@ -1,0 +1,1 @@
+"""Package data: GLSL shaders, ONNX models, icons."""
