@@ -19,7 +19,10 @@ def quat_canonical(q) -> np.ndarray:
     if np.any(~np.isfinite(n)) or np.any(n < 1e-12):
         raise ValueError("quaternion is zero or not finite")
     q = q / n
-    return np.where(q[..., 3:4] < 0, -q, q)
+    # w ≥ 0; for 180° rotations (w = 0) the first non-zero of x, y, z is made positive
+    key = np.where(q[..., 3] != 0, q[..., 3],
+                   np.where(q[..., 0] != 0, q[..., 0], np.where(q[..., 1] != 0, q[..., 1], q[..., 2])))
+    return np.where(key[..., None] < 0, -q, q)
 
 
 def quat_to_matrix(q) -> np.ndarray:

@@ -1,0 +1,190 @@
+"""The ``panocomp`` command line: every headless stage, one subcommand each.
+
+Each subcommand parses its arguments, calls one library function of ``engine``/``sfm``/``lighting``
+and prints the result. Problems a user can fix (:class:`engine.errors.PanocompError`) print one
+line and exit with code 2; an unexpected failure prints one line and writes the traceback to a log
+file, so a user never sees a traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import traceback
+from pathlib import Path
+
+from engine.errors import Cancelled, PanocompError
+
+PATH_CHOICES = "line | line_jitter | circle | circle_jitter | tumble | tum:FILE"
+
+
+def _progress(args):
+    from engine.progress import Progress, TqdmListener
+
+    listener = TqdmListener(disable=getattr(args, "quiet", False))
+    return Progress(listener), listener
+
+
+# --- subcommands ---------------------------------------------------------------------------------
+
+def cmd_info(args) -> int:
+    from engine.video import format_info, probe_video
+
+    info = probe_video(args.video)
+    if args.json:
+        print(json.dumps(info.to_dict(), indent=2))
+    else:
+        print(format_info(info))
+    return 0
+
+
+def cmd_new(args) -> int:
+    from engine.project import create_project
+    from engine.video import check_projection, probe_video
+
+    info = probe_video(args.video)
+    check_projection(info, force=args.force)
+    project = create_project(args.project_dir, args.video, video_info=info.to_dict(),
+                             force=args.overwrite)
+    print(f"created project {project.root} for {info.path} "
+          f"({info.width}×{info.height}, {info.frame_count} frames at {info.fps:g} fps)")
+    return 0
+
+
+def cmd_synth(args) -> int:
+    from engine.synth import render_synthetic
+
+    progress, listener = _progress(args)
+    try:
+        result = render_synthetic(args.out, path=args.path, frames=args.frames, width=args.width,
+                                  seed=args.seed, fps=args.fps, light=args.light,
+                                  samples=args.samples, env_width=args.env_width, progress=progress)
+    finally:
+        listener.close()
+    print(f"wrote {result.video} ({args.frames} frames, {args.width}×{args.width // 2}), "
+          f"groundtruth.tum, points.ply, env/ and scene.json in {result.out_dir}")
+    return 0
+
+
+def cmd_demo(args) -> int:
+    from engine.demo import make_demo_project
+
+    progress, listener = _progress(args)
+    try:
+        project = make_demo_project(args.dir, force=args.force, progress=progress)
+    finally:
+        listener.close()
+    print(f"demo project ready: {project.root}")
+    print(f"  video: {project.video_path}")
+    print(f"  inspect it: panocomp info {project.video_path}")
+    return 0
+
+
+# --- parser --------------------------------------------------------------------------------------
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="panocomp",
+                                description="Insert lit 3D objects into moving-camera 360° videos.")
+    p.add_argument("--version", action="version", version=f"panocomp {_version()}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    s = sub.add_parser("info", help="print what panocomp sees in a video")
+    s.add_argument("video")
+    s.add_argument("--json", action="store_true", help="machine-readable output")
+    s.set_defaults(func=cmd_info)
+
+    s = sub.add_parser("new", help="create a project folder for a 360° video")
+    s.add_argument("project_dir")
+    s.add_argument("video")
+    s.add_argument("--force", action="store_true", help="accept a video that is not 2:1")
+    s.add_argument("--overwrite", action="store_true", help="replace an existing project.json")
+    s.set_defaults(func=cmd_new)
+
+    s = sub.add_parser("synth", help="render a synthetic moving-camera 360° video with ground truth")
+    s.add_argument("out", help="output folder")
+    s.add_argument("--path", default="circle", help=f"camera path: {PATH_CHOICES}")
+    s.add_argument("--frames", type=_positive_int, default=60)
+    s.add_argument("--width", type=_positive_int, default=960, help="equirect width (height = width/2)")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--fps", type=_positive_float, default=30.0)
+    s.add_argument("--light", choices=["sun", "lamp"], default="sun")
+    s.add_argument("--samples", type=_positive_int, default=2,
+                   help="anti-aliasing: samples×samples rays per pixel")
+    s.add_argument("--env-width", type=_positive_int, default=256,
+                   help="width of the per-frame ground-truth HDR environment maps")
+    s.add_argument("--quiet", action="store_true")
+    s.set_defaults(func=cmd_synth)
+
+    s = sub.add_parser("demo", help="generate the built-in demo project (no downloads)")
+    s.add_argument("dir", nargs="?", default=None,
+                   help="project folder (default: ~/.cache/panocomp/demo)")
+    s.add_argument("--force", action="store_true", help="regenerate even if it exists")
+    s.add_argument("--quiet", action="store_true")
+    s.set_defaults(func=cmd_demo)
+    return p
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {value}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
+    return value
+
+
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("panocomp")
+    except Exception:
+        return "dev"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except Cancelled as exc:
+        print(f"panocomp: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("panocomp: cancelled", file=sys.stderr)
+        return 130
+    except PanocompError as exc:
+        print(f"panocomp: error: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except (ValueError, OSError) as exc:
+        # argument combinations the parser cannot check (odd width, unwritable folder …)
+        print(f"panocomp: error: {_one_line(exc)}", file=sys.stderr)
+        return 2
+    except Exception as exc:  # a bug: one line for the user, the traceback in a log
+        log = Path(tempfile.gettempdir()) / "panocomp-crash.log"
+        log.write_text(traceback.format_exc(), encoding="utf-8")
+        print(f"panocomp: internal error: {type(exc).__name__}: {_one_line(exc)} "
+              f"(details in {log}; please report it)", file=sys.stderr)
+        return 1
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc) or type(exc).__name__
+    return " ".join(text.split())
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
