@@ -1,0 +1,278 @@
+"""Spherical bundle adjustment on the tangential error (paper Sec. 3.4, eq. 1 and 4).
+
+Residual of an observation with unit bearing ``b`` of a point ``P`` in camera coordinates: the
+stereographic tangent-plane vector ``2·Eᵀp̂ / (1 + bᵀp̂)`` (E: a tangent basis at b, p̂ = P/‖P‖),
+whose length is exactly the paper's ε_t = 2·tan(θ/2). Cameras are camera-to-world rotations updated
+on the right, ``R = R₀·exp([δ]×)``, and centres; the Jacobian is analytic and sparse. The gauge is
+fixed explicitly: the first camera's pose is held, and the distance between two chosen cameras
+(the first baseline) is held by a stiff prior, which fixes the scale.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from engine.geometry import rotation_from_rotvec
+
+from .params import BundleParams
+
+
+@dataclass
+class BundleResult:
+    rotations: np.ndarray
+    centres: np.ndarray
+    points: np.ndarray
+    errors_rad: np.ndarray
+    """Final angular error per observation."""
+    initial_cost: float
+    final_cost: float
+    iterations: int
+    message: str
+    inliers: np.ndarray | None = None
+    """Observations kept by :func:`robust_bundle_adjust` (all, for a plain solve)."""
+
+
+def tangent_bases(b: np.ndarray) -> np.ndarray:
+    """(M,3,2) orthonormal bases of the tangent planes at unit bearings ``b`` (any direction, poles too)."""
+    helper = np.where(np.abs(b[:, 1:2]) < 0.9, np.array([[0.0, 1.0, 0.0]]), np.array([[1.0, 0.0, 0.0]]))
+    e1 = np.cross(helper, b)
+    e1 /= np.linalg.norm(e1, axis=1, keepdims=True)
+    e2 = np.cross(b, e1)
+    return np.stack([e1, e2], axis=2)
+
+
+def _skew(v):
+    x, y, z = v[:, 0], v[:, 1], v[:, 2]
+    o = np.zeros_like(x)
+    return np.stack([o, -z, y, z, o, -x, -y, x, o], axis=1).reshape(-1, 3, 3)
+
+
+def _right_jacobian(phi: np.ndarray) -> np.ndarray:
+    theta = np.linalg.norm(phi, axis=1)
+    k = _skew(phi)
+    small = theta < 1e-6
+    th = np.where(small, 1.0, theta)
+    a = np.where(small, 0.5 - theta**2 / 24, (1 - np.cos(th)) / th**2)
+    b = np.where(small, 1.0 / 6 - theta**2 / 120, (th - np.sin(th)) / th**3)
+    return np.eye(3)[None] - a[:, None, None] * k + b[:, None, None] * (k @ k)
+
+
+def observation_residuals(rotations, centres, points, cam, pt, bearings, bases):
+    """(M,2) stereographic residuals and the camera-frame points (M,3)."""
+    p_cam = np.einsum("mji,mj->mi", rotations[cam], points[pt] - centres[cam])
+    n = np.linalg.norm(p_cam, axis=1, keepdims=True)
+    ph = p_cam / np.maximum(n, 1e-300)
+    den = 1.0 + np.sum(bearings * ph, axis=1, keepdims=True)
+    r = 2.0 * np.einsum("mik,mi->mk", bases, ph) / np.maximum(den, 1e-12)
+    return r, p_cam
+
+
+def observation_errors(rotations, centres, points, cam, pt, bearings) -> np.ndarray:
+    p_cam = np.einsum("mji,mj->mi", rotations[cam], points[pt] - centres[cam])
+    cross = np.linalg.norm(np.cross(p_cam, bearings), axis=1)
+    return np.arctan2(cross, np.sum(p_cam * bearings, axis=1))
+
+
+GROSS_ERROR_RESIDUAL = 2.0 * np.tan(np.deg2rad(30.0) / 2)
+"""Beyond 30° an observation is a gross outlier: weight 0 and constant cost (truncated Huber).
+
+The stereographic residual grows without bound toward the antipode, so an untruncated Huber
+would let a few mismatched bearings dominate the normal equations."""
+
+
+def _huber_weights(norms: np.ndarray, k: float) -> np.ndarray:
+    w = np.where(norms <= k, 1.0, k / np.maximum(norms, 1e-300))
+    return np.where(norms > GROSS_ERROR_RESIDUAL, 0.0, w)
+
+
+def _huber_cost(norms: np.ndarray, k: float) -> float:
+    n = np.minimum(norms, GROSS_ERROR_RESIDUAL)
+    return float(np.sum(np.where(n <= k, 0.5 * n**2, k * n - 0.5 * k * k)))
+
+
+def _segment_sum(values: np.ndarray, index: np.ndarray, n: int) -> np.ndarray:
+    """Sum rows of ``values`` (M, …) into ``n`` bins by ``index`` (a vectorised np.add.at)."""
+    flat = values.reshape(len(values), -1)
+    out = np.empty((n, flat.shape[1]))
+    for k in range(flat.shape[1]):
+        out[:, k] = np.bincount(index, weights=flat[:, k], minlength=n)
+    return out.reshape((n,) + values.shape[1:])
+
+
+def bundle_adjust(rotations: np.ndarray, centres: np.ndarray, points: np.ndarray, cam: np.ndarray,
+                  pt: np.ndarray, bearings: np.ndarray, params: BundleParams | None = None,
+                  fixed_cameras: np.ndarray | None = None, scale_pair: tuple[int, int] | None = None,
+                  optimise_points: bool = True) -> BundleResult:
+    """Jointly refine camera-to-world poses and points; returns new arrays (inputs untouched).
+
+    Levenberg–Marquardt on the Huber cost (per-observation IRLS weights) with the points eliminated
+    by the Schur complement, so each step solves only a 6C×6C camera system.
+    ``cam``/``pt``: camera and point index of each observation; ``bearings`` its unit bearing.
+    ``fixed_cameras`` (default: camera 0) keep their pose; ``scale_pair`` (i, j) keeps ‖cᵢ − cⱼ‖.
+    """
+    params = params or BundleParams()
+    rot = np.asarray(rotations, np.float64).copy()
+    cen = np.asarray(centres, np.float64).copy()
+    pts = np.asarray(points, np.float64).copy()
+    cam = np.asarray(cam, np.int64)
+    pt = np.asarray(pt, np.int64)
+    b = np.asarray(bearings, np.float64)
+    n_cam, n_pt = len(rot), len(pts)
+    fixed = np.zeros(n_cam, bool)
+    fixed[[0] if fixed_cameras is None else fixed_cameras] = True
+    free = np.flatnonzero(~fixed)
+    slot = np.full(n_cam, -1)
+    slot[free] = np.arange(len(free))
+    n_free = len(free)
+    bases = tangent_bases(b)
+    k_huber = 2.0 * np.tan(0.5 * np.deg2rad(params.huber_deg))
+    scale_w = 1e3
+    d0 = float(np.linalg.norm(cen[scale_pair[0]] - cen[scale_pair[1]])) if scale_pair else 0.0
+    sel = slot[cam] >= 0           # observations whose camera moves
+    cs = slot[cam[sel]]
+
+    def cost(rot_, cen_, pts_):
+        r, _ = observation_residuals(rot_, cen_, pts_, cam, pt, b, bases)
+        c = _huber_cost(np.linalg.norm(r, axis=1), k_huber)
+        if scale_pair:
+            c += 0.5 * (scale_w * (np.linalg.norm(cen_[scale_pair[0]] - cen_[scale_pair[1]]) - d0)) ** 2
+        return c, r
+
+    def normal_equations(r):
+        """Blocks of JᵀWJ and JᵀWr at the current estimate (δ is a right perturbation, J_r(0) = I)."""
+        _, p_cam = observation_residuals(rot, cen, pts, cam, pt, b, bases)
+        n = np.linalg.norm(p_cam, axis=1)
+        ph = p_cam / n[:, None]
+        den = 1.0 + np.sum(b * ph, axis=1)
+        et = np.swapaxes(bases, 1, 2)
+        et_ph = np.einsum("mki,mi->mk", et, ph)
+        dr_dph = 2.0 * (et / den[:, None, None] - et_ph[:, :, None] * b[:, None, :] / den[:, None, None] ** 2)
+        dph_dp = (np.eye(3)[None] - ph[:, :, None] * ph[:, None, :]) / n[:, None, None]
+        w = _huber_weights(np.linalg.norm(r, axis=1), k_huber)
+        dr_dp = dr_dph @ dph_dp                                    # (m,2,3)
+        rt = np.swapaxes(rot[cam], 1, 2)
+        jp = dr_dp @ rt                                            # ∂r/∂X
+        jc = np.concatenate([dr_dp[sel] @ _skew(p_cam[sel]), -jp[sel]], axis=2)  # ∂r/∂(δ, c)
+        wr = w[:, None] * r
+        u = _segment_sum(np.einsum("mki,mkj->mij", jc, w[sel, None, None] * jc), cs, n_free)
+        gc = _segment_sum(np.einsum("mki,mk->mi", jc, wr[sel]), cs, n_free)
+        v = _segment_sum(np.einsum("mki,mkj->mij", jp, w[:, None, None] * jp), pt, n_pt)
+        gp = _segment_sum(np.einsum("mki,mk->mi", jp, wr), pt, n_pt)
+        wblk = np.einsum("mki,mkj->mij", jc, w[sel, None, None] * jp[sel])  # (m_sel,6,3)
+        u_full = _block_diag(u)
+        gc = gc.ravel()
+        if scale_pair:
+            i, j = scale_pair
+            diff = cen[j] - cen[i]
+            g = scale_w * diff / max(np.linalg.norm(diff), 1e-12)
+            row = np.zeros(6 * n_free)
+            for k, sign in ((j, 1.0), (i, -1.0)):
+                if slot[k] >= 0:
+                    row[6 * slot[k] + 3: 6 * slot[k] + 6] = sign * g
+            res_s = scale_w * (np.linalg.norm(diff) - d0)
+            u_full = u_full + np.outer(row, row)
+            gc = gc + row * res_s
+        wsp = sp.csr_matrix((wblk.ravel(), (
+            (6 * cs[:, None, None] + np.arange(6)[None, :, None]).repeat(3, 2).ravel(),
+            (3 * pt[sel][:, None, None] + np.arange(3)[None, None, :]).repeat(6, 1).ravel())),
+            shape=(6 * n_free, 3 * n_pt))
+        return u_full, gc, v, gp.ravel(), wsp
+
+    def apply(dc, dp):
+        rot_, cen_, pts_ = rot, cen.copy(), pts
+        if n_free:
+            dc = dc.reshape(-1, 6)
+            rot_ = rot.copy()
+            rot_[free] = rot[free] @ rotation_from_rotvec(dc[:, :3])
+            cen_[free] = cen[free] + dc[:, 3:]
+        if optimise_points:
+            pts_ = pts + dp.reshape(-1, 3)
+        return rot_, cen_, pts_
+
+    c_cur, r = cost(rot, cen, pts)
+    initial = c_cur
+    lam = 1e-4
+    it = 0
+    message = "stopped at max_iterations"
+    eye3 = np.eye(3)[None]
+    for it in range(1, params.max_iterations + 1):
+        u, gc, v, gp, wsp = normal_equations(r)
+        improved, rel = False, 0.0
+        for _ in range(12):
+            ud = u + lam * np.diag(np.maximum(np.diag(u), 1e-12))
+            if optimise_points:
+                vd = v + lam * np.maximum(v * eye3, 1e-12 * eye3)
+                vinv = _block_diag(np.linalg.inv(vd))
+                wv = wsp @ vinv
+                s = ud - (wv @ wsp.T).toarray()
+                rhs = -gc + wv @ gp
+            else:
+                s, rhs = ud, -gc
+            try:
+                dc = np.linalg.solve(s, rhs) if n_free else np.zeros(0)
+            except np.linalg.LinAlgError:
+                lam *= 10
+                continue
+            dp = vinv @ (-gp - wsp.T @ dc) if optimise_points else np.zeros(0)
+            cand = apply(dc, dp)
+            c_new, r_new = cost(*cand)
+            if np.isfinite(c_new) and c_new < c_cur:
+                rel = (c_cur - c_new) / max(c_cur, 1e-300)
+                rot, cen, pts = cand
+                c_cur, r = c_new, r_new
+                lam = max(lam / 4, 1e-10)
+                improved = True
+                break
+            lam *= 8
+        if not improved:
+            message = "converged (no further decrease)"
+            break
+        if rel < 1e-10:
+            message = "converged"
+            break
+    if not (np.all(np.isfinite(rot)) and np.all(np.isfinite(cen)) and np.all(np.isfinite(pts))):
+        raise FloatingPointError("bundle adjustment diverged (non-finite parameters)")
+    err = observation_errors(rot, cen, pts, cam, pt, b)
+    return BundleResult(rot, cen, pts, err, initial, c_cur, it, message)
+
+
+def robust_bundle_adjust(rotations, centres, points, cam, pt, bearings,
+                         params: BundleParams | None = None, rounds: int = 2, **kw) -> BundleResult:
+    """Bundle adjustment that drops gross outliers between rounds.
+
+    Huber bounds an outlier's pull but does not remove it; observations whose error exceeds
+    ``max_point_error_deg`` after a round are left out of the next one.
+    """
+    params = params or BundleParams()
+    keep = np.ones(len(cam), bool)
+    rot, cen, pts = rotations, centres, points
+    initial = None
+    for _ in range(rounds):
+        res = bundle_adjust(rot, cen, pts, cam[keep], pt[keep], bearings[keep], params, **kw)
+        initial = res.initial_cost if initial is None else initial
+        rot, cen, pts = res.rotations, res.centres, res.points
+        err = observation_errors(rot, cen, pts, cam, pt, bearings)
+        new_keep = keep & (err <= np.deg2rad(params.max_point_error_deg))
+        if np.array_equal(new_keep, keep):
+            break
+        keep = new_keep
+    res.errors_rad = observation_errors(rot, cen, pts, cam, pt, bearings)
+    res.initial_cost = initial
+    res.inliers = keep
+    return res
+
+
+def _block_diag(blocks: np.ndarray):
+    """Block-diagonal matrix of (P,k,k) blocks: dense for the camera system, sparse otherwise."""
+    p, k, _ = blocks.shape
+    if k == 6:
+        out = np.zeros((6 * p, 6 * p))
+        for i in range(6):
+            for j in range(6):
+                out[np.arange(p) * 6 + i, np.arange(p) * 6 + j] = blocks[:, i, j]
+        return out
+    rows = (np.arange(p)[:, None, None] * k + np.arange(k)[None, :, None]).repeat(k, 2)
+    cols = (np.arange(p)[:, None, None] * k + np.arange(k)[None, None, :]).repeat(k, 1)
+    return sp.csr_matrix((blocks.ravel(), (rows.ravel(), cols.ravel())), shape=(k * p, k * p))

@@ -1,0 +1,189 @@
+"""Two-view geometry, triangulation and bundle adjustment on synthetic bearings, degenerate cases too."""
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from engine.geometry import angular_distance, rotation_angle, rotation_from_rotvec
+from sfm.bundle import bundle_adjust, robust_bundle_adjust, tangent_bases
+from sfm.params import BundleParams, TwoViewParams
+from sfm.triangulation import midpoint_two_view, triangulate_rays
+from sfm.two_view import decompose_essential, essential_from_bearings, estimate_relative_pose
+
+
+def room_points(n, rng):
+    x = rng.uniform(-4, 4, (n, 3))
+    x[:, 1] = rng.uniform(0.0, 3.0, n)
+    return x
+
+
+def bearings_of(points_cam):
+    return points_cam / np.linalg.norm(points_cam, axis=1, keepdims=True)
+
+
+def two_views(rng, r, t, n=600, noise=0.0, outliers=0.0):
+    """Camera 1 at the origin; camera 2 with X₁ = R X₂ + t; points around both, all directions."""
+    x = room_points(n, rng) - np.array([0, 1.5, 0])
+    b1 = bearings_of(x)
+    b2 = bearings_of((x - t) @ r)
+    b2 = bearings_of(b2 + rng.normal(0, noise, b2.shape))
+    bad = rng.random(n) < outliers
+    b2[bad] = bearings_of(rng.normal(size=(bad.sum(), 3)))
+    return x, b1, b2, bad
+
+
+@pytest.mark.parametrize("outliers", [0.0, 0.5])
+def test_relative_pose_recovered(outliers):
+    rng = np.random.default_rng(0)
+    r = rotation_from_rotvec([0.1, 0.8, -0.05])
+    t = np.array([0.3, 0.05, -0.2])
+    x, b1, b2, bad = two_views(rng, r, t, noise=2e-4, outliers=outliers)
+    res = estimate_relative_pose(b1, b2)
+    assert not res.rotation_only
+    assert np.rad2deg(rotation_angle(res.R.T @ r)) < 0.1
+    assert np.rad2deg(angular_distance(res.t, t)) < 1.0
+    assert (not bad.any() or res.inliers[bad].mean() < 0.05) and res.inliers[~bad].mean() > 0.9
+    scale = np.linalg.norm(t)
+    err = np.linalg.norm(res.points[res.point_ok] * scale - x[res.point_ok], axis=1)
+    assert np.median(err) < 0.05 and np.all(np.isfinite(res.points[res.point_ok]))
+
+
+def test_ransac_is_seeded_and_reproducible():
+    rng = np.random.default_rng(1)
+    _, b1, b2, _ = two_views(rng, rotation_from_rotvec([0, 0.3, 0]), np.array([0.2, 0, 0]),
+                             noise=1e-3, outliers=0.3)
+    a = estimate_relative_pose(b1, b2, TwoViewParams(seed=5))
+    b = estimate_relative_pose(b1, b2, TwoViewParams(seed=5))
+    assert np.array_equal(a.inliers, b.inliers) and np.array_equal(a.R, b.R)
+
+
+@pytest.mark.parametrize("motion", ["pure_rotation", "static"])
+def test_degenerate_motion_gives_rotation_only(motion):
+    rng = np.random.default_rng(2)
+    r = rotation_from_rotvec([0.2, -0.4, 0.1]) if motion == "pure_rotation" else np.eye(3)
+    _, b1, b2, _ = two_views(rng, r, np.zeros(3), noise=3e-4)
+    res = estimate_relative_pose(b1, b2)
+    assert res.rotation_only and np.all(res.t == 0)
+    assert np.rad2deg(rotation_angle(res.R.T @ r)) < 0.05
+    assert not np.any(res.point_ok) and "rotation only" in res.message
+
+
+def test_tiny_baseline_is_finite():
+    rng = np.random.default_rng(3)
+    _, b1, b2, _ = two_views(rng, rotation_from_rotvec([0, 0.1, 0]), np.array([1e-5, 0, 0]), noise=1e-4)
+    res = estimate_relative_pose(b1, b2)
+    assert res.rotation_only  # 10 µm against metres of depth: no measurable translation
+    assert np.all(np.isfinite(res.R))
+
+
+def test_too_few_and_nan_input():
+    rng = np.random.default_rng(4)
+    b = bearings_of(rng.normal(size=(5, 3)))
+    res = estimate_relative_pose(b, b)
+    assert res.rotation_only and "too few" in res.message
+    _, b1, b2, _ = two_views(rng, np.eye(3), np.array([0.3, 0, 0]), n=300)
+    b2[:10] = np.nan
+    res = estimate_relative_pose(b1, b2)
+    assert not res.inliers[:10].any() and np.all(np.isfinite(res.R)) and np.all(np.isfinite(res.t))
+
+
+def test_points_at_infinity_and_antipodal():
+    rng = np.random.default_rng(5)
+    r, t = rotation_from_rotvec([0, 0.2, 0]), np.array([0.3, 0, 0])
+    x, b1, b2, _ = two_views(rng, r, t, n=400)
+    far = bearings_of(rng.normal(size=(200, 3)))            # points at infinity: only rotation moves them
+    b1 = np.vstack([b1, far])
+    b2 = np.vstack([b2, far @ r])
+    res = estimate_relative_pose(b1, b2)
+    assert np.rad2deg(angular_distance(res.t, t)) < 1.0
+    assert np.all(np.isfinite(res.points[res.point_ok]))
+    pts, valid = midpoint_two_view(far, far @ r, r, t)  # parallel rays → invalid, never inf
+    assert not valid.any() and np.all(np.isfinite(pts))
+
+
+def test_essential_rank_two_and_decomposition():
+    rng = np.random.default_rng(6)
+    r, t = rotation_from_rotvec([0.3, 0.1, 0.2]), np.array([0.0, 0.6, 0.8])
+    _, b1, b2, _ = two_views(rng, r, t, n=50)
+    e = essential_from_bearings(b1, b2)
+    s = np.linalg.svd(e, compute_uv=False)
+    assert np.allclose(s, [1, 1, 0], atol=1e-9)
+    assert np.max(np.abs(np.einsum("ni,ij,nj->n", b1, e, b2))) < 1e-9
+    assert any(rotation_angle(rc.T @ r) < 1e-6 and np.allclose(tc, t, atol=1e-6)
+               for rc, tc in decompose_essential(e))
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 10**6))
+def test_relative_pose_property(seed):
+    rng = np.random.default_rng(seed)
+    r = rotation_from_rotvec(rng.normal(0, 0.5, 3))
+    t = rng.normal(size=3)
+    t *= rng.uniform(0.1, 0.5) / np.linalg.norm(t)
+    _, b1, b2, _ = two_views(rng, r, t, noise=1e-4, outliers=0.2)
+    res = estimate_relative_pose(b1, b2, TwoViewParams(seed=seed))
+    assert np.all(np.isfinite(res.R)) and np.all(np.isfinite(res.t))
+    assert np.rad2deg(rotation_angle(res.R.T @ r)) < 0.2
+    assert np.rad2deg(angular_distance(res.t, t)) < 2.0
+
+
+def test_triangulate_rays_multi_view():
+    rng = np.random.default_rng(7)
+    x = room_points(50, rng)
+    centres = rng.normal(0, 0.5, (4, 3)) + [0, 1.5, 0]
+    cam = np.repeat(np.arange(4), 50)
+    pt = np.tile(np.arange(50), 4)
+    dirs = x[pt] - centres[cam]
+    est, w = triangulate_rays(centres[cam], dirs, pt, 50)
+    assert np.allclose(est, x, atol=1e-9) and np.all(w > 0)
+    one, w1 = triangulate_rays(centres[:1], dirs[:1], np.array([0]), 1)  # a single ray: no depth
+    assert w1[0] < 1e-12 and np.all(np.isnan(one))
+
+
+def test_tangent_bases_orthonormal_at_poles():
+    b = np.array([[0, 1.0, 0], [0, -1.0, 0], [1.0, 0, 0], [0, 0, -1.0]])
+    e = tangent_bases(b)
+    assert np.allclose(np.einsum("mik,mi->mk", e, b), 0)
+    assert np.allclose(np.einsum("mik,mil->mkl", e, e), np.eye(2))
+
+
+def synthetic_ba(rng, n_cam=12, n_pt=400, noise=2e-4, outliers=0.0):
+    rot = rotation_from_rotvec(rng.normal(0, 0.5, (n_cam, 3)))
+    cen = np.c_[np.linspace(0, 1.5, n_cam), np.full(n_cam, 1.6), 0.2 * np.sin(np.arange(n_cam))]
+    x = room_points(4 * n_pt, rng)
+    clearance = np.min(np.linalg.norm(x[:, None] - cen[None], axis=2), axis=1)
+    x = x[clearance > 0.5][:n_pt]  # a real room keeps its surfaces away from the lens
+    cam = np.repeat(np.arange(n_cam), n_pt)
+    pt = np.tile(np.arange(n_pt), n_cam)
+    pc = np.einsum("mji,mj->mi", rot[cam], x[pt] - cen[cam])
+    b = bearings_of(bearings_of(pc) + rng.normal(0, noise, pc.shape))
+    bad = rng.random(len(b)) < outliers
+    b[bad] = bearings_of(rng.normal(size=(bad.sum(), 3)))
+    return rot, cen, x, cam, pt, b
+
+
+@pytest.mark.parametrize("outliers", [0.0, 0.1])
+def test_bundle_adjustment_converges(outliers):
+    rng = np.random.default_rng(8)
+    rot, cen, x, cam, pt, b = synthetic_ba(rng, outliers=outliers)
+    rot_n = rot @ rotation_from_rotvec(rng.normal(0, 0.01, rot.shape[:1] + (3,)))
+    cen_n = cen + rng.normal(0, 0.03, cen.shape)
+    x_n = x + rng.normal(0, 0.05, x.shape)
+    rot_n[0], cen_n[0], cen_n[1] = rot[0], cen[0], cen[1]
+    res = robust_bundle_adjust(rot_n, cen_n, x_n, cam, pt, b, scale_pair=(0, 1))
+    assert res.final_cost < res.initial_cost
+    assert res.inliers.mean() > 0.85
+    assert np.abs(res.centres - cen).max() < 2e-3
+    assert np.rad2deg(rotation_angle(np.swapaxes(res.rotations, 1, 2) @ rot)).max() < 0.02
+    assert np.allclose(res.rotations[0], rot[0]) and np.allclose(res.centres[0], cen[0])  # gauge held
+    assert np.isclose(np.linalg.norm(res.centres[1] - res.centres[0]), np.linalg.norm(cen[1] - cen[0]),
+                      rtol=1e-4)  # scale held
+    assert np.all(np.isfinite(res.errors_rad))
+
+
+def test_bundle_pose_only_and_quaternion_sign_free():
+    rng = np.random.default_rng(9)
+    rot, cen, x, cam, pt, b = synthetic_ba(rng, n_cam=5)
+    cen_n = cen + rng.normal(0, 0.05, cen.shape)
+    res = bundle_adjust(rot, cen_n, x, cam, pt, b, fixed_cameras=np.array([], int),
+                        optimise_points=False, params=BundleParams(max_iterations=20))
+    assert np.abs(res.centres - cen).max() < 1e-3 and np.array_equal(res.points, x)
