@@ -158,6 +158,8 @@ def bundle_adjust(rotations: np.ndarray, centres: np.ndarray, points: np.ndarray
         wr = w[:, None] * r
         u = _segment_sum(np.einsum("mki,mkj->mij", jc, w[sel, None, None] * jc), cs, n_free)
         gc = _segment_sum(np.einsum("mki,mk->mi", jc, wr[sel]), cs, n_free)
+        if not optimise_points and not scale_pair:
+            return u, gc, None, None, None   # cameras are independent: keep the 6×6 blocks
         v = _segment_sum(np.einsum("mki,mkj->mij", jp, w[:, None, None] * jp), pt, n_pt)
         gp = _segment_sum(np.einsum("mki,mk->mi", jp, wr), pt, n_pt)
         wblk = np.einsum("mki,mkj->mij", jc, w[sel, None, None] * jp[sel])  # (m_sel,6,3)
@@ -201,6 +203,25 @@ def bundle_adjust(rotations: np.ndarray, centres: np.ndarray, points: np.ndarray
         u, gc, v, gp, wsp = normal_equations(r)
         improved, rel = False, 0.0
         for _ in range(12):
+            if wsp is None:
+                diag = np.maximum(np.einsum("cii->ci", u), 1e-12)
+                ud = u + lam * diag[:, :, None] * np.eye(6)[None]
+                try:
+                    dc = np.linalg.solve(ud, -gc[..., None])[..., 0].ravel()
+                except np.linalg.LinAlgError:
+                    lam *= 10
+                    continue
+                cand = apply(dc, None)
+                c_new, r_new = cost(*cand)
+                if np.isfinite(c_new) and c_new < c_cur:
+                    rel = (c_cur - c_new) / max(c_cur, 1e-300)
+                    rot, cen, pts = cand
+                    c_cur, r = c_new, r_new
+                    lam = max(lam / 4, 1e-10)
+                    improved = True
+                    break
+                lam *= 8
+                continue
             ud = u + lam * np.diag(np.maximum(np.diag(u), 1e-12))
             if optimise_points:
                 vd = v + lam * np.maximum(v * eye3, 1e-12 * eye3)
@@ -229,7 +250,7 @@ def bundle_adjust(rotations: np.ndarray, centres: np.ndarray, points: np.ndarray
         if not improved:
             message = "converged (no further decrease)"
             break
-        if rel < 1e-10:
+        if rel < params.relative_tolerance:
             message = "converged"
             break
     if not (np.all(np.isfinite(rot)) and np.all(np.isfinite(cen)) and np.all(np.isfinite(pts))):

@@ -40,6 +40,12 @@ class BundleParams:
     huber_deg: float = 0.1
     """Huber threshold on the tangential error (degrees, as an angle on the sphere)."""
     max_iterations: int = 30
+    relative_tolerance: float = 1e-6
+    """Stop once an accepted step lowers the cost by less than this fraction."""
+    incremental_iterations: int = 6
+    """LM iterations of the drift-stopping keyframe BAs while the path is built."""
+    final_joint: bool = False
+    """After the per-frame pose pass, jointly adjust all frames and points (slower, rarely better)."""
     pose_iterations: int = 8
     """Gauss–Newton steps of the second pass (per-frame pose refinement)."""
     min_observations: int = 2

@@ -111,9 +111,8 @@ def _ransac_iterations(ratio: float, sample: int, confidence: float, cap: int) -
     return int(min(cap, np.ceil(np.log(1.0 - confidence) / denom))) if denom < 0 else 1
 
 
-def _ransac(fit, score, n: int, sample: int, params: TwoViewParams, rng, batch: int = 64):
-    """Generic batched RANSAC: ``fit(idx (K,s)) -> models``, ``score(models) -> (K,N) errors``."""
-    thr = params.threshold_rad
+def _ransac(fit, inliers_of, n: int, sample: int, params: TwoViewParams, rng, batch: int = 64):
+    """Batched RANSAC: ``fit(idx (K,s)) -> models``, ``inliers_of(models) -> (K,N) bool``."""
     best_inl = np.zeros(n, bool)
     best_count = -1
     done, needed = 0, params.ransac_iterations
@@ -121,8 +120,7 @@ def _ransac(fit, score, n: int, sample: int, params: TwoViewParams, rng, batch: 
         k = min(batch, needed - done)
         idx = np.argsort(rng.random((k, n)), axis=1)[:, :sample] if n < 4096 else \
             rng.integers(0, n, (k, sample))
-        models = fit(idx)
-        inl = score(models) < thr
+        inl = inliers_of(fit(idx))
         counts = inl.sum(1)
         j = int(np.argmax(counts))
         if counts[j] > best_count:
@@ -132,6 +130,15 @@ def _ransac(fit, score, n: int, sample: int, params: TwoViewParams, rng, batch: 
                                                         params.ransac_iterations)), 32)
         done += k
     return best_inl
+
+
+def _epipolar_inliers(e, b1, b2, thr):
+    """Cheap inlier test equivalent to ``epipolar_angle < thr`` (sines, no arcsin)."""
+    n1 = np.einsum("...ij,nj->...ni", e, b2)
+    n2 = np.einsum("...ji,nj->...ni", e, b1)
+    s = np.sin(thr)
+    a = np.sum(n1 * b1, -1) ** 2 < s * s * np.sum(n1 * n1, -1)
+    return a & (np.sum(n2 * b2, -1) ** 2 < s * s * np.sum(n2 * n2, -1))
 
 
 def _refine_essential(b1, b2, inl, thr):
@@ -181,18 +188,17 @@ def estimate_relative_pose(b1: np.ndarray, b2: np.ndarray, params: TwoViewParams
         return TwoViewResult(np.eye(3), np.zeros(3), np.zeros(n, bool), nan_pts, np.zeros(n, bool),
                              True, 0.0, f"too few correspondences ({int(ok.sum())})")
 
-    def rot_score(models):
-        return np.where(ok, angular_distance(b1[None], np.einsum("kij,nj->kni", models, b2)), np.inf)
+    cos_thr = np.cos(thr)
 
-    inl_r = _ransac(lambda idx: rotation_from_bearings(b1[idx], b2[idx]), rot_score, n, 3, params, rng)
+    def rot_inliers(models):
+        return ok & (np.einsum("ni,kij,nj->kn", b1, models, b2) > cos_thr)
+
+    inl_r = _ransac(lambda idx: rotation_from_bearings(b1[idx], b2[idx]), rot_inliers, n, 3, params, rng)
     r_rot, inl_r = _refine_rotation(b1, b2, inl_r & ok, thr)
     inl_r &= ok
     rot_residual = angular_distance(b1, b2 @ r_rot.T)
-
-    def ess_score(models):
-        return np.where(ok, epipolar_angle(models, b1, b2), np.inf)
-
-    inl_e = _ransac(lambda idx: essential_from_bearings(b1[idx], b2[idx]), ess_score, n, 8, params, rng)
+    inl_e = _ransac(lambda idx: essential_from_bearings(b1[idx], b2[idx]),
+                    lambda models: ok & _epipolar_inliers(models, b1, b2, thr), n, 8, params, rng)
     if inl_e.sum() >= 8:
         e, inl_e = _refine_essential(b1, b2, inl_e & ok, thr)
         inl_e &= ok

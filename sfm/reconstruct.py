@@ -1,0 +1,352 @@
+"""From feature tracks to a camera path and sparse points (paper Sec. 3.2–3.4, improved).
+
+1. Keyframes by rotation-compensated parallax (not a fixed step), so slow and fast motion both get
+   a usable baseline and a static or purely rotating camera is recognised.
+2. Relative pose per keyframe pair; global poses by chaining (Sec. 3.3). The scale of each new
+   pair is carried through the points it shares with earlier pairs: the new keyframe's centre is
+   resected from those points (its rotation from the chain), so the path is consistent before BA.
+3. Bundle adjustment over keyframes (first pass), repeated as the path grows to stop drift.
+4. Second pass: every frame initialised by slerp/lerp between keyframes, then refined against the
+   fixed structure, and a final joint adjustment over all frames.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from engine.geometry import Trajectory, angular_distance, matrix_to_quat, quat_to_matrix, slerp
+from engine.progress import Progress, report
+
+from .bundle import bundle_adjust, robust_bundle_adjust
+from .params import SfmParams
+from .triangulation import triangulate_rays
+from .two_view import estimate_relative_pose, rotation_from_bearings
+
+MIN_TRIANGULATION_ANGLE_DEG = 1.0
+"""Rays of a new point must diverge by at least this much between its keyframes."""
+BA_EVERY_KEYFRAMES = 8
+"""Global keyframe BA after this many new keyframes while the path is built."""
+MIN_RESECTION_POINTS = 12
+
+
+@dataclass
+class Reconstruction:
+    trajectory: Trajectory
+    points: np.ndarray
+    point_tracks: np.ndarray
+    """Track id of each point."""
+    keyframes: np.ndarray
+    registered: np.ndarray
+    """(N,) bool: frames whose pose was estimated (others are interpolated)."""
+    errors_deg: np.ndarray
+    """Final angular error of every observation used."""
+    scale_kind: str
+    """'first_baseline' (unit = first keyframe baseline) or 'none' (rotation only)."""
+    rotation_only: bool
+    report: dict = field(default_factory=dict)
+
+
+class _Observations:
+    """Observations sorted by frame, for fast per-frame lookups and pairwise intersections."""
+
+    def __init__(self, frame: np.ndarray, track: np.ndarray, bearings: np.ndarray, n_frames: int):
+        order = np.lexsort((track, frame))
+        self.frame = frame[order].astype(np.int64)
+        self.track = track[order].astype(np.int64)
+        self.bearing = bearings[order]
+        self.starts = np.searchsorted(self.frame, np.arange(n_frames + 1))
+
+    def in_frame(self, f: int):
+        s = slice(self.starts[f], self.starts[f + 1])
+        return self.track[s], self.bearing[s]
+
+    def shared(self, a: int, b: int):
+        ta, ba = self.in_frame(a)
+        tb, bb = self.in_frame(b)
+        common, ia, ib = np.intersect1d(ta, tb, assume_unique=True, return_indices=True)
+        return common, ba[ia], bb[ib]
+
+    def select(self, frames: np.ndarray, tracks_mask: np.ndarray):
+        """Observation indices in ``frames`` of tracks where ``tracks_mask`` is True."""
+        idx = np.concatenate([np.arange(self.starts[f], self.starts[f + 1]) for f in frames]) \
+            if len(frames) else np.zeros(0, np.int64)
+        return idx[tracks_mask[self.track[idx]]]
+
+
+def _robust_rotation(b1, b2):
+    r = rotation_from_bearings(b1, b2)
+    for _ in range(2):
+        err = angular_distance(b1, b2 @ r.T)
+        keep = err <= max(3 * np.median(err), 1e-4)
+        if keep.sum() < 3:
+            break
+        r = rotation_from_bearings(b1[keep], b2[keep])
+    return r, angular_distance(b1, b2 @ r.T)
+
+
+def select_keyframes(obs: _Observations, n_frames: int, params: SfmParams, progress=None):
+    """Greedy keyframes: next one when parallax, track loss or the step limit says so.
+
+    Returns keyframe indices and the frames where tracking broke (fewer than 8 shared tracks).
+    """
+    kp = params.keyframes
+    keyframes = [0]
+    breaks = []
+    last_count = len(obs.in_frame(0)[0])
+    for j in range(1, n_frames):
+        k = keyframes[-1]
+        common, b1, b2 = obs.shared(k, j)
+        if len(common) < 8:
+            if j - 1 > k:
+                keyframes.append(j - 1)
+                common, b1, b2 = obs.shared(j - 1, j)
+            if len(common) < 8:
+                breaks.append(j)
+                keyframes.append(j)
+                last_count = len(obs.in_frame(j)[0])
+                continue
+        _, err = _robust_rotation(b1, b2)
+        parallax = np.rad2deg(np.median(err))
+        if (parallax >= kp.min_parallax_deg or j - k >= kp.max_step
+                or len(common) < max(kp.min_shared_tracks, kp.min_shared_fraction * last_count)):
+            keyframes.append(j)
+            last_count = len(obs.in_frame(j)[0])
+        if j % 50 == 0:
+            report(progress, j, n_frames, "keyframes")
+    if keyframes[-1] != n_frames - 1:
+        keyframes.append(n_frames - 1)
+    return np.unique(np.array(keyframes, np.int64)), breaks
+
+
+def _resect_centre(rot_wc, bearings, points):
+    """Camera centre from known points and a known rotation (linear, then one reweighting)."""
+    d = bearings @ rot_wc.T
+    a = np.eye(3)[None] - d[:, :, None] * d[:, None, :]
+    w = np.ones(len(d))
+    c = None
+    for _ in range(3):
+        m = np.einsum("n,nij->ij", w, a)
+        if np.linalg.eigvalsh(m)[0] < 1e-9:
+            return None
+        c = np.linalg.solve(m, np.einsum("n,nij,nj->i", w, a, points))
+        err = angular_distance(points - c, d)
+        w = (err <= max(3 * np.median(err), np.deg2rad(0.2))).astype(float)
+    return c
+
+
+class _Builder:
+    """Incremental keyframe reconstruction state."""
+
+    def __init__(self, obs, n_tracks, keyframes, params):
+        self.obs, self.params = obs, params
+        self.kf = keyframes
+        n = len(keyframes)
+        self.rot = np.repeat(np.eye(3)[None], n, 0)
+        self.cen = np.zeros((n, 3))
+        self.points = np.full((n_tracks, 3), np.nan)
+        self.has_point = np.zeros(n_tracks, bool)
+        self.rng = np.random.default_rng(params.two_view.seed)
+        self.scale_pair = None
+        self.baseline = 1.0
+        self.rotation_only_pairs = 0
+        self.inlier_ratios = []
+
+    def add(self, k: int):
+        """Place keyframe k (k ≥ 1) relative to k−1, then triangulate what it newly sees."""
+        a, b = self.kf[k - 1], self.kf[k]
+        common, b1, b2 = self.obs.shared(a, b)
+        res = estimate_relative_pose(b1, b2, self.params.two_view, self.rng)
+        self.inlier_ratios.append(res.inlier_ratio)
+        rot_k = self.rot[k - 1] @ res.R
+        known = self.has_point[common] & res.inliers
+        centre = None
+        if res.rotation_only:
+            self.rotation_only_pairs += 1
+            centre = self.cen[k - 1]
+        elif known.sum() >= MIN_RESECTION_POINTS:
+            centre = _resect_centre(rot_k, b2[known], self.points[common[known]])
+        if centre is None:
+            step = self.baseline if self.scale_pair is not None else 1.0
+            centre = self.cen[k - 1] + step * (self.rot[k - 1] @ res.t)
+        self.rot[k], self.cen[k] = rot_k, centre
+        if not res.rotation_only:
+            self.baseline = max(np.linalg.norm(self.cen[k] - self.cen[k - 1]), 1e-9)
+            if self.scale_pair is None:
+                self.scale_pair = (k - 1, k)
+        self.triangulate(k)
+
+    def triangulate(self, upto: int):
+        """Points for tracks seen in ≥ 2 placed keyframes with enough ray divergence."""
+        frames = self.kf[: upto + 1]
+        sel = self.obs.select(frames, ~self.has_point)
+        if len(sel) == 0:
+            return
+        kf_slot = np.searchsorted(self.kf, self.obs.frame[sel])
+        trk = self.obs.track[sel]
+        uniq, inv, counts = np.unique(trk, return_inverse=True, return_counts=True)
+        multi = counts[inv] >= 2
+        sel, kf_slot, inv = sel[multi], kf_slot[multi], inv[multi]
+        if len(sel) == 0:
+            return
+        uniq2, inv2 = np.unique(inv, return_inverse=True)
+        tracks = uniq[uniq2]
+        dirs = np.einsum("nij,nj->ni", self.rot[kf_slot], self.obs.bearing[sel])
+        centres = self.cen[kf_slot]
+        pts, _ = triangulate_rays(centres, dirs, inv2, len(tracks))
+        ok = np.all(np.isfinite(pts), axis=1)
+        # every ray must see its point in front, within the error bound, and the rays must diverge
+        v = pts[inv2] - centres
+        err = angular_distance(v, dirs)
+        bad_obs = ~np.isfinite(err) | (err > np.deg2rad(self.params.bundle.max_point_error_deg))
+        bad = np.bincount(inv2, weights=bad_obs.astype(float), minlength=len(tracks)) > 0
+        vn = v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-300)
+        spread = np.zeros(len(tracks))
+        mean_dir = np.zeros((len(tracks), 3))
+        np.add.at(mean_dir, inv2, vn)
+        mean_dir /= np.maximum(np.linalg.norm(mean_dir, axis=1, keepdims=True), 1e-300)
+        ang = angular_distance(vn, mean_dir[inv2])
+        np.maximum.at(spread, inv2, ang)
+        good = ok & ~bad & (2 * spread >= np.deg2rad(MIN_TRIANGULATION_ANGLE_DEG))
+        self.points[tracks[good]] = pts[good]
+        self.has_point[tracks[good]] = True
+
+    def bundle(self, upto: int, final: bool = False):
+        frames = self.kf[: upto + 1]
+        sel = self.obs.select(frames, self.has_point)
+        if len(sel) < 20 or self.scale_pair is None or self.scale_pair[1] > upto:
+            return None
+        slot = np.searchsorted(self.kf, self.obs.frame[sel])
+        trk = self.obs.track[sel]
+        uniq, inv = np.unique(trk, return_inverse=True)
+        bp = self.params.bundle
+        if not final:
+            bp = replace(bp, max_iterations=bp.incremental_iterations)
+        res = robust_bundle_adjust(self.rot[: upto + 1], self.cen[: upto + 1], self.points[uniq], slot,
+                                   inv, self.obs.bearing[sel], bp, scale_pair=self.scale_pair,
+                                   rounds=3 if final else 2)
+        self.rot[: upto + 1], self.cen[: upto + 1] = res.rotations, res.centres
+        # points whose observations were all rejected are dropped, the rest updated
+        kept = np.bincount(inv, weights=res.inliers.astype(float), minlength=len(uniq)) >= 2
+        self.points[uniq[kept]] = res.points[kept]
+        self.has_point[uniq[~kept]] = False
+        self.points[uniq[~kept]] = np.nan
+        return res
+
+
+def _interpolate(keyframes, rot_kf, cen_kf, n_frames):
+    frames = np.arange(n_frames)
+    idx = np.clip(np.searchsorted(keyframes, frames, side="right") - 1, 0, max(len(keyframes) - 2, 0))
+    if len(keyframes) == 1:
+        return np.repeat(rot_kf, n_frames, 0), np.repeat(cen_kf, n_frames, 0)
+    span = (keyframes[idx + 1] - keyframes[idx]).astype(float)
+    a = np.clip((frames - keyframes[idx]) / np.where(span > 0, span, 1), 0, 1)
+    q = matrix_to_quat(rot_kf)
+    rot = quat_to_matrix(slerp(q[idx], q[idx + 1], a))
+    cen = cen_kf[idx] * (1 - a)[:, None] + cen_kf[idx + 1] * a[:, None]
+    return rot, cen
+
+
+def reconstruct(frame: np.ndarray, track: np.ndarray, bearings: np.ndarray, n_frames: int,
+                fps: float = 30.0, params: SfmParams | None = None,
+                progress: Progress | None = None) -> Reconstruction:
+    """Camera path and points from observations (frame index, track id, unit bearing) of a video."""
+    params = params or SfmParams()
+    timings = {}
+    t0 = time.perf_counter()
+    if n_frames < 1:
+        raise ValueError("reconstruct needs at least one frame")
+    frame = np.asarray(frame, np.int64)
+    track = np.asarray(track, np.int64)
+    bearings = np.asarray(bearings, np.float64)
+    n_tracks = int(track.max()) + 1 if len(track) else 0
+    obs = _Observations(frame, track, bearings, n_frames)
+    warnings = []
+    keyframes, breaks = select_keyframes(obs, n_frames, params, progress)
+    if breaks:
+        warnings.append(f"tracking broke at frames {breaks[:10]}{' …' if len(breaks) > 10 else ''}: "
+                        "poses after a break are not connected to the ones before")
+    timings["keyframes_s"] = time.perf_counter() - t0
+
+    t1 = time.perf_counter()
+    builder = _Builder(obs, n_tracks, keyframes, params)
+    for k in range(1, len(keyframes)):
+        builder.add(k)
+        if k % BA_EVERY_KEYFRAMES == 0:
+            builder.bundle(k)
+        report(progress, k, len(keyframes), "keyframe poses")
+    timings["initial_poses_s"] = time.perf_counter() - t1
+    t2 = time.perf_counter()
+    builder.triangulate(len(keyframes) - 1)
+    ba1 = builder.bundle(len(keyframes) - 1, final=True)
+    timings["keyframe_ba_s"] = time.perf_counter() - t2
+    rotation_only = builder.scale_pair is None
+
+    # second pass: every frame
+    t3 = time.perf_counter()
+    rot, cen = _interpolate(keyframes, builder.rot, builder.cen, n_frames)
+    registered = np.zeros(n_frames, bool)
+    registered[keyframes] = True
+    has_point = builder.has_point
+    sel = obs.select(np.arange(n_frames), has_point)
+    errors = np.zeros(0)
+    if len(sel) and not rotation_only:
+        trk = obs.track[sel]
+        uniq, inv = np.unique(trk, return_inverse=True)
+        fr = obs.frame[sel]
+        bp = params.bundle
+        # pose-only refinement of the in-between frames, then a joint adjustment of everything
+        non_kf = np.setdiff1d(np.arange(n_frames), keyframes)
+        pose = bundle_adjust(rot, cen, builder.points[uniq], fr, inv, obs.bearing[sel], bp,
+                             fixed_cameras=keyframes, optimise_points=False)
+        counts = np.bincount(fr, minlength=n_frames)
+        ok_frames = counts >= 6
+        rot = np.where(ok_frames[:, None, None], pose.rotations, rot)
+        cen = np.where(ok_frames[:, None], pose.centres, cen)
+        registered[non_kf[ok_frames[non_kf]]] = True
+        if bp.final_joint:
+            full = robust_bundle_adjust(rot, cen, builder.points[uniq], fr, inv, obs.bearing[sel], bp,
+                                        fixed_cameras=np.array([keyframes[0]]),
+                                        scale_pair=(int(keyframes[builder.scale_pair[0]]),
+                                                    int(keyframes[builder.scale_pair[1]])))
+            rot, cen = full.rotations, full.centres
+            builder.points[uniq] = full.points
+            errors = np.rad2deg(full.errors_rad[full.inliers])
+        else:
+            errors = np.rad2deg(pose.errors_rad)
+    elif rotation_only:
+        # rotation only: chain every frame's rotation to its keyframe
+        for j in range(n_frames):
+            k = np.searchsorted(keyframes, j, side="right") - 1
+            common, b1, b2 = obs.shared(keyframes[k], j)
+            if len(common) >= 8:
+                r, _ = _robust_rotation(b1, b2)
+                rot[j] = builder.rot[k] @ r
+                registered[j] = True
+        cen[:] = 0.0
+        warnings.append("static or purely rotating camera: rotation only, no 3-D points")
+    timings["all_frames_s"] = time.perf_counter() - t3
+
+    pts_mask = builder.has_point & np.all(np.isfinite(builder.points), axis=1)
+    traj = Trajectory(np.arange(n_frames) / fps, rot, cen)
+    rep = {
+        "frames": n_frames,
+        "keyframes": int(len(keyframes)),
+        "registered_frames": int(registered.sum()),
+        "points": int(pts_mask.sum()),
+        "observations_used": int(len(errors)),
+        "rotation_only_pairs": builder.rotation_only_pairs,
+        "inlier_ratio_mean": float(np.mean(builder.inlier_ratios)) if builder.inlier_ratios else 0.0,
+        "reprojection_error_deg": {
+            "median": float(np.median(errors)) if len(errors) else None,
+            "mean": float(np.mean(errors)) if len(errors) else None,
+            "p90": float(np.percentile(errors, 90)) if len(errors) else None,
+        },
+        "keyframe_ba": None if ba1 is None else {"iterations": ba1.iterations, "message": ba1.message},
+        "scale": "none (rotation only)" if rotation_only else "unit = first keyframe baseline",
+        "timings_s": {k: round(v, 4) for k, v in timings.items()},
+        "warnings": warnings,
+    }
+    return Reconstruction(traj, builder.points[pts_mask], np.flatnonzero(pts_mask), keyframes, registered,
+                          errors, "none" if rotation_only else "first_baseline", rotation_only, rep)

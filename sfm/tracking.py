@@ -1,0 +1,972 @@
+"""360° KLT feature tracking on equirectangular video (the paper's Sec. 3.1, improved).
+
+What it does, per frame, all points of a frame at once (no Python loop over points):
+
+* **Detection** — Shi–Tomasi corners (``cv2.goodFeaturesToTrack``) with a minimum distance; new
+  corners are only looked for outside discs around the live points, so replenishing keeps the count
+  up without duplicates. Detection near the poles happens in the *rotated* image (below).
+* **Tracking** — pyramidal KLT (``cv2.calcOpticalFlowPyrLK``) frame to frame gives a prediction,
+  which is then refined by KLT *from the feature's template*: the patch in the frame where the
+  feature was (re-)anchored, with ``OPTFLOW_USE_INITIAL_FLOW`` (the paper's change 2: no sliding).
+  Points are grouped by anchor frame, one KLT call per group. Anchoring happens only every
+  ``anchor_every`` frames (and on detection frames), so only a handful of anchor images are alive.
+* **Seam** — KLT runs on images padded left and right by ``margin = lk_win_size · 2^lk_levels``
+  wrapped columns; u is wrapped back into ``[0, W)``, so tracks cross ``u = 0 ≡ W`` (change 1).
+* **Forward–backward check** — every step is tracked back to the previous frame; a track whose
+  round trip misses by more than ``fb_max_error_px`` ends (change 4), as do LK failures and
+  LK errors above ``lk_max_error``.
+* **Poles** — a second copy of every frame, rotated 90° about the camera x axis (the same pixels
+  ``rotate_equirect(frame, R_x(90°))`` gives; zenith and nadir on its equator), is used for points
+  with ``|latitude| > pole_latitude_deg`` (hysteresis ``pole_hysteresis_deg``): their positions are
+  converted through bearings, tracked there and converted back.
+* **Backward pass** — afterwards the frames are walked in reverse and every track is extended
+  before the frame where it was detected, with the same checks, starting from its first
+  appearance's template (change 3). An extension stops when it comes within
+  ``duplicate_distance_px`` of another track's observation in the same frame (no duplicates).
+
+Memory: the whole working-resolution video is held in memory as grey frames (``track_frames``
+takes a sequence; RGB input is converted to one ``(N, H, W)`` uint8 array once): 750 frames of
+1024×512 are 390 MB. The tracker itself keeps only a few padded images per live anchor frame.
+
+Coordinates follow docs/conventions.md: our pixel centres are at ``i + 0.5``; OpenCV's at ``i``
+(``x_cv = u − 0.5``, plus the padding margin). Pixel ↔ bearing goes through ``engine.geometry``.
+
+Timing at a glance: ``python -m sfm.tracking --bench`` (synthetic rotating sphere).
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import cv2
+import numpy as np
+
+from engine.errors import InputError
+from engine.geometry import (
+    bearing_to_pixel,
+    pixel_grid_bearings,
+    pixel_to_bearing,
+    rotation_from_rotvec,
+)
+from engine.io import load_npz, save_npz
+from engine.progress import Progress, report
+
+__all__ = ["TrackingParams", "Tracks", "track_frames", "POLE_ROTATION"]
+
+TRACKS_SCHEMA_VERSION = 1
+
+#: The rotation of the pole-tracking copy: ``rotate_equirect(frame, POLE_ROTATION)`` — 90° about
+#: the camera x axis. Its output pixel with bearing d' shows the frame's bearing ``R d'``; the
+#: zenith lands on its image centre, the nadir on its seam.
+POLE_ROTATION = rotation_from_rotvec(np.array([0.5 * np.pi, 0.0, 0.0]))
+
+_EQUIRECT = 0  # point tracked in the frame itself
+_ROTATED = 1   # point tracked in the pole copy
+
+
+# --------------------------------------------------------------------------------------------
+# parameters
+# --------------------------------------------------------------------------------------------
+
+@dataclass
+class TrackingParams:
+    """Every threshold of the tracker. Pixel values are in working-resolution pixels."""
+
+    # --- detection (Shi–Tomasi) ---
+    max_features: int = 1500
+    """Target number of live features at ``reference_width`` × ``reference_width/2``; scaled with the
+    image area when ``scale_features_with_area`` (6000 at 2048×1024)."""
+    reference_width: int = 1024
+    scale_features_with_area: bool = True
+    quality_level: float = 0.01
+    """Shi–Tomasi: corners weaker than this fraction of the strongest one (per region) are ignored."""
+    min_distance_px: float = 8.0
+    """Minimum distance between detected corners, and radius of the disc around every live point
+    in which no new corner is detected."""
+    block_size: int = 7
+    """Shi–Tomasi neighbourhood (pixels) of the gradient covariance."""
+    replenish_every: int = 5
+    """Detect new features every this many frames ..."""
+    replenish_below: float = 0.8
+    """... or at once when the live count falls below this fraction of ``max_features``."""
+    min_new_features: int = 1
+    """A region is only searched when it lacks at least this many features."""
+
+    # --- KLT ---
+    lk_win_size: int = 15
+    """KLT window side (pixels, odd)."""
+    lk_levels: int = 3
+    """KLT pyramid levels above the base (OpenCV ``maxLevel``); the seam padding is
+    ``lk_win_size · 2^lk_levels`` columns on each side."""
+    lk_max_iterations: int = 30
+    lk_epsilon: float = 0.01
+    lk_min_eigen: float = 1e-4
+    """OpenCV ``minEigThreshold``: textureless windows fail (status 0)."""
+    lk_max_error: float = 25.0
+    """End a track when KLT's mean absolute grey difference over the window exceeds this (0–255)."""
+    fb_max_error_px: float = 2.0
+    """Forward–backward check: end the track when tracking back to the previous frame misses the
+    previous position by more than this (the paper's 2 px)."""
+
+    # --- templates ---
+    max_template_age: int = 30
+    """Re-anchor a feature's template (to its current position) after this many frames."""
+    anchor_every: int = 5
+    """Templates are (re-)anchored only on every this-many-th frame (and on detection frames):
+    points that need a new template are tracked frame to frame until then. Bounds the number of
+    anchor images alive to about ``max_template_age / anchor_every`` per image copy."""
+    template_levels: int = 1
+    """Pyramid levels of the template refinement (it starts from the frame-to-frame prediction)."""
+    template_max_shift_px: float = 1.5
+    """When template refinement and frame-to-frame prediction disagree by more than this, the
+    appearance changed too much: keep the prediction and re-anchor the template."""
+    template_max_error: float = 25.0
+    """Same, when the template's KLT error exceeds this (0–255 mean absolute difference)."""
+
+    # --- poles ---
+    pole_latitude_deg: float = 50.0
+    """Points above this |latitude| are tracked (and detected) in the 90°-rotated copy."""
+    pole_hysteresis_deg: float = 10.0
+    """A point in the rotated copy returns to the frame only below ``pole_latitude_deg`` minus this."""
+
+    # --- termination, output ---
+    border_px: float = 2.0
+    """End a track whose position comes this close to the top or bottom row of the image it is
+    tracked in (left/right wrap; with the pole copy this practically never triggers)."""
+    min_track_length: int = 2
+    """Tracks with fewer observations are dropped from the result."""
+    backward_pass: bool = True
+    """Run the backward pass that extends tracks before the frame they were detected in."""
+    duplicate_distance_px: float | None = None
+    """Backward pass: stop extending a track within this distance (pixels at the equator, as an
+    angle) of another track's observation; ``None`` = ``min_distance_px``."""
+
+    def validate(self) -> "TrackingParams":
+        def need(ok: bool, what: str) -> None:
+            if not ok:
+                raise InputError(f"tracking parameters: {what}")
+
+        need(self.max_features >= 1, "max_features must be ≥ 1")
+        need(self.reference_width >= 1, "reference_width must be ≥ 1")
+        need(0.0 < self.quality_level < 1.0, "quality_level must be in (0, 1)")
+        need(self.min_distance_px >= 0, "min_distance_px must be ≥ 0")
+        need(self.block_size >= 3, "block_size must be ≥ 3")
+        need(self.replenish_every >= 1, "replenish_every must be ≥ 1")
+        need(0.0 <= self.replenish_below <= 1.0, "replenish_below must be in [0, 1]")
+        need(self.min_new_features >= 1, "min_new_features must be ≥ 1")
+        need(self.lk_win_size >= 5 and self.lk_win_size % 2 == 1, "lk_win_size must be odd and ≥ 5")
+        need(0 <= self.lk_levels <= 6, "lk_levels must be in 0…6")
+        need(0 <= self.template_levels <= self.lk_levels, "template_levels must be in 0…lk_levels")
+        need(self.lk_max_iterations >= 1 and self.lk_epsilon > 0, "LK termination must be positive")
+        need(self.fb_max_error_px > 0, "fb_max_error_px must be > 0")
+        need(self.lk_max_error > 0 and self.template_max_error > 0, "LK error limits must be > 0")
+        need(self.max_template_age >= 1 and self.anchor_every >= 1, "template ages must be ≥ 1")
+        need(self.template_max_shift_px > 0, "template_max_shift_px must be > 0")
+        need(0.0 < self.pole_latitude_deg <= 90.0, "pole_latitude_deg must be in (0, 90]")
+        need(0.0 <= self.pole_hysteresis_deg < self.pole_latitude_deg,
+             "pole_hysteresis_deg must be in [0, pole_latitude_deg)")
+        need(self.border_px >= 0, "border_px must be ≥ 0")
+        need(self.min_track_length >= 1, "min_track_length must be ≥ 1")
+        need(self.duplicate_distance_px is None or self.duplicate_distance_px >= 0,
+             "duplicate_distance_px must be ≥ 0")
+        return self
+
+    @property
+    def margin_px(self) -> int:
+        """Seam padding on each side: the KLT window at the coarsest pyramid level."""
+        return int(self.lk_win_size * 2 ** self.lk_levels)
+
+    def features_for(self, width: int, height: int) -> int:
+        """``max_features`` at this working size."""
+        if not self.scale_features_with_area:
+            return int(self.max_features)
+        ref = float(self.reference_width) * (self.reference_width / 2.0)
+        return max(1, int(round(self.max_features * width * height / ref)))
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict) -> "TrackingParams":
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(values) - names)
+        if unknown:
+            raise InputError(f"tracking parameters: unknown field(s) {', '.join(unknown)}")
+        return cls(**values).validate()
+
+
+# --------------------------------------------------------------------------------------------
+# result
+# --------------------------------------------------------------------------------------------
+
+def _i32(a) -> np.ndarray:
+    return np.ascontiguousarray(np.asarray(a).astype(np.int32, copy=False).ravel())
+
+
+def _f64(a) -> np.ndarray:
+    return np.ascontiguousarray(np.asarray(a, dtype=np.float64).ravel())
+
+
+@dataclass
+class Tracks:
+    """Feature tracks as flat observation arrays (one entry per observation).
+
+    Observations are sorted by ``(frame, track)``; a track has at most one observation per frame.
+    ``u, v`` are continuous pixel coordinates in our convention (centre of pixel i at i + 0.5),
+    u wrapped into ``[0, width)``. Track ids are ``0 … n_tracks−1``. ``detected_frame[t]`` is the
+    frame in which track t's feature was detected in the forward pass (its template's origin);
+    the track may start earlier thanks to the backward pass.
+    """
+
+    frame: np.ndarray
+    track: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    width: int
+    height: int
+    n_frames: int
+    n_tracks: int
+    detected_frame: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        self.frame, self.track = _i32(self.frame), _i32(self.track)
+        self.u, self.v = _f64(self.u), _f64(self.v)
+        self.width, self.height = int(self.width), int(self.height)
+        self.n_frames, self.n_tracks = int(self.n_frames), int(self.n_tracks)
+        n = self.frame.size
+        if not (self.track.size == self.u.size == self.v.size == n):
+            raise ValueError("Tracks: frame, track, u, v must have the same length")
+        if n:
+            if self.frame.min() < 0 or self.frame.max() >= self.n_frames:
+                raise ValueError("Tracks: frame index out of range")
+            if self.track.min() < 0 or self.track.max() >= self.n_tracks:
+                raise ValueError("Tracks: track id out of range")
+            if not (np.all(np.isfinite(self.u)) and np.all(np.isfinite(self.v))):
+                raise ValueError("Tracks: u, v must be finite")
+            order = np.lexsort((self.track, self.frame))
+            if np.any(order != np.arange(n)):
+                self.frame, self.track = self.frame[order], self.track[order]
+                self.u, self.v = self.u[order], self.v[order]
+        if self.detected_frame is None:
+            self.detected_frame = self.first_frames()
+        self.detected_frame = _i32(self.detected_frame)
+        if self.detected_frame.size != self.n_tracks:
+            raise ValueError("Tracks: detected_frame must have n_tracks entries")
+
+    # --- access ---
+    def __len__(self) -> int:
+        return int(self.frame.size)
+
+    @classmethod
+    def empty(cls, width: int = 0, height: int = 0, n_frames: int = 0) -> "Tracks":
+        z = np.zeros(0)
+        return cls(z, z, z, z, width, height, n_frames, 0, np.zeros(0, np.int32))
+
+    def bearings(self) -> np.ndarray:
+        """(N, 3) unit bearings of the observations (camera frame of their frame)."""
+        if len(self) == 0:
+            return np.zeros((0, 3))
+        return pixel_to_bearing(self.u, self.v, self.width, self.height)
+
+    def track_lengths(self) -> np.ndarray:
+        """(n_tracks,) number of observations of each track."""
+        return np.bincount(self.track, minlength=self.n_tracks).astype(np.int64)
+
+    def first_frames(self) -> np.ndarray:
+        """(n_tracks,) first frame of each track (−1 for a track without observations)."""
+        first = np.full(self.n_tracks, np.iinfo(np.int32).max, np.int64)
+        np.minimum.at(first, self.track, self.frame)
+        first[first == np.iinfo(np.int32).max] = -1
+        return first
+
+    def last_frames(self) -> np.ndarray:
+        last = np.full(self.n_tracks, -1, np.int64)
+        np.maximum.at(last, self.track, self.frame)
+        return last
+
+    def in_frame(self, i: int) -> np.ndarray:
+        """Indices of the observations in frame i (sorted by track id)."""
+        lo, hi = np.searchsorted(self.frame, [i, i + 1])
+        return np.arange(lo, hi)
+
+    def of_track(self, t: int) -> np.ndarray:
+        """Indices of track t's observations, in frame order."""
+        return np.flatnonzero(self.track == t)
+
+    def features_per_frame(self) -> np.ndarray:
+        return np.bincount(self.frame, minlength=self.n_frames).astype(np.int64)
+
+    def stats(self) -> dict:
+        """Summary numbers for reports (no NaN: empty inputs give zeros)."""
+        per_frame = self.features_per_frame()
+        lengths = self.track_lengths()
+        seam = 0
+        if len(self) > 1:
+            order = np.lexsort((self.frame, self.track))
+            t, u = self.track[order], self.u[order]
+            jump = (t[1:] == t[:-1]) & (np.abs(np.diff(u)) > 0.5 * self.width)
+            seam = int(np.unique(t[1:][jump]).size)
+        high = 0
+        if len(self):
+            lat = np.degrees(np.arcsin(np.clip(self.bearings()[:, 1], -1.0, 1.0)))
+            high = int(np.unique(self.track[np.abs(lat) > 60.0]).size)
+        extended = int(np.sum(self.first_frames() < self.detected_frame)) if self.n_tracks else 0
+        return {
+            "n_frames": self.n_frames,
+            "n_tracks": self.n_tracks,
+            "n_observations": len(self),
+            "features_per_frame_mean": float(per_frame.mean()) if per_frame.size else 0.0,
+            "features_per_frame_min": int(per_frame.min()) if per_frame.size else 0,
+            "mean_track_length": float(lengths.mean()) if lengths.size else 0.0,
+            "max_track_length": int(lengths.max()) if lengths.size else 0,
+            "tracks_crossing_seam": seam,
+            "tracks_above_60deg": high,
+            "tracks_extended_backward": extended,
+        }
+
+    # --- files ---
+    def save(self, path: str | os.PathLike) -> None:
+        """NPZ without pickle (``engine.io.save_npz``, atomic)."""
+        save_npz(path, schema_version=np.int64(TRACKS_SCHEMA_VERSION), frame=self.frame,
+                 track=self.track, u=self.u, v=self.v, width=np.int64(self.width),
+                 height=np.int64(self.height), n_frames=np.int64(self.n_frames),
+                 n_tracks=np.int64(self.n_tracks), detected_frame=self.detected_frame,
+                 first_frame=self.first_frames().astype(np.int32))
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "Tracks":
+        z = load_npz(path)
+        need = ("schema_version", "frame", "track", "u", "v", "width", "height", "n_frames", "n_tracks")
+        missing = [k for k in need if k not in z]
+        if missing:
+            raise InputError(f"not a tracks file (missing {', '.join(missing)})", path)
+        version = int(z["schema_version"])
+        if version > TRACKS_SCHEMA_VERSION:
+            raise InputError(f"tracks file schema {version} is newer than this program "
+                             f"({TRACKS_SCHEMA_VERSION})", path)
+        try:
+            for k in ("frame", "track", "detected_frame"):
+                if k in z and z[k].dtype.kind not in "iu":
+                    raise ValueError(f"{k} must be integer")
+            return cls(z["frame"], z["track"], z["u"], z["v"], int(z["width"]), int(z["height"]),
+                       int(z["n_frames"]), int(z["n_tracks"]), z.get("detected_frame"))
+        except (ValueError, TypeError) as exc:
+            raise InputError(f"invalid tracks file ({exc})", path) from None
+
+
+# --------------------------------------------------------------------------------------------
+# input
+# --------------------------------------------------------------------------------------------
+
+def _grey_frames(frames) -> tuple[Sequence[np.ndarray] | np.ndarray, int, int, int]:
+    """(N, H, W) uint8 frames (a view when already grey), and N, H, W. RGB is converted once."""
+    if isinstance(frames, np.ndarray):
+        arr = frames
+        if arr.dtype != np.uint8:
+            raise InputError(f"frames must be uint8, got {arr.dtype}")
+        if arr.ndim == 4 and arr.shape[3] == 1:
+            arr = arr[..., 0]
+        if arr.ndim == 3:
+            return arr, arr.shape[0], arr.shape[1], arr.shape[2]
+        if arr.ndim == 4 and arr.shape[3] == 3:
+            n, h, w = arr.shape[:3]
+            grey = np.empty((n, h, w), np.uint8)
+            for i in range(n):
+                cv2.cvtColor(np.ascontiguousarray(arr[i]), cv2.COLOR_RGB2GRAY, dst=grey[i])
+            return grey, n, h, w
+        raise InputError(f"frames must be (N, H, W) grey or (N, H, W, 3) RGB, got shape {arr.shape}")
+    frames = list(frames)
+    n = len(frames)
+    if n == 0:
+        return np.zeros((0, 0, 0), np.uint8), 0, 0, 0
+    first = np.asarray(frames[0])
+    if first.ndim not in (2, 3):
+        raise InputError(f"frame 0 must be (H, W) or (H, W, 3), got shape {first.shape}")
+    h, w = first.shape[:2]
+    grey = np.empty((n, h, w), np.uint8)
+    for i, f in enumerate(frames):
+        f = np.asarray(f)
+        if f.dtype != np.uint8:
+            raise InputError(f"frame {i} must be uint8, got {f.dtype}")
+        if f.shape[:2] != (h, w):
+            raise InputError(f"frame {i} has size {f.shape[1]}×{f.shape[0]}, frame 0 {w}×{h}")
+        if f.ndim == 3 and f.shape[2] == 1:
+            f = f[..., 0]
+        if f.ndim == 2:
+            grey[i] = f
+        elif f.ndim == 3 and f.shape[2] == 3:
+            cv2.cvtColor(np.ascontiguousarray(f), cv2.COLOR_RGB2GRAY, dst=grey[i])
+        else:
+            raise InputError(f"frame {i} must be (H, W) or (H, W, 3), got shape {f.shape}")
+    return grey, n, h, w
+
+
+# --------------------------------------------------------------------------------------------
+# the sphere: padding, pole copy, coordinate conversion
+# --------------------------------------------------------------------------------------------
+
+def _wrap_cols(width: int, margin: int) -> np.ndarray:
+    return np.arange(-margin, width + margin) % width
+
+
+class _Sphere:
+    """Padded images and point conversions for one working size."""
+
+    def __init__(self, width: int, height: int, params: TrackingParams, mask: np.ndarray | None):
+        self.w, self.h = width, height
+        self.m = params.margin_px
+        self.cols = _wrap_cols(width, self.m)
+        self.r = POLE_ROTATION
+        # The pole copy is rotate_equirect(frame, R) (engine.geometry): its maps are computed once
+        # here exactly as rotate_equirect/sample_equirect compute them, then reused every frame;
+        # the output is the padded copy directly (padding = wrapped columns).
+        dirs = pixel_grid_bearings(width, height) @ self.r.T
+        u, v = bearing_to_pixel(dirs, width, height)
+        self.map_x = np.ascontiguousarray((u + 0.5).astype(np.float32)[:, self.cols])
+        self.map_y = np.ascontiguousarray((v + 0.5).astype(np.float32)[:, self.cols])
+        # frame latitude of every pixel of both copies (for the detection regions)
+        lat_rot = np.arcsin(np.clip(dirs[..., 1], -1.0, 1.0))
+        lat_eq = np.arcsin(np.clip(pixel_grid_bearings(width, height)[..., 1], -1.0, 1.0))
+        pole = math.radians(params.pole_latitude_deg)
+        region_eq = np.abs(lat_eq) <= pole
+        region_rot = np.abs(lat_rot) > pole
+        if mask is not None:
+            self.usable = mask
+            region_eq &= mask
+            mask_rot = self.rotate(mask.astype(np.uint8) * 255)[:, self.m:self.m + width] > 127
+            region_rot &= mask_rot
+        else:
+            self.usable = None
+        self.region = (region_eq, region_rot)
+        # area (solid angle) share of each detection region, for splitting the feature budget
+        # (a pixel of either copy covers a solid angle ∝ cos of its latitude in that copy's grid)
+        area = np.cos(lat_eq)
+        a_eq, a_rot = float(area[region_eq].sum()), float(area[region_rot].sum())
+        tot = a_eq + a_rot
+        self.area_share = (a_eq / tot, a_rot / tot) if tot > 0 else (0.0, 0.0)
+        # rows containing each region (detection runs on that band only)
+        self.rows = []
+        for reg in self.region:
+            rr = np.flatnonzero(reg.any(axis=1))
+            if rr.size == 0:
+                self.rows.append((0, 0))
+            else:
+                pad = params.block_size + 2
+                self.rows.append((max(0, int(rr[0]) - pad), min(height, int(rr[-1]) + 1 + pad)))
+
+    # --- images ---
+    def pad(self, grey: np.ndarray) -> np.ndarray:
+        m, w = self.m, self.w
+        if m <= w:
+            return np.concatenate([grey[:, w - m:], grey, grey[:, :m]], axis=1)
+        return np.ascontiguousarray(grey[:, self.cols])
+
+    def rotate(self, grey: np.ndarray) -> np.ndarray:
+        """Padded pole copy: columns m … m+W−1 equal ``rotate_equirect(grey, POLE_ROTATION)``."""
+        w = self.w
+        # the sphere padding of engine.geometry.sample_equirect: one row across each pole (the
+        # row rolled by half a turn) and one wrapped column on each side
+        top = np.roll(grey[:1], w // 2, axis=1)
+        bottom = np.roll(grey[-1:], w // 2, axis=1)
+        tall = np.concatenate([top, grey, bottom], axis=0)
+        src = np.concatenate([tall[:, -1:], tall, tall[:, :1]], axis=1)
+        return cv2.remap(src, self.map_x, self.map_y, interpolation=cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_REPLICATE)
+
+    # --- points ---
+    def convert(self, u, v, src: int, dst: int) -> tuple[np.ndarray, np.ndarray]:
+        """Pixel position in copy ``src`` → copy ``dst`` (``_EQUIRECT`` / ``_ROTATED``)."""
+        if src == dst or np.size(u) == 0:
+            return np.asarray(u, np.float64), np.asarray(v, np.float64)
+        d = pixel_to_bearing(u, v, self.w, self.h)
+        # rotated copy: pixel with bearing d' shows frame bearing R d'  →  d' = Rᵀ d
+        d = d @ self.r if dst == _ROTATED else d @ self.r.T
+        return bearing_to_pixel(d, self.w, self.h)
+
+    def to_frame(self, u, v, mode) -> tuple[np.ndarray, np.ndarray]:
+        """Positions in their copies (``mode`` per point) → frame pixel positions."""
+        u = np.array(u, np.float64)
+        v = np.array(v, np.float64)
+        rot = mode == _ROTATED
+        if rot.any():
+            u[rot], v[rot] = self.convert(u[rot], v[rot], _ROTATED, _EQUIRECT)
+        return u, v
+
+    def latitude(self, u_frame, v_frame) -> np.ndarray:
+        d = pixel_to_bearing(u_frame, v_frame, self.w, self.h)
+        return np.arcsin(np.clip(d[..., 1], -1.0, 1.0))
+
+    def usable_at(self, u_frame, v_frame) -> np.ndarray:
+        if self.usable is None:
+            return np.ones(np.shape(u_frame), bool)
+        c = np.clip(np.floor(u_frame).astype(np.int64), 0, self.w - 1)
+        r = np.clip(np.floor(v_frame).astype(np.int64), 0, self.h - 1)
+        return self.usable[r, c]
+
+
+class _Images:
+    """Padded images (both copies) of the frames in use, built lazily, dropped when unused."""
+
+    def __init__(self, grey, sphere: _Sphere):
+        self.grey = grey
+        self.sphere = sphere
+        self.cache: dict[tuple[int, int], np.ndarray] = {}
+
+    def get(self, f: int, mode: int) -> np.ndarray:
+        key = (f, mode)
+        img = self.cache.get(key)
+        if img is None:
+            g = np.ascontiguousarray(self.grey[f])
+            img = self.sphere.pad(g) if mode == _EQUIRECT else self.sphere.rotate(g)
+            self.cache[key] = img
+        return img
+
+    def retain(self, keys: set) -> None:
+        for k in [k for k in self.cache if k not in keys]:
+            del self.cache[k]
+
+
+# --------------------------------------------------------------------------------------------
+# live points
+# --------------------------------------------------------------------------------------------
+
+class _Live:
+    """Structure of arrays of the live points. Positions are in the copy given by ``mode``."""
+
+    _fields = ("tid", "mode", "u", "v", "au", "av", "aframe", "pending", "lat")
+
+    def __init__(self):
+        self.tid = np.zeros(0, np.int64)
+        self.mode = np.zeros(0, np.int8)
+        self.u = np.zeros(0)
+        self.v = np.zeros(0)
+        self.au = np.zeros(0)      # template position (in the anchor frame, same copy)
+        self.av = np.zeros(0)
+        self.aframe = np.zeros(0, np.int64)
+        self.pending = np.zeros(0, bool)  # needs a new template at the next anchor frame
+        self.lat = np.zeros(0)     # frame latitude (radians) of the current position
+
+    def __len__(self) -> int:
+        return int(self.tid.size)
+
+    def keep(self, sel: np.ndarray) -> None:
+        for f in self._fields:
+            setattr(self, f, getattr(self, f)[sel])
+
+    def add(self, tid, mode, u, v, frame: int, lat) -> None:
+        n = np.size(tid)
+        if n == 0:
+            return
+        new = dict(tid=np.asarray(tid, np.int64), mode=np.full(n, mode, np.int8) if np.ndim(mode) == 0
+                   else np.asarray(mode, np.int8), u=np.asarray(u, np.float64),
+                   v=np.asarray(v, np.float64), au=np.asarray(u, np.float64),
+                   av=np.asarray(v, np.float64), aframe=np.full(n, frame, np.int64),
+                   pending=np.zeros(n, bool), lat=np.asarray(lat, np.float64))
+        for f in self._fields:
+            setattr(self, f, np.concatenate([getattr(self, f), new[f]]))
+
+    def reanchor(self, frame: int, max_age: int) -> None:
+        sel = self.pending | (np.abs(frame - self.aframe) >= max_age)
+        self.aframe[sel] = frame
+        self.au[sel] = self.u[sel]
+        self.av[sel] = self.v[sel]
+        self.pending[sel] = False
+
+
+# --------------------------------------------------------------------------------------------
+# the tracker
+# --------------------------------------------------------------------------------------------
+
+class _Tracker:
+    def __init__(self, grey, n: int, h: int, w: int, params: TrackingParams, mask):
+        self.p = params
+        self.n, self.h, self.w = n, h, w
+        self.sphere = _Sphere(w, h, params, mask)
+        self.images = _Images(grey, self.sphere)
+        self.m = self.sphere.m
+        self.max_features = params.features_for(w, h)
+        win = (params.lk_win_size, params.lk_win_size)
+        crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, params.lk_max_iterations,
+                params.lk_epsilon)
+        self.lk = dict(winSize=win, maxLevel=params.lk_levels, criteria=crit,
+                       minEigThreshold=params.lk_min_eigen)
+        self.lk_tmpl = dict(winSize=win, maxLevel=params.template_levels, criteria=crit,
+                            minEigThreshold=params.lk_min_eigen,
+                            flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
+        self.pole = math.radians(params.pole_latitude_deg)
+        self.pole_back = math.radians(params.pole_latitude_deg - params.pole_hysteresis_deg)
+        r = int(math.ceil(params.min_distance_px))
+        self.disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)) if r > 0 else None
+        dup = params.min_distance_px if params.duplicate_distance_px is None else params.duplicate_distance_px
+        self.dup_chord = 2.0 * math.sin(0.5 * dup * 2.0 * math.pi / w)
+        # a template position may be at most this far outside [0, W) in the padded image
+        self.reach = self.m - params.lk_win_size
+        # per-track bookkeeping (grows)
+        self.next_tid = 0
+        self.det_frame: list[np.ndarray] = []
+        self.det_u: list[np.ndarray] = []
+        self.det_v: list[np.ndarray] = []
+        # observations per frame: (tid, u, v) in frame pixels
+        self.fwd: list[tuple[np.ndarray, np.ndarray, np.ndarray] | None] = [None] * n
+        self.bwd: list[tuple[np.ndarray, np.ndarray, np.ndarray] | None] = [None] * n
+
+    # --- one step --------------------------------------------------------------------------
+    def _klt(self, prev, nxt, pts, init=None, template=False):
+        if template:
+            out, st, err = cv2.calcOpticalFlowPyrLK(prev, nxt, pts, init, **self.lk_tmpl)
+        else:
+            out, st, err = cv2.calcOpticalFlowPyrLK(prev, nxt, pts, None, **self.lk)
+        return out.reshape(-1, 2), st.reshape(-1).astype(bool), err.reshape(-1)
+
+    def advance(self, live: _Live, p: int, c: int) -> None:
+        """Track the live points from frame p to the adjacent frame c; drop those that fail."""
+        if len(live) == 0:
+            return
+        prm, m, w, h = self.p, self.m, self.w, self.h
+        alive = np.zeros(len(live), bool)
+        new_u = live.u.copy()
+        new_v = live.v.copy()
+        for mode in (_EQUIRECT, _ROTATED):
+            idx = np.flatnonzero(live.mode == mode)
+            if idx.size == 0:
+                continue
+            prev_img = self.images.get(p, mode)
+            cur_img = self.images.get(c, mode)
+            p0 = np.stack([live.u[idx] - 0.5 + m, live.v[idx] - 0.5], axis=1).astype(np.float32)
+            # 1. frame-to-frame prediction
+            p1, ok, err = self._klt(prev_img, cur_img, p0)
+            ok &= err <= prm.lk_max_error
+            # 2. refinement from the template (the feature's anchor frame), grouped by anchor
+            aframe = live.aframe[idx]
+            use = ok & ~live.pending[idx] & (aframe != p)
+            if use.any():
+                for a in np.unique(aframe[use]):
+                    gi = np.flatnonzero(use & (aframe == a))
+                    au, av = live.au[idx[gi]], live.av[idx[gi]]
+                    pu = p1[gi, 0].astype(np.float64) + 0.5 - m       # unwrapped, near prev pos
+                    du = np.mod(pu - au + 0.5 * w, w) - 0.5 * w         # shortest way round
+                    tu = au + du                                        # prediction near template
+                    reach = (tu > -self.reach) & (tu < w + self.reach)
+                    if not reach.all():
+                        live.pending[idx[gi[~reach]]] = True
+                        gi, au, av, tu = gi[reach], au[reach], av[reach], tu[reach]
+                        if gi.size == 0:
+                            continue
+                    a0 = np.stack([au - 0.5 + m, av - 0.5], axis=1).astype(np.float32)
+                    init = np.stack([tu - 0.5 + m, p1[gi, 1]], axis=1).astype(np.float32)
+                    ref, st2, err2 = self._klt(self.images.get(int(a), mode), cur_img, a0,
+                                               init.copy(), template=True)
+                    shift = ref - init
+                    good = (st2 & (err2 <= prm.template_max_error)
+                            & (np.hypot(shift[:, 0], shift[:, 1]) <= prm.template_max_shift_px))
+                    p1[gi[good]] += shift[good]
+                    live.pending[idx[gi[~good]]] = True
+            # 3. forward–backward check against the previous frame
+            back, st3, _ = self._klt(cur_img, prev_img, np.ascontiguousarray(p1))
+            fb = np.hypot(back[:, 0] - p0[:, 0], back[:, 1] - p0[:, 1])
+            ok &= st3 & (fb <= prm.fb_max_error_px)
+            u = p1[:, 0].astype(np.float64) + 0.5 - m
+            v = p1[:, 1].astype(np.float64) + 0.5
+            ok &= np.isfinite(u) & np.isfinite(v)
+            ok &= (v >= prm.border_px) & (v <= h - prm.border_px)
+            ok &= (u > -self.reach) & (u < w + self.reach)
+            u = np.mod(np.where(np.isfinite(u), u, 0.0), w)
+            u = np.where(u >= w, 0.0, u)
+            alive[idx] = ok
+            new_u[idx] = u
+            new_v[idx] = v
+        live.u, live.v = new_u, new_v
+        live.keep(alive)
+        if len(live) == 0:
+            return
+        # 4. frame coordinates, pole switching (with hysteresis), mask
+        uf, vf = self.sphere.to_frame(live.u, live.v, live.mode)
+        lat = np.abs(self.sphere.latitude(uf, vf))
+        live.lat = lat
+        to_rot = (live.mode == _EQUIRECT) & (lat > self.pole)
+        to_eq = (live.mode == _ROTATED) & (lat < self.pole_back)
+        if to_rot.any():
+            live.u[to_rot], live.v[to_rot] = self.sphere.convert(uf[to_rot], vf[to_rot], _EQUIRECT, _ROTATED)
+            live.mode[to_rot] = _ROTATED
+        if to_eq.any():
+            live.u[to_eq], live.v[to_eq] = uf[to_eq], vf[to_eq]
+            live.mode[to_eq] = _EQUIRECT
+        live.pending |= to_rot | to_eq   # the old template is in the other copy
+        keep = self.sphere.usable_at(uf, vf)
+        live.keep(keep)
+        self._frame_pos = (uf[keep], vf[keep])
+
+    # --- detection -------------------------------------------------------------------------
+    def detect(self, live: _Live, c: int) -> None:
+        prm, m, w = self.p, self.m, self.w
+        for mode in (_EQUIRECT, _ROTATED):
+            region_of = (live.lat > self.pole).astype(np.int8)
+            target = int(round(self.max_features * self.sphere.area_share[mode]))
+            need = target - int(np.sum(region_of == mode))
+            r0, r1 = self.sphere.rows[mode]
+            if need < prm.min_new_features or r1 <= r0:
+                continue
+            b = prm.block_size + 2
+            img = np.ascontiguousarray(self.images.get(c, mode)[r0:r1, m - b:m + w + b])
+            allowed = np.zeros(img.shape, np.uint8)
+            allowed[:, b:b + w] = self.sphere.region[mode][r0:r1]
+            if len(live) and self.disc is not None:
+                uf, vf = self.sphere.to_frame(live.u, live.v, live.mode)
+                pu, pv = self.sphere.convert(uf, vf, _EQUIRECT, mode)
+                occ = np.zeros(img.shape, np.uint8)
+                row = np.floor(pv).astype(np.int64) - r0
+                col = np.floor(pu).astype(np.int64) + b
+                for shift in (0, -w, w):   # discs wrap at the seam
+                    cc = col + shift
+                    sel = (row >= 0) & (row < occ.shape[0]) & (cc >= 0) & (cc < occ.shape[1])
+                    occ[row[sel], cc[sel]] = 1
+                occ = cv2.dilate(occ, self.disc)
+                allowed[occ > 0] = 0
+            if not allowed.any():
+                continue
+            pts = cv2.goodFeaturesToTrack(img, maxCorners=int(need), qualityLevel=prm.quality_level,
+                                          minDistance=float(prm.min_distance_px), mask=allowed,
+                                          blockSize=prm.block_size, useHarrisDetector=False)
+            if pts is None or len(pts) == 0:
+                continue
+            pts = pts.reshape(-1, 2).astype(np.float64)
+            u = pts[:, 0] - b + 0.5
+            v = pts[:, 1] + r0 + 0.5
+            u = np.mod(u, w)
+            u, v = self._drop_seam_pairs(u, v)
+            fu, fv = self.sphere.convert(u, v, mode, _EQUIRECT)
+            keep = self.sphere.usable_at(fu, fv)
+            u, v, fu, fv = u[keep], v[keep], fu[keep], fv[keep]
+            if u.size == 0:
+                continue
+            tid = np.arange(self.next_tid, self.next_tid + u.size, dtype=np.int64)
+            self.next_tid += u.size
+            live.add(tid, mode, u, v, c, np.abs(self.sphere.latitude(fu, fv)))
+            self.det_frame.append(np.full(u.size, c, np.int64))
+            self.det_u.append(fu)
+            self.det_v.append(fv)
+            self._record(self.fwd, c, tid, fu, fv)
+
+    def _drop_seam_pairs(self, u, v):
+        """goodFeaturesToTrack's min distance does not see across the seam: enforce it there.
+        Corners come strongest first, so the later one of a close pair is dropped."""
+        d = self.p.min_distance_px
+        if d <= 0 or u.size < 2:
+            return u, v
+        near_l = np.flatnonzero(u < d)
+        near_r = np.flatnonzero(u > self.w - d)
+        if near_l.size == 0 or near_r.size == 0:
+            return u, v
+        du = u[near_l][:, None] + self.w - u[near_r][None, :]
+        dv = v[near_l][:, None] - v[near_r][None, :]
+        close = np.hypot(du, dv) < d
+        li, ri = np.nonzero(close)
+        drop = np.unique(np.maximum(near_l[li], near_r[ri]))
+        keep = np.ones(u.size, bool)
+        keep[drop] = False
+        return u[keep], v[keep]
+
+    @staticmethod
+    def _record(store, f, tid, u, v) -> None:
+        if np.size(tid) == 0:
+            return
+        old = store[f]
+        if old is None:
+            store[f] = (np.asarray(tid, np.int64), np.asarray(u, np.float64), np.asarray(v, np.float64))
+        else:
+            store[f] = tuple(np.concatenate([a, b]) for a, b in zip(old, (tid, u, v)))
+
+    def _retain(self, live: _Live, frames) -> None:
+        keys = {(f, md) for f in frames for md in (_EQUIRECT, _ROTATED)}
+        keys |= {(int(a), int(md)) for a, md in set(zip(live.aframe.tolist(), live.mode.tolist()))}
+        self.images.retain(keys)
+
+    # --- passes ----------------------------------------------------------------------------
+    def forward(self, progress, total) -> None:
+        prm = self.p
+        live = _Live()
+        last_detect = last_anchor = 0
+        self.detect(live, 0)
+        report(progress, 1, total, f"tracking forward: frame 1/{self.n}, {len(live)} features")
+        for c in range(1, self.n):
+            self.advance(live, c - 1, c)
+            if len(live):
+                self._record(self.fwd, c, live.tid, *self._frame_pos)
+            low = len(live) < prm.replenish_below * self.max_features
+            detect = (c - last_detect >= prm.replenish_every) or low
+            if detect or c - last_anchor >= prm.anchor_every:
+                live.reanchor(c, prm.max_template_age)
+                last_anchor = c
+            if detect:
+                self.detect(live, c)
+                last_detect = c
+            self._retain(live, (c,))
+            report(progress, c + 1, total, f"tracking forward: frame {c + 1}/{self.n}, {len(live)} features")
+
+    def backward(self, progress, done, total) -> None:
+        if self.n < 2 or self.next_tid == 0:
+            return
+        prm = self.p
+        det_frame = np.concatenate(self.det_frame)
+        det_u, det_v = np.concatenate(self.det_u), np.concatenate(self.det_v)
+        order = np.argsort(det_frame, kind="stable")
+        starts = np.searchsorted(det_frame[order], np.arange(self.n + 1))
+        live = _Live()
+        last_anchor = self.n
+        from scipy.spatial import cKDTree
+
+        for c in range(self.n - 2, -1, -1):
+            p = c + 1
+            seeds = order[starts[p]:starts[p + 1]]
+            if seeds.size:
+                fu, fv = det_u[seeds], det_v[seeds]
+                lat = np.abs(self.sphere.latitude(fu, fv))
+                rot = lat > self.pole
+                for mode, sel in ((_EQUIRECT, ~rot), (_ROTATED, rot)):
+                    if sel.any():
+                        u, v = self.sphere.convert(fu[sel], fv[sel], _EQUIRECT, mode)
+                        live.add(seeds[sel], mode, u, v, p, lat[sel])
+            self.advance(live, p, c)
+            if len(live):
+                uf, vf = self._frame_pos
+                # no duplicates: stop near another track's observation in this frame
+                d = pixel_to_bearing(uf, vf, self.w, self.h)
+                keep = np.ones(len(live), bool)
+                other = self.fwd[c]
+                if other is not None and other[0].size:
+                    tree = cKDTree(pixel_to_bearing(other[1], other[2], self.w, self.h))
+                    dist, _ = tree.query(d, k=1, distance_upper_bound=self.dup_chord)
+                    keep &= ~np.isfinite(dist)
+                if keep.sum() > 1:
+                    ki = np.flatnonzero(keep)
+                    pairs = cKDTree(d[ki]).query_pairs(self.dup_chord, output_type="ndarray")
+                    if len(pairs):
+                        a, b = ki[pairs[:, 0]], ki[pairs[:, 1]]
+                        # the feature detected later gives way
+                        later = np.where(live.tid[a] > live.tid[b], a, b)
+                        keep[later] = False
+                live.keep(keep)
+                self._record(self.bwd, c, live.tid, uf[keep], vf[keep])
+            if last_anchor - c >= prm.anchor_every:
+                live.reanchor(c, prm.max_template_age)
+                last_anchor = c
+            self._retain(live, (c,))
+            done += 1
+            report(progress, done, total, f"tracking backward: frame {c + 1}/{self.n}, "
+                                          f"{len(live)} extended")
+
+    def result(self) -> Tracks:
+        parts = [(f, o) for f, o in enumerate(self.fwd) if o is not None]
+        parts += [(f, o) for f, o in enumerate(self.bwd) if o is not None]
+        if not parts or self.next_tid == 0:
+            return Tracks.empty(self.w, self.h, self.n)
+        frame = np.concatenate([np.full(o[0].size, f, np.int64) for f, o in parts])
+        tid = np.concatenate([o[0] for _, o in parts])
+        u = np.concatenate([o[1] for _, o in parts])
+        v = np.concatenate([o[2] for _, o in parts])
+        lengths = np.bincount(tid, minlength=self.next_tid)
+        keep_track = lengths >= self.p.min_track_length
+        new_id = np.cumsum(keep_track) - 1
+        sel = keep_track[tid]
+        det_frame = np.concatenate(self.det_frame)
+        return Tracks(frame[sel], new_id[tid[sel]], u[sel], v[sel], self.w, self.h, self.n,
+                      int(keep_track.sum()), det_frame[keep_track])
+
+
+def _check_mask(mask, h: int, w: int) -> np.ndarray | None:
+    if mask is None:
+        return None
+    mask = np.asarray(mask)
+    if mask.ndim == 3 and mask.shape[2] == 1:
+        mask = mask[..., 0]
+    if mask.shape != (h, w):
+        raise InputError(f"mask must be {h}×{w} (H×W) like the frames, got shape {mask.shape}")
+    if mask.dtype.kind not in "biuf":
+        raise InputError(f"mask must be boolean or numeric, got {mask.dtype}")
+    return np.ascontiguousarray(mask != 0)
+
+
+def track_frames(frames, params: TrackingParams | None = None, mask=None,
+                 progress: Progress | None = None) -> Tracks:
+    """Track features through an equirectangular video held in memory.
+
+    ``frames``: (N, H, W) grey or (N, H, W, 3) RGB uint8 (array or sequence of frames). The whole
+    video is kept in memory as grey frames (750 × 1024×512 = 390 MB). ``mask``: optional (H, W)
+    bool/uint8, True/non-zero = usable; no feature is detected outside it and a track that enters
+    the unusable area ends. ``progress`` is updated once per frame and per pass (cancel raises
+    ``Cancelled``). Returns :class:`Tracks` (empty for 0 frames, 1 frame or textureless video).
+    """
+    params = (params or TrackingParams()).validate()
+    grey, n, h, w = _grey_frames(frames)
+    if n == 0:
+        report(progress, 1, 1, "tracking: no frames")
+        return Tracks.empty(w, h, 0)
+    mask = _check_mask(mask, h, w)
+    min_w = 2 * params.lk_win_size
+    if w < min_w or h < min_w // 2 or h < params.lk_win_size:
+        raise InputError(f"frames of {w}×{h} are too small to track (need at least "
+                         f"{min_w}×{max(min_w // 2, params.lk_win_size)} with lk_win_size "
+                         f"{params.lk_win_size})")
+    tracker = _Tracker(grey, n, h, w, params, mask)
+    backward = params.backward_pass and n > 1
+    total = n + (n - 1 if backward else 0)
+    report(progress, 0, total, "tracking")
+    tracker.forward(progress, total)
+    if backward:
+        tracker.backward(progress, n, total)
+    return tracker.result()
+
+
+# --------------------------------------------------------------------------------------------
+# quick timing (not a test): python -m sfm.tracking --bench [--width 1024] [--frames 60]
+# --------------------------------------------------------------------------------------------
+
+def _bench_frames(width: int, height: int, n: int, seed: int = 0) -> np.ndarray:
+    """A band-limited noise sphere seen by a camera that yaws and pitches (synthetic)."""
+    from engine.geometry import rotate_equirect
+
+    rng = np.random.default_rng(seed)
+    bw, bh = width, height
+    d = pixel_grid_bearings(bw, bh)
+    tex = np.zeros((bh, bw), np.float64)
+    px = 2.0 * np.pi / width
+    for _ in range(64):
+        k = rng.normal(size=3)
+        k /= np.linalg.norm(k)
+        lam = rng.uniform(6, 40) * px
+        tex += lam * np.cos(2.0 * np.pi / lam * (d @ k) + rng.uniform(0, 2 * np.pi))
+    tex = np.tanh(1.5 * tex / tex.std())
+    base = (127.5 + 120.0 * tex).astype(np.float32)
+    out = np.empty((n, height, width), np.uint8)
+    for i in range(n):
+        r = rotation_from_rotvec([math.radians(0.8) * i, math.radians(1.5) * i, 0.0])
+        out[i] = np.clip(np.rint(rotate_equirect(base, r)), 0, 255).astype(np.uint8)
+    return out
+
+
+def _main(argv=None) -> None:
+    import argparse
+    import time
+
+    ap = argparse.ArgumentParser(description="time the feature tracker on synthetic frames")
+    ap.add_argument("--bench", action="store_true")
+    ap.add_argument("--width", type=int, default=1024)
+    ap.add_argument("--frames", type=int, default=60)
+    ap.add_argument("--no-backward", action="store_true")
+    a = ap.parse_args(argv)
+    frames = _bench_frames(a.width, a.width // 2, a.frames)
+    params = TrackingParams(backward_pass=not a.no_backward)
+    t0 = time.perf_counter()
+    tracks = track_frames(frames, params)
+    dt = time.perf_counter() - t0
+    print(f"{a.width}×{a.width // 2}, {a.frames} frames: {1e3 * dt / a.frames:.1f} ms/frame "
+          f"(backward pass {'off' if a.no_backward else 'on'}, {cv2.getNumThreads()} OpenCV threads)")
+    for k, v in tracks.stats().items():
+        print(f"  {k}: {v}")
+
+
+if __name__ == "__main__":
+    _main()

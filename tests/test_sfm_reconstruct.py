@@ -1,0 +1,76 @@
+"""End-to-end SfM on synthetic bearing tracks (no images): accuracy, poles, degenerate motion."""
+import numpy as np
+import pytest
+
+from engine.geometry import rotation_angle, rotation_from_rotvec, umeyama
+from sfm.reconstruct import reconstruct
+
+
+def synthetic_tracks(kind, n=60, n_pts=1500, noise_px=0.3, width=1920, seed=0):
+    rng = np.random.default_rng(seed)
+    f = np.arange(n)
+    a = np.pi * f / n
+    if kind == "circle":
+        cen = np.c_[1.2 * np.cos(a), np.full(n, 1.6), 1.2 * np.sin(a)]
+        rvec = np.c_[np.zeros(n), -a, np.zeros(n)]
+    elif kind == "tumble":   # rotates a full turn about a horizontal axis: points cross both poles
+        cen = np.c_[np.linspace(-1, 1, n), np.full(n, 1.6), 0.3 * np.sin(a)]
+        rvec = np.c_[2 * np.pi * f / n, 0.3 * a, np.zeros(n)]
+    elif kind == "rotation":
+        cen = np.zeros((n, 3))
+        rvec = np.c_[0.2 * a, a, np.zeros(n)]
+    elif kind == "static":
+        cen = np.zeros((n, 3))
+        rvec = np.zeros((n, 3))
+    rot = rotation_from_rotvec(rvec)
+    x = rng.uniform([-4, 0, -3.5], [4, 3, 3.5], (n_pts, 3))
+    start = rng.integers(-30, n, n_pts)
+    life = rng.integers(15, 80, n_pts)
+    vis = (start[None] <= f[:, None]) & (f[:, None] < (start + life)[None])
+    fr, tr = np.nonzero(vis)
+    pc = np.einsum("mji,mj->mi", rot[fr], x[tr] - cen[fr])
+    b = pc / np.linalg.norm(pc, axis=1, keepdims=True)
+    b = b + rng.normal(0, noise_px * np.pi / width, b.shape)
+    return fr, tr, b / np.linalg.norm(b, axis=1, keepdims=True), rot, cen
+
+
+@pytest.mark.parametrize("kind", ["circle", "tumble"])
+def test_reconstruct_accuracy(kind):
+    fr, tr, b, rot, cen = synthetic_tracks(kind)
+    rec = reconstruct(fr, tr, b, len(rot))
+    assert rec.registered.all() and not rec.rotation_only
+    est = rec.trajectory.centres
+    s, r, t = umeyama(est, cen)
+    err = np.linalg.norm(s * est @ r.T + t - cen, axis=1)
+    assert err.mean() < 1e-3          # ≤ 1 mm on a room-scale path, through the poles too
+    align = rot[0] @ rec.trajectory.rotations[0].T
+    rerr = np.rad2deg(rotation_angle(np.swapaxes(align @ rec.trajectory.rotations, 1, 2) @ rot))
+    assert rerr.max() < 0.05
+    assert rec.report["reprojection_error_deg"]["median"] < 0.05
+    assert np.all(np.isfinite(rec.points)) and len(rec.points) > 500
+
+
+@pytest.mark.parametrize("kind", ["rotation", "static"])
+def test_reconstruct_rotation_only(kind):
+    fr, tr, b, rot, cen = synthetic_tracks(kind, n=40)
+    rec = reconstruct(fr, tr, b, len(rot))
+    assert rec.rotation_only and rec.scale_kind == "none"
+    assert np.all(rec.trajectory.centres == 0) and len(rec.points) == 0
+    align = rot[0] @ rec.trajectory.rotations[0].T
+    rerr = np.rad2deg(rotation_angle(np.swapaxes(align @ rec.trajectory.rotations, 1, 2) @ rot))
+    assert rerr.max() < 0.05
+    assert any("rotation only" in w for w in rec.report["warnings"])
+
+
+def test_reconstruct_cut_and_empty():
+    fr, tr, b, rot, cen = synthetic_tracks("circle", n=40)
+    keep = fr < 20                                    # nothing tracked after frame 20: a cut
+    fr2 = np.concatenate([fr[keep], fr[~keep]])
+    tr2 = np.concatenate([tr[keep], tr[~keep] + 10_000])
+    rec = reconstruct(fr2, tr2, np.concatenate([b[keep], b[~keep]]), 40)
+    assert np.all(np.isfinite(rec.trajectory.centres))
+    assert any("tracking broke" in w for w in rec.report["warnings"])
+    empty = reconstruct(np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3)), 5)
+    assert empty.rotation_only and np.all(np.isfinite(empty.trajectory.rotations))
+    single = reconstruct(np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3)), 1)
+    assert len(single.trajectory) == 1
