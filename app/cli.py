@@ -67,6 +67,30 @@ def cmd_synth(args) -> int:
     return 0
 
 
+def cmd_track(args) -> int:
+    from sfm.pipeline import TrackOptions, track_video
+
+    opts = TrackOptions(working_width=None if args.working_width == 0 else args.working_width,
+                        camera_height=args.camera_height, nadir_mask_deg=args.nadir_mask,
+                        mask_path=args.mask, start=args.start, stop=args.stop, force=args.force)
+    if args.features:
+        opts.tracking.max_features = args.features
+    progress, listener = _progress(args)
+    try:
+        rec = track_video(args.video, args.out, opts, progress)
+    finally:
+        listener.close()
+    rep = rec.report
+    err = rep["reprojection_error_px"]
+    med = "n/a" if err["median"] is None else f"{err['median']:.3f} px"
+    print(f"tracked {rep['registered_frames']}/{rep['frames']} frames, {rep['keyframes']} keyframes, "
+          f"{rep['points']} points; median reprojection error {med}; scale: {rep['scale']}")
+    for w in rep["warnings"]:
+        print(f"warning: {w}")
+    print(f"wrote trajectory.tum, cameras.json, points.ply, tracks.npz, report.json in {args.out}")
+    return 0
+
+
 def cmd_demo(args) -> int:
     from engine.demo import make_demo_project
 
@@ -116,6 +140,24 @@ def build_parser() -> argparse.ArgumentParser:
                    help="width of the per-frame ground-truth HDR environment maps")
     s.add_argument("--quiet", action="store_true")
     s.set_defaults(func=cmd_synth)
+
+    s = sub.add_parser("track", help="structure from motion: camera path and sparse points")
+    s.add_argument("video")
+    s.add_argument("--out", required=True, help="output folder")
+    s.add_argument("--working-width", type=int, default=1024,
+                   help="decode and track at this width (0 = full size; default 1024)")
+    s.add_argument("--camera-height", type=_positive_float, default=None,
+                   help="camera height above the ground in metres (gives metric scale)")
+    s.add_argument("--nadir-mask", type=float, default=0.0, metavar="DEG",
+                   help="ignore features within DEG of the nadir (operator, tripod)")
+    s.add_argument("--mask", default=None, help="mask image: white = usable, black = ignored")
+    s.add_argument("--features", type=_positive_int, default=None,
+                   help="target number of tracked features at 1024×512")
+    s.add_argument("--start", type=int, default=0, help="first frame")
+    s.add_argument("--stop", type=int, default=None, help="frame after the last one")
+    s.add_argument("--force", action="store_true", help="accept a video that is not 2:1")
+    s.add_argument("--quiet", action="store_true")
+    s.set_defaults(func=cmd_track)
 
     s = sub.add_parser("demo", help="generate the built-in demo project (no downloads)")
     s.add_argument("dir", nargs="?", default=None,

@@ -1,0 +1,233 @@
+"""The ``track`` stage: video → tracks → camera path, points and a report, written atomically.
+
+The CLI (`panocomp track`) and the editor's project pipeline both call :func:`track_video`.
+The video is decoded once at the working resolution; grey frames are kept for the tracker and a
+quarter-size colour copy for point colours.
+"""
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from engine.atomic import atomic_write_text
+from engine.errors import InputError
+from engine.geometry import write_tum
+from engine.io import write_ply
+from engine.progress import Progress, report
+
+from .ground_plane import fit_ground_plane
+from .params import SfmParams
+from .reconstruct import Reconstruction, reconstruct
+from .tracking import Tracks, TrackingParams, track_frames
+
+DEFAULT_WORKING_WIDTH = 1024
+COLOUR_DOWNSAMPLE = 4
+
+
+@dataclass
+class TrackOptions:
+    working_width: int | None = DEFAULT_WORKING_WIDTH
+    """Decode at this width (height follows the video's aspect); None = full size."""
+    camera_height: float | None = None
+    """Metres from the camera to the ground plane; scales the result to metres."""
+    nadir_mask_deg: float = 0.0
+    """Ignore features within this angle of the nadir (the operator, a tripod)."""
+    mask_path: str | None = None
+    """Image of the frame's size or aspect: white = usable, black = ignored."""
+    start: int = 0
+    stop: int | None = None
+    force: bool = False
+    tracking: TrackingParams = field(default_factory=TrackingParams)
+    sfm: SfmParams = field(default_factory=SfmParams)
+
+
+def working_size(width: int, height: int, working_width: int | None) -> tuple[int, int]:
+    if working_width is None or working_width >= width:
+        w = width - width % 2
+    else:
+        w = max(64, int(working_width) - int(working_width) % 2)
+    h = int(round(w * height / width))
+    return w, h + h % 2
+
+
+def build_mask(width: int, height: int, nadir_deg: float, mask_path: str | None) -> np.ndarray | None:
+    mask = None
+    if mask_path:
+        import cv2
+
+        img = cv2.imread(str(mask_path), cv2.IMREAD_GRAYSCALE)
+        if img is None:
+            raise InputError("cannot read mask image (expected PNG/JPEG, white = usable)", mask_path)
+        aspect = img.shape[1] / img.shape[0]
+        if abs(aspect - width / height) > 0.05:
+            raise InputError(f"mask is {img.shape[1]}×{img.shape[0]}, not the video's aspect "
+                             f"{width}×{height}", mask_path)
+        mask = cv2.resize(img, (width, height), interpolation=cv2.INTER_NEAREST) > 127
+    if nadir_deg > 0:
+        rows = np.arange(height) + 0.5
+        lat = 90.0 - 180.0 * rows / height
+        cap = lat < -90.0 + nadir_deg
+        m = np.broadcast_to(~cap[:, None], (height, width))
+        mask = m.copy() if mask is None else (mask & m)
+    return mask
+
+
+def decode_for_tracking(video, size, start=0, stop=None, progress: Progress | None = None):
+    """Grey frames (N,H,W) for the tracker and small colour frames for point colours, one pass."""
+    import cv2
+
+    from engine.video import VideoReader
+
+    with VideoReader(video, size=size) as reader:
+        total = reader.frame_count
+        stop = total if stop is None else min(stop, total)
+        if stop - start < 1:
+            raise InputError(f"no frames to track in range [{start}, {stop})", video)
+        n = stop - start
+        grey = np.empty((n, reader.height, reader.width), np.uint8)
+        small = np.empty((n, reader.height // COLOUR_DOWNSAMPLE, reader.width // COLOUR_DOWNSAMPLE, 3),
+                         np.uint8)
+        fps = reader.fps
+        for i, frame in reader.frames(start, stop):
+            j = i - start
+            grey[j] = cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY)
+            small[j] = cv2.resize(frame, small.shape[2:0:-1], interpolation=cv2.INTER_AREA)
+            if j % 25 == 0:
+                report(progress, j, n, "decoding")
+    return grey, small, fps
+
+
+def point_colours(tracks: Tracks, point_tracks: np.ndarray, small: np.ndarray) -> np.ndarray:
+    """Colour of each point at its track's first observation."""
+    if len(point_tracks) == 0:
+        return np.zeros((0, 3), np.uint8)
+    order = np.lexsort((tracks.frame, tracks.track))
+    tr = tracks.track[order]
+    first = order[np.searchsorted(tr, point_tracks)]
+    f = tracks.frame[first]
+    h, w = small.shape[1:3]
+    x = np.clip((tracks.u[first] / COLOUR_DOWNSAMPLE).astype(int), 0, w - 1)
+    y = np.clip((tracks.v[first] / COLOUR_DOWNSAMPLE).astype(int), 0, h - 1)
+    return small[f, y, x]
+
+
+def apply_metric_scale(rec: Reconstruction, camera_height: float | None, camera_up: np.ndarray):
+    """Fit the ground plane; with a known camera height, scale the result to metres."""
+    if len(rec.points) < 3 or rec.rotation_only:
+        return None, 1.0
+    try:
+        plane = fit_ground_plane(rec.points, rec.trajectory.centres, camera_up)
+    except InputError as exc:
+        rec.report["warnings"].append(f"ground plane: {exc}")
+        return None, 1.0
+    scale = 1.0
+    if camera_height is not None:
+        if plane.camera_height <= 0:
+            rec.report["warnings"].append("ground plane is not below the cameras: scale left unknown")
+            return plane, 1.0
+        scale = camera_height / plane.camera_height
+        rec.trajectory.centres = rec.trajectory.centres * scale
+        rec.points = rec.points * scale
+        plane.offset *= scale
+        plane.camera_height = camera_height
+        rec.scale_kind = "metric"
+    return plane, scale
+
+
+def track_video(video: str | os.PathLike, out_dir: str | os.PathLike, options: TrackOptions | None = None,
+                progress: Progress | None = None) -> Reconstruction:
+    """Run tracking and SfM on ``video`` and write the results into ``out_dir``."""
+    from engine.video import check_projection, probe_video
+
+    opts = options or TrackOptions()
+    out = Path(out_dir)
+    timings = {}
+    t0 = time.perf_counter()
+    info = probe_video(video)
+    check_projection(info, force=opts.force)
+    size = working_size(info.width, info.height, opts.working_width)
+    grey, small, fps = decode_for_tracking(video, size, opts.start, opts.stop,
+                                           progress.sub("decode") if progress else None)
+    timings["decode_s"] = time.perf_counter() - t0
+    if float(grey.std()) < 1.0:
+        raise InputError("the video is blank (constant colour): nothing to track", video)
+    mask = build_mask(size[0], size[1], opts.nadir_mask_deg, opts.mask_path)
+
+    t1 = time.perf_counter()
+    tracks = track_frames(grey, opts.tracking, mask, progress.sub("tracking") if progress else None)
+    timings["tracking_s"] = time.perf_counter() - t1
+    del grey
+
+    t2 = time.perf_counter()
+    n = len(small)
+    rec = reconstruct(tracks.frame, tracks.track, tracks.bearings(), n, fps, opts.sfm,
+                      progress.sub("structure from motion") if progress else None)
+    rec.trajectory.timestamps = (np.arange(n) + opts.start) / fps
+    timings["sfm_s"] = time.perf_counter() - t2
+    camera_up = np.mean(rec.trajectory.rotations[:, :, 1], axis=0)
+    plane, scale = apply_metric_scale(rec, opts.camera_height, camera_up)
+    colours = point_colours(tracks, rec.point_tracks, small)
+    timings["total_s"] = time.perf_counter() - t0
+
+    deg_to_px = size[0] / 360.0
+    rep = dict(rec.report)
+    rep["timings_s"] = {**{k: round(v, 3) for k, v in timings.items()}, "sfm_detail": rec.report["timings_s"]}
+    rep["video"] = {"path": str(video), "width": info.width, "height": info.height, "fps": fps,
+                    "frames_tracked": n, "first_frame": opts.start}
+    rep["working_size"] = list(size)
+    rep["tracking"] = tracks.stats()
+    err = rep["reprojection_error_deg"]
+    rep["reprojection_error_px"] = {k: (None if v is None else v * deg_to_px) for k, v in err.items()}
+    rep["scale"] = {"metric": "metres (from --camera-height)",
+                    "first_baseline": "unknown: unit = first keyframe baseline",
+                    "none": "none: rotation only"}[rec.scale_kind]
+    rep["ground_plane"] = None if plane is None else plane.to_dict()
+    rep["parameters"] = {"tracking": opts.tracking.to_dict(), "sfm": opts.sfm.to_dict(),
+                         "working_width": opts.working_width, "nadir_mask_deg": opts.nadir_mask_deg}
+    rec.report = rep
+
+    cameras = {
+        "schema_version": 1,
+        "conventions": "docs/conventions.md: camera-to-world, x right, y up, camera looks along -z",
+        "video": str(video),
+        "fps": fps,
+        "first_frame": opts.start,
+        "frames": n,
+        "working_size": list(size),
+        "scale": rec.scale_kind,
+        "metres_per_unit": scale if rec.scale_kind == "metric" else None,
+        "keyframes": rec.keyframes.tolist(),
+        "unregistered_frames": np.flatnonzero(~rec.registered).tolist(),
+        "ground_plane": rep["ground_plane"],
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    write_tum(out / "trajectory.tum", rec.trajectory,
+              header=f"panocomp track {Path(video).name}; scale: {rep['scale']}")
+    write_ply(out / "points.ply", rec.points, colours)
+    tracks.save(out / "tracks.npz")
+    atomic_write_text(out / "cameras.json", json.dumps(cameras, indent=2))
+    atomic_write_text(out / "report.json", json.dumps(_finite(rep), indent=2))
+    return rec
+
+
+def _finite(obj):
+    """JSON-safe copy: NaN/inf become null (never written as NaN)."""
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, (float, np.floating)):
+        return float(obj) if np.isfinite(obj) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.ndarray):
+        return _finite(obj.tolist())
+    return obj
+
+
+__all__ = ["TrackOptions", "track_video", "working_size"]
