@@ -82,6 +82,10 @@ The stereographic residual grows without bound toward the antipode, so an untrun
 would let a few mismatched bearings dominate the normal equations."""
 
 
+POINT_DAMPING = 1e-6
+"""Relative damping of the 3×3 point blocks (keeps points seen from one direction solvable)."""
+
+
 def _huber_weights(norms: np.ndarray, k: float) -> np.ndarray:
     w = np.where(norms <= k, 1.0, k / np.maximum(norms, 1e-300))
     return np.where(norms > GROSS_ERROR_RESIDUAL, 0.0, w)
@@ -201,42 +205,30 @@ def bundle_adjust(rotations: np.ndarray, centres: np.ndarray, points: np.ndarray
     eye3 = np.eye(3)[None]
     for it in range(1, params.max_iterations + 1):
         u, gc, v, gp, wsp = normal_equations(r)
+        # Points are eliminated once per iteration with a small fixed damping; the LM trials
+        # below damp only the camera system, so a rejected step costs one solve, not a new Schur.
+        if wsp is not None and optimise_points:
+            vinv = _block_diag(np.linalg.inv(v + POINT_DAMPING * np.maximum(v * eye3, 1e-12 * eye3)))
+            wv = wsp @ vinv
+            s0 = u - (wv @ wsp.T).toarray()
+            rhs = -gc + wv @ gp
+        elif wsp is not None:
+            s0, rhs = u, -gc
         improved, rel = False, 0.0
         for _ in range(12):
-            if wsp is None:
-                diag = np.maximum(np.einsum("cii->ci", u), 1e-12)
-                ud = u + lam * diag[:, :, None] * np.eye(6)[None]
-                try:
-                    dc = np.linalg.solve(ud, -gc[..., None])[..., 0].ravel()
-                except np.linalg.LinAlgError:
-                    lam *= 10
-                    continue
-                cand = apply(dc, None)
-                c_new, r_new = cost(*cand)
-                if np.isfinite(c_new) and c_new < c_cur:
-                    rel = (c_cur - c_new) / max(c_cur, 1e-300)
-                    rot, cen, pts = cand
-                    c_cur, r = c_new, r_new
-                    lam = max(lam / 4, 1e-10)
-                    improved = True
-                    break
-                lam *= 8
-                continue
-            ud = u + lam * np.diag(np.maximum(np.diag(u), 1e-12))
-            if optimise_points:
-                vd = v + lam * np.maximum(v * eye3, 1e-12 * eye3)
-                vinv = _block_diag(np.linalg.inv(vd))
-                wv = wsp @ vinv
-                s = ud - (wv @ wsp.T).toarray()
-                rhs = -gc + wv @ gp
-            else:
-                s, rhs = ud, -gc
             try:
-                dc = np.linalg.solve(s, rhs) if n_free else np.zeros(0)
+                if wsp is None:   # independent cameras: batched 6×6 solves
+                    diag = np.maximum(np.einsum("cii->ci", u), 1e-12)
+                    dc = np.linalg.solve(u + lam * diag[:, :, None] * np.eye(6)[None],
+                                         -gc[..., None])[..., 0].ravel()
+                elif n_free:
+                    dc = np.linalg.solve(s0 + lam * np.diag(np.maximum(np.diag(u), 1e-12)), rhs)
+                else:
+                    dc = np.zeros(0)
             except np.linalg.LinAlgError:
                 lam *= 10
                 continue
-            dp = vinv @ (-gp - wsp.T @ dc) if optimise_points else np.zeros(0)
+            dp = vinv @ (-gp - wsp.T @ dc) if (optimise_points and wsp is not None) else None
             cand = apply(dc, dp)
             c_new, r_new = cost(*cand)
             if np.isfinite(c_new) and c_new < c_cur:

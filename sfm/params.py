@@ -44,8 +44,10 @@ class BundleParams:
     """Stop once an accepted step lowers the cost by less than this fraction."""
     incremental_iterations: int = 6
     """LM iterations of the drift-stopping keyframe BAs while the path is built."""
-    final_joint: bool = False
-    """After the per-frame pose pass, jointly adjust all frames and points (slower, rarely better)."""
+    dense_step: int = 0
+    """Second pass: jointly adjust points and every this-many-th frame (plus keyframes), then
+    refine the remaining frames' poses against that structure. 1 = all frames (slowest), 0 = none
+    (keyframe structure only)."""
     pose_iterations: int = 8
     """Gauss–Newton steps of the second pass (per-frame pose refinement)."""
     min_observations: int = 2

@@ -19,7 +19,7 @@ import numpy as np
 from engine.geometry import Trajectory, angular_distance, matrix_to_quat, quat_to_matrix, slerp
 from engine.progress import Progress, report
 
-from .bundle import bundle_adjust, robust_bundle_adjust
+from .bundle import bundle_adjust, observation_errors, robust_bundle_adjust
 from .params import SfmParams
 from .triangulation import triangulate_rays
 from .two_view import estimate_relative_pose, rotation_from_bearings
@@ -29,6 +29,8 @@ MIN_TRIANGULATION_ANGLE_DEG = 1.0
 BA_EVERY_KEYFRAMES = 8
 """Global keyframe BA after this many new keyframes while the path is built."""
 MIN_RESECTION_POINTS = 12
+MIN_POSE_OBSERVATIONS = 6
+"""A frame with fewer point observations keeps its interpolated pose (reported unregistered)."""
 
 
 @dataclass
@@ -235,6 +237,15 @@ class _Builder:
         return res
 
 
+def _refine_poses(rot, cen, points, fr, inv, brg, fixed_frames, bp):
+    """Pose-only refinement of every frame not in ``fixed_frames`` against fixed points."""
+    res = bundle_adjust(rot, cen, points, fr, inv, brg, bp, fixed_cameras=fixed_frames,
+                        optimise_points=False)
+    enough = np.bincount(fr, minlength=len(rot)) >= MIN_POSE_OBSERVATIONS
+    return (np.where(enough[:, None, None], res.rotations, rot),
+            np.where(enough[:, None], res.centres, cen))
+
+
 def _interpolate(keyframes, rot_kf, cen_kf, n_frames):
     frames = np.arange(n_frames)
     idx = np.clip(np.searchsorted(keyframes, frames, side="right") - 1, 0, max(len(keyframes) - 2, 0))
@@ -291,30 +302,32 @@ def reconstruct(frame: np.ndarray, track: np.ndarray, bearings: np.ndarray, n_fr
     has_point = builder.has_point
     sel = obs.select(np.arange(n_frames), has_point)
     errors = np.zeros(0)
+    outlier_fraction = 0.0
     if len(sel) and not rotation_only:
         trk = obs.track[sel]
         uniq, inv = np.unique(trk, return_inverse=True)
         fr = obs.frame[sel]
+        brg = obs.bearing[sel]
         bp = params.bundle
-        # pose-only refinement of the in-between frames, then a joint adjustment of everything
-        non_kf = np.setdiff1d(np.arange(n_frames), keyframes)
-        pose = bundle_adjust(rot, cen, builder.points[uniq], fr, inv, obs.bearing[sel], bp,
-                             fixed_cameras=keyframes, optimise_points=False)
+        pts = builder.points[uniq]
+        rot, cen = _refine_poses(rot, cen, pts, fr, inv, brg, keyframes, bp)
+        if bp.dense_step > 0:
+            dense = np.union1d(keyframes, np.arange(0, n_frames, bp.dense_step))
+            in_dense = np.isin(fr, dense)
+            slot = np.searchsorted(dense, fr[in_dense])
+            full = robust_bundle_adjust(rot[dense], cen[dense], pts, slot, inv[in_dense], brg[in_dense], bp,
+                                        fixed_cameras=np.array([0]),
+                                        scale_pair=(int(np.searchsorted(dense, keyframes[builder.scale_pair[0]])),
+                                                    int(np.searchsorted(dense, keyframes[builder.scale_pair[1]]))))
+            rot[dense], cen[dense], pts = full.rotations, full.centres, full.points
+            rot, cen = _refine_poses(rot, cen, pts, fr, inv, brg, dense, bp)
+        builder.points[uniq] = pts
         counts = np.bincount(fr, minlength=n_frames)
-        ok_frames = counts >= 6
-        rot = np.where(ok_frames[:, None, None], pose.rotations, rot)
-        cen = np.where(ok_frames[:, None], pose.centres, cen)
-        registered[non_kf[ok_frames[non_kf]]] = True
-        if bp.final_joint:
-            full = robust_bundle_adjust(rot, cen, builder.points[uniq], fr, inv, obs.bearing[sel], bp,
-                                        fixed_cameras=np.array([keyframes[0]]),
-                                        scale_pair=(int(keyframes[builder.scale_pair[0]]),
-                                                    int(keyframes[builder.scale_pair[1]])))
-            rot, cen = full.rotations, full.centres
-            builder.points[uniq] = full.points
-            errors = np.rad2deg(full.errors_rad[full.inliers])
-        else:
-            errors = np.rad2deg(pose.errors_rad)
+        registered |= counts >= MIN_POSE_OBSERVATIONS
+        all_err = np.rad2deg(observation_errors(rot, cen, pts, fr, inv, brg))
+        inlier = all_err <= bp.max_point_error_deg
+        errors = all_err[inlier]
+        outlier_fraction = float(1.0 - inlier.mean())
     elif rotation_only:
         # rotation only: chain every frame's rotation to its keyframe
         for j in range(n_frames):
@@ -336,6 +349,7 @@ def reconstruct(frame: np.ndarray, track: np.ndarray, bearings: np.ndarray, n_fr
         "registered_frames": int(registered.sum()),
         "points": int(pts_mask.sum()),
         "observations_used": int(len(errors)),
+        "outlier_fraction": outlier_fraction,
         "rotation_only_pairs": builder.rotation_only_pairs,
         "inlier_ratio_mean": float(np.mean(builder.inlier_ratios)) if builder.inlier_ratios else 0.0,
         "reprojection_error_deg": {

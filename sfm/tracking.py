@@ -114,12 +114,18 @@ class TrackingParams:
     # --- templates ---
     max_template_age: int = 30
     """Re-anchor a feature's template (to its current position) after this many frames."""
-    anchor_every: int = 5
-    """Templates are (re-)anchored only on every this-many-th frame (and on detection frames):
-    points that need a new template are tracked frame to frame until then. Bounds the number of
-    anchor images alive to about ``max_template_age / anchor_every`` per image copy."""
-    template_levels: int = 1
-    """Pyramid levels of the template refinement (it starts from the frame-to-frame prediction)."""
+    anchor_every: int = 1
+    """Templates are (re-)anchored only on every this-many-th frame (and on detection frames);
+    points that need a new template are tracked frame to frame until then. Larger values bound
+    the anchor images kept in memory (at most ``2·max_template_age / anchor_every`` padded
+    images)."""
+    warp_templates: bool = True
+    """Resample each template through the local affine map predicted by the estimated camera
+    rotation between its anchor frame and the current frame (rotating / distorting patches near
+    the poles and under pitch/roll otherwise bias translation-only KLT by ~0.1 px per degree)."""
+    rotation_prior: bool = True
+    """Start KLT from where the estimated inter-frame camera rotation (constant angular velocity
+    forward; the forward estimate in the backward pass) moves each point."""
     template_max_shift_px: float = 1.5
     """When template refinement and frame-to-frame prediction disagree by more than this, the
     appearance changed too much: keep the prediction and re-anchor the template."""
@@ -159,7 +165,6 @@ class TrackingParams:
         need(self.min_new_features >= 1, "min_new_features must be ≥ 1")
         need(self.lk_win_size >= 5 and self.lk_win_size % 2 == 1, "lk_win_size must be odd and ≥ 5")
         need(0 <= self.lk_levels <= 6, "lk_levels must be in 0…6")
-        need(0 <= self.template_levels <= self.lk_levels, "template_levels must be in 0…lk_levels")
         need(self.lk_max_iterations >= 1 and self.lk_epsilon > 0, "LK termination must be positive")
         need(self.fb_max_error_px > 0, "fb_max_error_px must be > 0")
         need(self.lk_max_error > 0 and self.template_max_error > 0, "LK error limits must be > 0")
@@ -533,21 +538,36 @@ class _Images:
 # live points
 # --------------------------------------------------------------------------------------------
 
-class _Live:
-    """Structure of arrays of the live points. Positions are in the copy given by ``mode``."""
+def _wrap_half(du, width: int):
+    """Horizontal pixel difference taken the short way round, in [−W/2, W/2)."""
+    return np.mod(np.asarray(du, np.float64) + 0.5 * width, width) - 0.5 * width
 
-    _fields = ("tid", "mode", "u", "v", "au", "av", "aframe", "pending", "lat")
+
+def _kabsch(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Rotation R minimising Σ‖R a_i − b_i‖² (unit bearings, rows)."""
+    hm = a.T @ b
+    u, _, vt = np.linalg.svd(hm)
+    d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
+    return vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+
+
+class _Live:
+    """Structure of arrays of the live points. Positions are in the copy given by ``mode``;
+    the template is at ``(au, av)`` in copy ``amode`` of frame ``aframe``."""
+
+    _fields = ("tid", "mode", "u", "v", "au", "av", "aframe", "amode", "pending", "lat")
 
     def __init__(self):
         self.tid = np.zeros(0, np.int64)
         self.mode = np.zeros(0, np.int8)
         self.u = np.zeros(0)
         self.v = np.zeros(0)
-        self.au = np.zeros(0)      # template position (in the anchor frame, same copy)
+        self.au = np.zeros(0)
         self.av = np.zeros(0)
         self.aframe = np.zeros(0, np.int64)
+        self.amode = np.zeros(0, np.int8)
         self.pending = np.zeros(0, bool)  # needs a new template at the next anchor frame
-        self.lat = np.zeros(0)     # frame latitude (radians) of the current position
+        self.lat = np.zeros(0)            # |frame latitude| (radians) of the current position
 
     def __len__(self) -> int:
         return int(self.tid.size)
@@ -556,15 +576,16 @@ class _Live:
         for f in self._fields:
             setattr(self, f, getattr(self, f)[sel])
 
-    def add(self, tid, mode, u, v, frame: int, lat) -> None:
+    def add(self, tid, mode: int, u, v, frame: int, lat) -> None:
         n = np.size(tid)
         if n == 0:
             return
-        new = dict(tid=np.asarray(tid, np.int64), mode=np.full(n, mode, np.int8) if np.ndim(mode) == 0
-                   else np.asarray(mode, np.int8), u=np.asarray(u, np.float64),
-                   v=np.asarray(v, np.float64), au=np.asarray(u, np.float64),
-                   av=np.asarray(v, np.float64), aframe=np.full(n, frame, np.int64),
-                   pending=np.zeros(n, bool), lat=np.asarray(lat, np.float64))
+        u = np.asarray(u, np.float64)
+        v = np.asarray(v, np.float64)
+        new = dict(tid=np.asarray(tid, np.int64), mode=np.full(n, mode, np.int8), u=u, v=v,
+                   au=u.copy(), av=v.copy(), aframe=np.full(n, frame, np.int64),
+                   amode=np.full(n, mode, np.int8), pending=np.zeros(n, bool),
+                   lat=np.asarray(lat, np.float64))
         for f in self._fields:
             setattr(self, f, np.concatenate([getattr(self, f), new[f]]))
 
@@ -573,6 +594,7 @@ class _Live:
         self.aframe[sel] = frame
         self.au[sel] = self.u[sel]
         self.av[sel] = self.v[sel]
+        self.amode[sel] = self.mode[sel]
         self.pending[sel] = False
 
 
@@ -588,22 +610,22 @@ class _Tracker:
         self.images = _Images(grey, self.sphere)
         self.m = self.sphere.m
         self.max_features = params.features_for(w, h)
-        win = (params.lk_win_size, params.lk_win_size)
-        crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, params.lk_max_iterations,
-                params.lk_epsilon)
-        self.lk = dict(winSize=win, maxLevel=params.lk_levels, criteria=crit,
-                       minEigThreshold=params.lk_min_eigen)
-        self.lk_tmpl = dict(winSize=win, maxLevel=params.template_levels, criteria=crit,
-                            minEigThreshold=params.lk_min_eigen,
-                            flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
+        self.win = (params.lk_win_size, params.lk_win_size)
+        self.crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, params.lk_max_iterations,
+                     params.lk_epsilon)
         self.pole = math.radians(params.pole_latitude_deg)
         self.pole_back = math.radians(params.pole_latitude_deg - params.pole_hysteresis_deg)
         r = int(math.ceil(params.min_distance_px))
         self.disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)) if r > 0 else None
         dup = params.min_distance_px if params.duplicate_distance_px is None else params.duplicate_distance_px
         self.dup_chord = 2.0 * math.sin(0.5 * dup * 2.0 * math.pi / w)
-        # a template position may be at most this far outside [0, W) in the padded image
+        # a position may be at most this far outside [0, W) in the padded image
         self.reach = self.m - params.lk_win_size
+        # template tiles: the KLT window plus room for the refinement to move
+        self.tile = params.lk_win_size + 2 * (int(math.ceil(params.template_max_shift_px)) + 3)
+        # orientation of every frame relative to frame 0: frame-f bearing = G[f] · frame-0 bearing
+        self.g = np.repeat(np.eye(3)[None], max(n, 1), axis=0)
+        self.copy_rot = np.stack([np.eye(3), self.sphere.r])   # copy bearing → frame bearing
         # per-track bookkeeping (grows)
         self.next_tid = 0
         self.det_frame: list[np.ndarray] = []
@@ -612,77 +634,109 @@ class _Tracker:
         # observations per frame: (tid, u, v) in frame pixels
         self.fwd: list[tuple[np.ndarray, np.ndarray, np.ndarray] | None] = [None] * n
         self.bwd: list[tuple[np.ndarray, np.ndarray, np.ndarray] | None] = [None] * n
+        self._frame_pos = (np.zeros(0), np.zeros(0))
 
-    # --- one step --------------------------------------------------------------------------
-    def _klt(self, prev, nxt, pts, init=None, template=False):
-        if template:
-            out, st, err = cv2.calcOpticalFlowPyrLK(prev, nxt, pts, init, **self.lk_tmpl)
-        else:
-            out, st, err = cv2.calcOpticalFlowPyrLK(prev, nxt, pts, None, **self.lk)
+    # --- helpers ---------------------------------------------------------------------------
+    def _klt(self, prev, nxt, pts, init, levels):
+        out, st, err = cv2.calcOpticalFlowPyrLK(
+            prev, nxt, np.ascontiguousarray(pts, np.float32), np.array(init, np.float32),  # (OpenCV writes into it)
+            winSize=self.win, maxLevel=levels, criteria=self.crit, flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
+            minEigThreshold=self.p.lk_min_eigen)
         return out.reshape(-1, 2), st.reshape(-1).astype(bool), err.reshape(-1)
 
-    def advance(self, live: _Live, p: int, c: int) -> None:
-        """Track the live points from frame p to the adjacent frame c; drop those that fail."""
-        if len(live) == 0:
-            return
+    def _move(self, u, v, q):
+        """Pixel positions moved by a bearing rotation ``q`` (3×3, or one per point)."""
+        e = pixel_to_bearing(u, v, self.w, self.h)
+        e = e @ q.T if q.ndim == 2 else np.einsum("nij,nj->ni", q, e)
+        return bearing_to_pixel(e, self.w, self.h)
+
+    def _predict(self, u, v, mode: int, r):
+        """Where a frame rotation ``r`` moves points of copy ``mode`` (unwrapped near u)."""
+        if not self.p.rotation_prior:
+            return np.asarray(u, np.float64), np.asarray(v, np.float64)
+        q = self.copy_rot[mode].T @ r @ self.copy_rot[mode]
+        pu, pv = self._move(np.mod(u, self.w), v, q)
+        return u + _wrap_half(pu - u, self.w), pv
+
+    def _cv(self, u, v):
+        return np.stack([np.asarray(u) - 0.5 + self.m, np.asarray(v) - 0.5], axis=1).astype(np.float32)
+
+    def _frame_bearings(self, u, v, mode):
+        e = pixel_to_bearing(np.mod(u, self.w), v, self.w, self.h)
+        return np.einsum("nij,nj->ni", self.copy_rot[mode], e)
+
+    def _estimate_rotation(self, live: _Live, x1, ok, fallback):
+        """Robust rotation taking frame-p bearings to frame-c bearings from the KLT steps."""
+        if ok.sum() < 8:
+            return fallback
+        dp = self._frame_bearings(live.u[ok], live.v[ok], live.mode[ok])
+        dc = self._frame_bearings(x1[ok, 0] + 0.5 - self.m, x1[ok, 1] + 0.5, live.mode[ok])
+        r = _kabsch(dp, dc)
+        px = 2.0 * math.pi / self.w
+        for _ in range(3):
+            res = np.linalg.norm(dc - dp @ r.T, axis=1)
+            inl = res <= max(3.0 * float(np.median(res)), 0.5 * px)
+            if inl.sum() < 8:
+                return fallback
+            r = _kabsch(dp[inl], dc[inl])
+        return r
+
+    # --- one step --------------------------------------------------------------------------
+    def advance(self, live: _Live, p: int, c: int, r_pc: np.ndarray, estimate: bool) -> np.ndarray:
+        """Track the live points from frame p to the adjacent frame c; drop those that fail.
+
+        ``r_pc`` (frame-p bearing → frame-c bearing) is the prior; with ``estimate`` it is
+        re-estimated from the tracks and ``G[c]`` set. Returns the rotation used.
+        """
         prm, m, w, h = self.p, self.m, self.w, self.h
-        alive = np.zeros(len(live), bool)
-        new_u = live.u.copy()
-        new_v = live.v.copy()
-        for mode in (_EQUIRECT, _ROTATED):
-            idx = np.flatnonzero(live.mode == mode)
-            if idx.size == 0:
-                continue
-            prev_img = self.images.get(p, mode)
-            cur_img = self.images.get(c, mode)
-            p0 = np.stack([live.u[idx] - 0.5 + m, live.v[idx] - 0.5], axis=1).astype(np.float32)
-            # 1. frame-to-frame prediction
-            p1, ok, err = self._klt(prev_img, cur_img, p0)
-            ok &= err <= prm.lk_max_error
-            # 2. refinement from the template (the feature's anchor frame), grouped by anchor
-            aframe = live.aframe[idx]
-            use = ok & ~live.pending[idx] & (aframe != p)
-            if use.any():
-                for a in np.unique(aframe[use]):
-                    gi = np.flatnonzero(use & (aframe == a))
-                    au, av = live.au[idx[gi]], live.av[idx[gi]]
-                    pu = p1[gi, 0].astype(np.float64) + 0.5 - m       # unwrapped, near prev pos
-                    du = np.mod(pu - au + 0.5 * w, w) - 0.5 * w         # shortest way round
-                    tu = au + du                                        # prediction near template
-                    reach = (tu > -self.reach) & (tu < w + self.reach)
-                    if not reach.all():
-                        live.pending[idx[gi[~reach]]] = True
-                        gi, au, av, tu = gi[reach], au[reach], av[reach], tu[reach]
-                        if gi.size == 0:
-                            continue
-                    a0 = np.stack([au - 0.5 + m, av - 0.5], axis=1).astype(np.float32)
-                    init = np.stack([tu - 0.5 + m, p1[gi, 1]], axis=1).astype(np.float32)
-                    ref, st2, err2 = self._klt(self.images.get(int(a), mode), cur_img, a0,
-                                               init.copy(), template=True)
-                    shift = ref - init
-                    good = (st2 & (err2 <= prm.template_max_error)
-                            & (np.hypot(shift[:, 0], shift[:, 1]) <= prm.template_max_shift_px))
-                    p1[gi[good]] += shift[good]
-                    live.pending[idx[gi[~good]]] = True
-            # 3. forward–backward check against the previous frame
-            back, st3, _ = self._klt(cur_img, prev_img, np.ascontiguousarray(p1))
-            fb = np.hypot(back[:, 0] - p0[:, 0], back[:, 1] - p0[:, 1])
-            ok &= st3 & (fb <= prm.fb_max_error_px)
-            u = p1[:, 0].astype(np.float64) + 0.5 - m
-            v = p1[:, 1].astype(np.float64) + 0.5
-            ok &= np.isfinite(u) & np.isfinite(v)
-            ok &= (v >= prm.border_px) & (v <= h - prm.border_px)
-            ok &= (u > -self.reach) & (u < w + self.reach)
-            u = np.mod(np.where(np.isfinite(u), u, 0.0), w)
-            u = np.where(u >= w, 0.0, u)
-            alive[idx] = ok
-            new_u[idx] = u
-            new_v[idx] = v
-        live.u, live.v = new_u, new_v
-        live.keep(alive)
         if len(live) == 0:
-            return
-        # 4. frame coordinates, pole switching (with hysteresis), mask
+            if estimate:
+                self.g[c] = r_pc @ self.g[p]
+            return r_pc
+        n = len(live)
+        ok = np.zeros(n, bool)
+        x0 = self._cv(live.u, live.v)
+        x1 = np.zeros((n, 2), np.float32)
+        groups = [(mode, np.flatnonzero(live.mode == mode)) for mode in (_EQUIRECT, _ROTATED)]
+        groups = [(mode, idx) for mode, idx in groups if idx.size]
+        # 1. frame to frame (pyramidal), starting from the rotation prior
+        for mode, idx in groups:
+            gu, gv = self._predict(live.u[idx], live.v[idx], mode, r_pc)
+            x, st, err = self._klt(self.images.get(p, mode), self.images.get(c, mode), x0[idx],
+                                   self._cv(gu, gv), prm.lk_levels)
+            ok[idx] = st & (err <= prm.lk_max_error)
+            x1[idx] = x
+        # 2. camera rotation between the frames (prior for the next step, template warps)
+        if estimate:
+            r_pc = self._estimate_rotation(live, x1, ok, r_pc)
+            self.g[c] = r_pc @ self.g[p]
+        # 3. refinement against each feature's template (warped by the rotation), one KLT call
+        sel = ok & ~live.pending
+        if sel.any():
+            self._refine(live, np.flatnonzero(sel), x1, c)
+        # 4. forward–backward check, back to frame p from the rotation prior
+        r_cp = r_pc.T
+        for mode, idx in groups:
+            u1 = x1[idx, 0].astype(np.float64) + 0.5 - m
+            v1 = x1[idx, 1].astype(np.float64) + 0.5
+            gu, gv = self._predict(u1, v1, mode, r_cp)
+            back, st, _ = self._klt(self.images.get(c, mode), self.images.get(p, mode), x1[idx],
+                                    self._cv(gu, gv), prm.lk_levels)
+            fb = np.hypot(back[:, 0] - x0[idx, 0], back[:, 1] - x0[idx, 1])
+            ok[idx] &= st & (fb <= prm.fb_max_error_px)
+        u = x1[:, 0].astype(np.float64) + 0.5 - m
+        v = x1[:, 1].astype(np.float64) + 0.5
+        ok &= np.isfinite(u) & np.isfinite(v)
+        ok &= (v >= prm.border_px) & (v <= h - prm.border_px)
+        ok &= (u > -self.reach) & (u < w + self.reach)
+        u = np.mod(np.where(np.isfinite(u), u, 0.0), w)
+        live.u = np.where(u >= w, 0.0, u)
+        live.v = v
+        live.keep(ok)
+        if len(live) == 0:
+            self._frame_pos = (np.zeros(0), np.zeros(0))
+            return r_pc
+        # 5. frame coordinates, pole switching (with hysteresis), mask
         uf, vf = self.sphere.to_frame(live.u, live.v, live.mode)
         lat = np.abs(self.sphere.latitude(uf, vf))
         live.lat = lat
@@ -694,10 +748,96 @@ class _Tracker:
         if to_eq.any():
             live.u[to_eq], live.v[to_eq] = uf[to_eq], vf[to_eq]
             live.mode[to_eq] = _EQUIRECT
-        live.pending |= to_rot | to_eq   # the old template is in the other copy
+        if not prm.warp_templates:
+            live.pending |= to_rot | to_eq   # an unwarped template is useless in the other copy
         keep = self.sphere.usable_at(uf, vf)
         live.keep(keep)
         self._frame_pos = (uf[keep], vf[keep])
+        return r_pc
+
+    def _refine(self, live: _Live, gi: np.ndarray, x1: np.ndarray, c: int) -> None:
+        """KLT from the templates to the predictions ``x1[gi]``, all points in one call.
+
+        Every template is resampled from its anchor image through the local affine map that the
+        estimated camera rotation predicts between the anchor and the current frame (copy to
+        copy), so rotating and distorting patches still match; the current image is cut into
+        tiles around the predictions; KLT (one level) runs on the two tile mosaics.
+        """
+        prm, m, w = self.p, self.m, self.w
+        n = gi.size
+        s = self.tile
+        half = s // 2
+        mc, ma, af = live.mode[gi], live.amode[gi], live.aframe[gi]
+        cu = x1[gi, 0].astype(np.float64) + 0.5 - m
+        cv_ = x1[gi, 1].astype(np.float64) + 0.5
+        if prm.warp_templates:
+            # copy-c bearing → copy-a bearing under the rotation model: Mₐᵀ G_a G_cᵀ M_c
+            q = (np.transpose(self.copy_rot[ma], (0, 2, 1)) @ self.g[af]
+                 @ self.g[c].T[None] @ self.copy_rot[mc])
+            uu = np.concatenate([cu, cu + 1.0, cu])
+            vv = np.concatenate([cv_, cv_, cv_ + 1.0])
+            pu, pv = self._move(np.mod(uu, w), vv, np.concatenate([q, q, q]))
+            j00 = _wrap_half(pu[n:2 * n] - pu[:n], w)
+            j01 = _wrap_half(pu[2 * n:] - pu[:n], w)
+            j10 = pv[n:2 * n] - pv[:n]
+            j11 = pv[2 * n:] - pv[:n]
+            det = j00 * j11 - j01 * j10
+            sane = (np.abs(det) > 0.25) & (np.abs(det) < 4.0) & (np.abs(j00) + np.abs(j01) < 3.0) \
+                & (np.abs(j10) + np.abs(j11) < 3.0)
+            if not sane.all():
+                live.pending[gi[~sane]] = True
+                keep = np.flatnonzero(sane)
+                if keep.size == 0:
+                    return
+                gi, mc, ma, af, cu, cv_ = gi[keep], mc[keep], ma[keep], af[keep], cu[keep], cv_[keep]
+                j00, j01, j10, j11 = j00[keep], j01[keep], j10[keep], j11[keep]
+                n = gi.size
+        else:
+            j00 = j11 = np.ones(n)
+            j01 = j10 = np.zeros(n)
+        o = (np.arange(s, dtype=np.float32) - half)
+        ox, oy = o[None, None, :], o[None, :, None]
+        ax = (live.au[gi] - 0.5 + m).astype(np.float32)[:, None, None]
+        ay = (live.av[gi] - 0.5).astype(np.float32)[:, None, None]
+        tmx = ax + j00.astype(np.float32)[:, None, None] * ox + j01.astype(np.float32)[:, None, None] * oy
+        tmy = ay + j10.astype(np.float32)[:, None, None] * ox + j11.astype(np.float32)[:, None, None] * oy
+        ix = np.rint(x1[gi, 0])
+        iy = np.rint(x1[gi, 1])
+        cmx = np.broadcast_to((ix[:, None, None] + ox).astype(np.float32), (n, s, s))
+        cmy = np.broadcast_to((iy[:, None, None] + oy).astype(np.float32), (n, s, s))
+        tiles_t = np.empty((n, s, s), np.uint8)
+        tiles_c = np.empty((n, s, s), np.uint8)
+        key = af * 2 + ma
+        for k in np.unique(key):
+            g = np.flatnonzero(key == k)
+            img = self.images.get(int(k // 2), int(k % 2))
+            tiles_t[g] = cv2.remap(img, tmx[g].reshape(g.size, s * s), tmy[g].reshape(g.size, s * s),
+                                   cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).reshape(g.size, s, s)
+        for mode in (_EQUIRECT, _ROTATED):
+            g = np.flatnonzero(mc == mode)
+            if g.size:
+                img = self.images.get(c, mode)
+                tiles_c[g] = cv2.remap(img, np.ascontiguousarray(cmx[g]).reshape(g.size, s * s),
+                                   np.ascontiguousarray(cmy[g]).reshape(g.size, s * s),
+                                       cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE).reshape(g.size, s, s)
+        cols = min(n, 64)
+        rows = -(-n // cols)
+
+        def mosaic(t):
+            full = np.zeros((rows * cols, s, s), np.uint8)
+            full[:n] = t
+            return np.ascontiguousarray(full.reshape(rows, cols, s, s).transpose(0, 2, 1, 3)
+                                        .reshape(rows * s, cols * s))
+
+        slot = np.arange(n)
+        centre = np.stack([(slot % cols) * s + half, (slot // cols) * s + half], axis=1).astype(np.float32)
+        start = centre + np.stack([x1[gi, 0] - ix, x1[gi, 1] - iy], axis=1).astype(np.float32)
+        res, st, err = self._klt(mosaic(tiles_t), mosaic(tiles_c), centre, start, 0)
+        shift = res - start
+        good = st & (err <= prm.template_max_error) & (np.hypot(shift[:, 0], shift[:, 1])
+                                                         <= prm.template_max_shift_px)
+        x1[gi[good]] += shift[good]
+        live.pending[gi[~good]] = True
 
     # --- detection -------------------------------------------------------------------------
     def detect(self, live: _Live, c: int) -> None:
@@ -733,9 +873,8 @@ class _Tracker:
             if pts is None or len(pts) == 0:
                 continue
             pts = pts.reshape(-1, 2).astype(np.float64)
-            u = pts[:, 0] - b + 0.5
+            u = np.mod(pts[:, 0] - b + 0.5, w)
             v = pts[:, 1] + r0 + 0.5
-            u = np.mod(u, w)
             u, v = self._drop_seam_pairs(u, v)
             fu, fv = self.sphere.convert(u, v, mode, _EQUIRECT)
             keep = self.sphere.usable_at(fu, fv)
@@ -762,11 +901,9 @@ class _Tracker:
             return u, v
         du = u[near_l][:, None] + self.w - u[near_r][None, :]
         dv = v[near_l][:, None] - v[near_r][None, :]
-        close = np.hypot(du, dv) < d
-        li, ri = np.nonzero(close)
-        drop = np.unique(np.maximum(near_l[li], near_r[ri]))
+        li, ri = np.nonzero(np.hypot(du, dv) < d)
         keep = np.ones(u.size, bool)
-        keep[drop] = False
+        keep[np.maximum(near_l[li], near_r[ri])] = False
         return u[keep], v[keep]
 
     @staticmethod
@@ -774,14 +911,12 @@ class _Tracker:
         if np.size(tid) == 0:
             return
         old = store[f]
-        if old is None:
-            store[f] = (np.asarray(tid, np.int64), np.asarray(u, np.float64), np.asarray(v, np.float64))
-        else:
-            store[f] = tuple(np.concatenate([a, b]) for a, b in zip(old, (tid, u, v)))
+        new = (np.asarray(tid, np.int64), np.asarray(u, np.float64), np.asarray(v, np.float64))
+        store[f] = new if old is None else tuple(np.concatenate([a, b]) for a, b in zip(old, new))
 
     def _retain(self, live: _Live, frames) -> None:
         keys = {(f, md) for f in frames for md in (_EQUIRECT, _ROTATED)}
-        keys |= {(int(a), int(md)) for a, md in set(zip(live.aframe.tolist(), live.mode.tolist()))}
+        keys |= {(int(a), int(md)) for a, md in set(zip(live.aframe.tolist(), live.amode.tolist()))}
         self.images.retain(keys)
 
     # --- passes ----------------------------------------------------------------------------
@@ -791,8 +926,9 @@ class _Tracker:
         last_detect = last_anchor = 0
         self.detect(live, 0)
         report(progress, 1, total, f"tracking forward: frame 1/{self.n}, {len(live)} features")
+        r_pc = np.eye(3)
         for c in range(1, self.n):
-            self.advance(live, c - 1, c)
+            r_pc = self.advance(live, c - 1, c, r_pc, estimate=True)
             if len(live):
                 self._record(self.fwd, c, live.tid, *self._frame_pos)
             low = len(live) < prm.replenish_below * self.max_features
@@ -804,11 +940,14 @@ class _Tracker:
                 self.detect(live, c)
                 last_detect = c
             self._retain(live, (c,))
-            report(progress, c + 1, total, f"tracking forward: frame {c + 1}/{self.n}, {len(live)} features")
+            report(progress, c + 1, total, f"tracking forward: frame {c + 1}/{self.n}, "
+                                           f"{len(live)} features")
 
     def backward(self, progress, done, total) -> None:
         if self.n < 2 or self.next_tid == 0:
             return
+        from scipy.spatial import cKDTree
+
         prm = self.p
         det_frame = np.concatenate(self.det_frame)
         det_u, det_v = np.concatenate(self.det_u), np.concatenate(self.det_v)
@@ -816,8 +955,6 @@ class _Tracker:
         starts = np.searchsorted(det_frame[order], np.arange(self.n + 1))
         live = _Live()
         last_anchor = self.n
-        from scipy.spatial import cKDTree
-
         for c in range(self.n - 2, -1, -1):
             p = c + 1
             seeds = order[starts[p]:starts[p + 1]]
@@ -829,7 +966,7 @@ class _Tracker:
                     if sel.any():
                         u, v = self.sphere.convert(fu[sel], fv[sel], _EQUIRECT, mode)
                         live.add(seeds[sel], mode, u, v, p, lat[sel])
-            self.advance(live, p, c)
+            self.advance(live, p, c, self.g[c] @ self.g[p].T, estimate=False)
             if len(live):
                 uf, vf = self._frame_pos
                 # no duplicates: stop near another track's observation in this frame
@@ -845,9 +982,7 @@ class _Tracker:
                     pairs = cKDTree(d[ki]).query_pairs(self.dup_chord, output_type="ndarray")
                     if len(pairs):
                         a, b = ki[pairs[:, 0]], ki[pairs[:, 1]]
-                        # the feature detected later gives way
-                        later = np.where(live.tid[a] > live.tid[b], a, b)
-                        keep[later] = False
+                        keep[np.where(live.tid[a] > live.tid[b], a, b)] = False  # later one yields
                 live.keep(keep)
                 self._record(self.bwd, c, live.tid, uf[keep], vf[keep])
             if last_anchor - c >= prm.anchor_every:
