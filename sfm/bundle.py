@@ -160,13 +160,15 @@ def bundle_adjust(rotations: np.ndarray, centres: np.ndarray, points: np.ndarray
         jp = dr_dp @ rt                                            # ∂r/∂X
         jc = np.concatenate([dr_dp[sel] @ _skew(p_cam[sel]), -jp[sel]], axis=2)  # ∂r/∂(δ, c)
         wr = w[:, None] * r
-        u = _segment_sum(np.einsum("mki,mkj->mij", jc, w[sel, None, None] * jc), cs, n_free)
-        gc = _segment_sum(np.einsum("mki,mk->mi", jc, wr[sel]), cs, n_free)
+        jct = np.swapaxes(jc, 1, 2)
+        u = _segment_sum(jct @ (w[sel, None, None] * jc), cs, n_free)
+        gc = _segment_sum((jct @ wr[sel][:, :, None])[..., 0], cs, n_free)
         if not optimise_points and not scale_pair:
             return u, gc, None, None, None   # cameras are independent: keep the 6×6 blocks
-        v = _segment_sum(np.einsum("mki,mkj->mij", jp, w[:, None, None] * jp), pt, n_pt)
-        gp = _segment_sum(np.einsum("mki,mk->mi", jp, wr), pt, n_pt)
-        wblk = np.einsum("mki,mkj->mij", jc, w[sel, None, None] * jp[sel])  # (m_sel,6,3)
+        jpt = np.swapaxes(jp, 1, 2)
+        v = _segment_sum(jpt @ (w[:, None, None] * jp), pt, n_pt)
+        gp = _segment_sum((jpt @ wr[:, :, None])[..., 0], pt, n_pt)
+        wblk = jct @ (w[sel, None, None] * jp[sel])                    # (m_sel,6,3)
         u_full = _block_diag(u)
         gc = gc.ravel()
         if scale_pair:
@@ -180,11 +182,7 @@ def bundle_adjust(rotations: np.ndarray, centres: np.ndarray, points: np.ndarray
             res_s = scale_w * (np.linalg.norm(diff) - d0)
             u_full = u_full + np.outer(row, row)
             gc = gc + row * res_s
-        wsp = sp.csr_matrix((wblk.ravel(), (
-            (6 * cs[:, None, None] + np.arange(6)[None, :, None]).repeat(3, 2).ravel(),
-            (3 * pt[sel][:, None, None] + np.arange(3)[None, None, :]).repeat(6, 1).ravel())),
-            shape=(6 * n_free, 3 * n_pt))
-        return u_full, gc, v, gp.ravel(), wsp
+        return u_full, gc, v, gp.ravel(), wblk
 
     def apply(dc, dp):
         rot_, cen_, pts_ = rot, cen.copy(), pts
@@ -204,20 +202,20 @@ def bundle_adjust(rotations: np.ndarray, centres: np.ndarray, points: np.ndarray
     message = "stopped at max_iterations"
     eye3 = np.eye(3)[None]
     for it in range(1, params.max_iterations + 1):
-        u, gc, v, gp, wsp = normal_equations(r)
+        u, gc, v, gp, wblk = normal_equations(r)
+        coupled = wblk is not None
         # Points are eliminated once per iteration with a small fixed damping; the LM trials
         # below damp only the camera system, so a rejected step costs one solve, not a new Schur.
-        if wsp is not None and optimise_points:
-            vinv = _block_diag(np.linalg.inv(v + POINT_DAMPING * np.maximum(v * eye3, 1e-12 * eye3)))
-            wv = wsp @ vinv
-            s0 = u - (wv @ wsp.T).toarray()
-            rhs = -gc + wv @ gp
-        elif wsp is not None:
+        if coupled and optimise_points:
+            vinv_blocks = np.linalg.inv(v + POINT_DAMPING * np.maximum(v * eye3, 1e-12 * eye3))
+            vinv = _block_diag(vinv_blocks)
+            s0, rhs = _reduced_camera_system(u, gc, gp, vinv_blocks, wblk, cs, pt[sel], n_free)
+        elif coupled:
             s0, rhs = u, -gc
         improved, rel = False, 0.0
         for _ in range(12):
             try:
-                if wsp is None:   # independent cameras: batched 6×6 solves
+                if not coupled:   # independent cameras: batched 6×6 solves
                     diag = np.maximum(np.einsum("cii->ci", u), 1e-12)
                     dc = np.linalg.solve(u + lam * diag[:, :, None] * np.eye(6)[None],
                                          -gc[..., None])[..., 0].ravel()
@@ -228,7 +226,11 @@ def bundle_adjust(rotations: np.ndarray, centres: np.ndarray, points: np.ndarray
             except np.linalg.LinAlgError:
                 lam *= 10
                 continue
-            dp = vinv @ (-gp - wsp.T @ dc) if (optimise_points and wsp is not None) else None
+            dp = None
+            if optimise_points and coupled:
+                wt_dc = _segment_sum((np.swapaxes(wblk, 1, 2) @ dc.reshape(-1, 6)[cs][:, :, None])[..., 0],
+                                     pt[sel], n_pt).ravel()
+                dp = vinv @ (-gp - wt_dc)
             cand = apply(dc, dp)
             c_new, r_new = cost(*cand)
             if np.isfinite(c_new) and c_new < c_cur:
@@ -275,6 +277,40 @@ def robust_bundle_adjust(rotations, centres, points, cam, pt, bearings,
     res.initial_cost = initial
     res.inliers = keep
     return res
+
+
+SCHUR_CHUNK_BYTES = 64 << 20
+
+
+def _reduced_camera_system(u, gc, gp, vinv, wblk, cam_slot, pt_obs, n_free):
+    """S = U − W V⁻¹ Wᵀ and its right-hand side, by dense BLAS products over chunks of points.
+
+    Denser than a sparse product needs, but for camera counts of a keyframe BA (≤ a few hundred)
+    the BLAS matmul is an order of magnitude faster than scipy's sparse one.
+    """
+    n_pt = len(vinv)
+    order = np.argsort(pt_obs, kind="stable")
+    pts_sorted = pt_obs[order]
+    nc = 6 * n_free
+    chunk = max(1, int(SCHUR_CHUNK_BYTES // (8 * nc * 3 * 2)))
+    s = u.copy()
+    rhs = -gc.copy()
+    gp = gp.reshape(-1, 3)
+    for p0 in range(0, n_pt, chunk):
+        p1 = min(n_pt, p0 + chunk)
+        a, b = np.searchsorted(pts_sorted, [p0, p1])
+        if a == b:
+            continue
+        o = order[a:b]
+        wd = np.zeros((nc, p1 - p0, 3))
+        rows = 6 * cam_slot[o][:, None] + np.arange(6)[None]           # (k,6)
+        # each (camera, point) pair occurs once, so plain assignment is a sum
+        wd[rows, (pt_obs[o] - p0)[:, None]] = wblk[o]
+        y = np.einsum("anj,njk->ank", wd, vinv[p0:p1])
+        y2 = y.reshape(nc, -1)
+        s -= y2 @ wd.reshape(nc, -1).T
+        rhs += y2 @ gp[p0:p1].ravel()
+    return s, rhs
 
 
 def _block_diag(blocks: np.ndarray):

@@ -43,6 +43,7 @@ from typing import Sequence
 
 import cv2
 import numpy as np
+from scipy.spatial import cKDTree
 
 from engine.errors import InputError
 from engine.geometry import (
@@ -96,8 +97,8 @@ class TrackingParams:
     """A region is only searched when it lacks at least this many features."""
 
     # --- KLT ---
-    lk_win_size: int = 15
-    """KLT window side (pixels, odd)."""
+    lk_win_size: int = 11
+    """Frame-to-frame and forward–backward KLT window side (pixels, odd)."""
     lk_levels: int = 3
     """KLT pyramid levels above the base (OpenCV ``maxLevel``); the seam padding is
     ``lk_win_size · 2^lk_levels`` columns on each side."""
@@ -110,6 +111,12 @@ class TrackingParams:
     fb_max_error_px: float = 2.0
     """Forward–backward check: end the track when tracking back to the previous frame misses the
     previous position by more than this (the paper's 2 px)."""
+    cut_fraction: float = 0.7
+    """When more than this fraction of (at least ``cut_min_tracks``) live tracks fails in one
+    step, the step is a cut (new shot, corrupt frame): all tracks end there, and the backward pass
+    does not extend across it. (On a cut a few percent of points find a coincidental match that
+    passes the forward–backward check.)"""
+    cut_min_tracks: int = 20
 
     # --- templates ---
     max_template_age: int = 30
@@ -126,6 +133,17 @@ class TrackingParams:
     rotation_prior: bool = True
     """Start KLT from where the estimated inter-frame camera rotation (constant angular velocity
     forward; the forward estimate in the backward pass) moves each point."""
+    template_win_size: int = 15
+    """KLT window side of the refinement against the template (pixels, odd)."""
+    template_affine: bool = True
+    """Estimate the template's affine deformation (perspective change under camera translation)
+    in the refinement, not only its position."""
+    template_gain: bool = True
+    """Estimate a gain (contrast) and bias between template and current patch (exposure)."""
+    template_iterations: int = 8
+    """Gauss–Newton iterations of the refinement (it stops earlier when converged)."""
+    template_max_deform: float = 0.3
+    """Re-anchor when the estimated residual deformation exceeds this (matrix entries)."""
     template_max_shift_px: float = 1.5
     """When template refinement and frame-to-frame prediction disagree by more than this, the
     appearance changed too much: keep the prediction and re-anchor the template."""
@@ -164,15 +182,21 @@ class TrackingParams:
         need(0.0 <= self.replenish_below <= 1.0, "replenish_below must be in [0, 1]")
         need(self.min_new_features >= 1, "min_new_features must be ≥ 1")
         need(self.lk_win_size >= 5 and self.lk_win_size % 2 == 1, "lk_win_size must be odd and ≥ 5")
+        need(self.template_win_size >= 5 and self.template_win_size % 2 == 1,
+             "template_win_size must be odd and ≥ 5")
         need(0 <= self.lk_levels <= 6, "lk_levels must be in 0…6")
         need(self.lk_max_iterations >= 1 and self.lk_epsilon > 0, "LK termination must be positive")
         need(self.fb_max_error_px > 0, "fb_max_error_px must be > 0")
         need(self.lk_max_error > 0 and self.template_max_error > 0, "LK error limits must be > 0")
         need(self.max_template_age >= 1 and self.anchor_every >= 1, "template ages must be ≥ 1")
         need(self.template_max_shift_px > 0, "template_max_shift_px must be > 0")
+        need(self.template_iterations >= 1, "template_iterations must be ≥ 1")
+        need(self.template_max_deform > 0, "template_max_deform must be > 0")
         need(0.0 < self.pole_latitude_deg <= 90.0, "pole_latitude_deg must be in (0, 90]")
         need(0.0 <= self.pole_hysteresis_deg < self.pole_latitude_deg,
              "pole_hysteresis_deg must be in [0, pole_latitude_deg)")
+        need(0.0 < self.cut_fraction <= 1.0, "cut_fraction must be in (0, 1]")
+        need(self.cut_min_tracks >= 1, "cut_min_tracks must be ≥ 1")
         need(self.border_px >= 0, "border_px must be ≥ 0")
         need(self.min_track_length >= 1, "min_track_length must be ≥ 1")
         need(self.duplicate_distance_px is None or self.duplicate_distance_px >= 0,
@@ -428,13 +452,15 @@ class _Sphere:
         # The pole copy is rotate_equirect(frame, R) (engine.geometry): its maps are computed once
         # here exactly as rotate_equirect/sample_equirect compute them, then reused every frame;
         # the output is the padded copy directly (padding = wrapped columns).
-        dirs = pixel_grid_bearings(width, height) @ self.r.T
+        grid = pixel_grid_bearings(width, height)
+        dirs = grid @ self.r.T
         u, v = bearing_to_pixel(dirs, width, height)
         self.map_x = np.ascontiguousarray((u + 0.5).astype(np.float32)[:, self.cols])
         self.map_y = np.ascontiguousarray((v + 0.5).astype(np.float32)[:, self.cols])
         # frame latitude of every pixel of both copies (for the detection regions)
         lat_rot = np.arcsin(np.clip(dirs[..., 1], -1.0, 1.0))
-        lat_eq = np.arcsin(np.clip(pixel_grid_bearings(width, height)[..., 1], -1.0, 1.0))
+        lat_eq = np.arcsin(np.clip(grid[..., 1], -1.0, 1.0))
+        del grid, dirs, u, v
         pole = math.radians(params.pole_latitude_deg)
         region_eq = np.abs(lat_eq) <= pole
         region_rot = np.abs(lat_rot) > pole
@@ -555,7 +581,7 @@ class _Live:
     """Structure of arrays of the live points. Positions are in the copy given by ``mode``;
     the template is at ``(au, av)`` in copy ``amode`` of frame ``aframe``."""
 
-    _fields = ("tid", "mode", "u", "v", "au", "av", "aframe", "amode", "pending", "lat")
+    _fields = ("tid", "mode", "u", "v", "au", "av", "aframe", "amode", "pending", "lat", "deform")
 
     def __init__(self):
         self.tid = np.zeros(0, np.int64)
@@ -568,6 +594,7 @@ class _Live:
         self.amode = np.zeros(0, np.int8)
         self.pending = np.zeros(0, bool)  # needs a new template at the next anchor frame
         self.lat = np.zeros(0)            # |frame latitude| (radians) of the current position
+        self.deform = np.zeros((0, 4))    # template deformation the rotation does not explain
 
     def __len__(self) -> int:
         return int(self.tid.size)
@@ -585,7 +612,7 @@ class _Live:
         new = dict(tid=np.asarray(tid, np.int64), mode=np.full(n, mode, np.int8), u=u, v=v,
                    au=u.copy(), av=v.copy(), aframe=np.full(n, frame, np.int64),
                    amode=np.full(n, mode, np.int8), pending=np.zeros(n, bool),
-                   lat=np.asarray(lat, np.float64))
+                   lat=np.asarray(lat, np.float64), deform=np.zeros((n, 4)))
         for f in self._fields:
             setattr(self, f, np.concatenate([getattr(self, f), new[f]]))
 
@@ -596,6 +623,7 @@ class _Live:
         self.av[sel] = self.v[sel]
         self.amode[sel] = self.mode[sel]
         self.pending[sel] = False
+        self.deform[sel] = 0.0
 
 
 # --------------------------------------------------------------------------------------------
@@ -621,8 +649,6 @@ class _Tracker:
         self.dup_chord = 2.0 * math.sin(0.5 * dup * 2.0 * math.pi / w)
         # a position may be at most this far outside [0, W) in the padded image
         self.reach = self.m - params.lk_win_size
-        # template tiles: the KLT window plus room for the refinement to move
-        self.tile = params.lk_win_size + 2 * (int(math.ceil(params.template_max_shift_px)) + 3)
         # orientation of every frame relative to frame 0: frame-f bearing = G[f] · frame-0 bearing
         self.g = np.repeat(np.eye(3)[None], max(n, 1), axis=0)
         self.copy_rot = np.stack([np.eye(3), self.sphere.r])   # copy bearing → frame bearing
@@ -635,13 +661,15 @@ class _Tracker:
         self.fwd: list[tuple[np.ndarray, np.ndarray, np.ndarray] | None] = [None] * n
         self.bwd: list[tuple[np.ndarray, np.ndarray, np.ndarray] | None] = [None] * n
         self._frame_pos = (np.zeros(0), np.zeros(0))
+        self.cuts: set[int] = set()   # frames c whose forward step (c−1 → c) was a cut
 
     # --- helpers ---------------------------------------------------------------------------
-    def _klt(self, prev, nxt, pts, init, levels):
+    def _klt(self, prev, nxt, pts, init, levels, win=None):
         out, st, err = cv2.calcOpticalFlowPyrLK(
-            prev, nxt, np.ascontiguousarray(pts, np.float32), np.array(init, np.float32),  # (OpenCV writes into it)
-            winSize=self.win, maxLevel=levels, criteria=self.crit, flags=cv2.OPTFLOW_USE_INITIAL_FLOW,
-            minEigThreshold=self.p.lk_min_eigen)
+            prev, nxt, np.ascontiguousarray(pts, np.float32),
+            np.array(init, np.float32),  # a copy: OpenCV writes the result into it
+            winSize=win or self.win, maxLevel=levels, criteria=self.crit,
+            flags=cv2.OPTFLOW_USE_INITIAL_FLOW, minEigThreshold=self.p.lk_min_eigen)
         return out.reshape(-1, 2), st.reshape(-1).astype(bool), err.reshape(-1)
 
     def _move(self, u, v, q):
@@ -671,14 +699,18 @@ class _Tracker:
             return fallback
         dp = self._frame_bearings(live.u[ok], live.v[ok], live.mode[ok])
         dc = self._frame_bearings(x1[ok, 0] + 0.5 - self.m, x1[ok, 1] + 0.5, live.mode[ok])
-        r = _kabsch(dp, dc)
         px = 2.0 * math.pi / self.w
+        r = _kabsch(dp, dc)
         for _ in range(3):
             res = np.linalg.norm(dc - dp @ r.T, axis=1)
             inl = res <= max(3.0 * float(np.median(res)), 0.5 * px)
             if inl.sum() < 8:
                 return fallback
             r = _kabsch(dp[inl], dc[inl])
+        # a rotation most points disagree with (a cut, a glitch) is no estimate
+        res = np.linalg.norm(dc - dp @ r.T, axis=1)
+        if np.mean(res <= self.p.fb_max_error_px * px) < 0.5:
+            return fallback
         return r
 
     # --- one step --------------------------------------------------------------------------
@@ -707,6 +739,7 @@ class _Tracker:
             ok[idx] = st & (err <= prm.lk_max_error)
             x1[idx] = x
         # 2. camera rotation between the frames (prior for the next step, template warps)
+        prior = r_pc
         if estimate:
             r_pc = self._estimate_rotation(live, x1, ok, r_pc)
             self.g[c] = r_pc @ self.g[p]
@@ -714,8 +747,9 @@ class _Tracker:
         sel = ok & ~live.pending
         if sel.any():
             self._refine(live, np.flatnonzero(sel), x1, c)
-        # 4. forward–backward check, back to frame p from the rotation prior
-        r_cp = r_pc.T
+        # 4. forward–backward check, back to frame p from the rotation *prior* (not the estimate
+        #    made from these very forward results: that would steer the way back to the start)
+        r_cp = prior.T
         for mode, idx in groups:
             u1 = x1[idx, 0].astype(np.float64) + 0.5 - m
             v1 = x1[idx, 1].astype(np.float64) + 0.5
@@ -724,6 +758,9 @@ class _Tracker:
                                     self._cv(gu, gv), prm.lk_levels)
             fb = np.hypot(back[:, 0] - x0[idx, 0], back[:, 1] - x0[idx, 1])
             ok[idx] &= st & (fb <= prm.fb_max_error_px)
+        if estimate and n >= prm.cut_min_tracks and ok.mean() < 1.0 - prm.cut_fraction:
+            ok[:] = False          # a cut: the few survivors are coincidences
+            self.cuts.add(c)
         u = x1[:, 0].astype(np.float64) + 0.5 - m
         v = x1[:, 1].astype(np.float64) + 0.5
         ok &= np.isfinite(u) & np.isfinite(v)
@@ -756,88 +793,152 @@ class _Tracker:
         return r_pc
 
     def _refine(self, live: _Live, gi: np.ndarray, x1: np.ndarray, c: int) -> None:
-        """KLT from the templates to the predictions ``x1[gi]``, all points in one call.
+        """Refine the predictions ``x1[gi]`` against each feature's template, all points at once.
 
-        Every template is resampled from its anchor image through the local affine map that the
-        estimated camera rotation predicts between the anchor and the current frame (copy to
-        copy), so rotating and distorting patches still match; the current image is cut into
-        tiles around the predictions; KLT (one level) runs on the two tile mosaics.
+        The template is the anchor patch resampled through the local affine map that the
+        estimated camera rotation predicts from the current frame to the anchor frame (copy to
+        copy), so rotating and distorting patches near the poles still match. What the rotation
+        cannot predict — perspective change from camera translation — is estimated: a vectorised
+        inverse-compositional KLT over an affine warp (6 parameters, with gain and bias), started
+        from the frame-to-frame prediction and the point's previous residual deformation. (A
+        translation-only refinement drifts by ~0.1 px per frame on a translating camera.)
         """
         prm, m, w = self.p, self.m, self.w
+        f32 = np.float32
         n = gi.size
-        s = self.tile
-        half = s // 2
-        mc, ma, af = live.mode[gi], live.amode[gi], live.aframe[gi]
+        r = prm.template_win_size // 2
         cu = x1[gi, 0].astype(np.float64) + 0.5 - m
         cv_ = x1[gi, 1].astype(np.float64) + 0.5
         if prm.warp_templates:
-            # copy-c bearing → copy-a bearing under the rotation model: Mₐᵀ G_a G_cᵀ M_c
-            q = (np.transpose(self.copy_rot[ma], (0, 2, 1)) @ self.g[af]
-                 @ self.g[c].T[None] @ self.copy_rot[mc])
-            uu = np.concatenate([cu, cu + 1.0, cu])
-            vv = np.concatenate([cv_, cv_, cv_ + 1.0])
-            pu, pv = self._move(np.mod(uu, w), vv, np.concatenate([q, q, q]))
-            j00 = _wrap_half(pu[n:2 * n] - pu[:n], w)
-            j01 = _wrap_half(pu[2 * n:] - pu[:n], w)
-            j10 = pv[n:2 * n] - pv[:n]
-            j11 = pv[2 * n:] - pv[:n]
+            j00, j01, j10, j11 = self._template_map(live, gi, cu, cv_, c)
             det = j00 * j11 - j01 * j10
-            sane = (np.abs(det) > 0.25) & (np.abs(det) < 4.0) & (np.abs(j00) + np.abs(j01) < 3.0) \
-                & (np.abs(j10) + np.abs(j11) < 3.0)
+            sane = ((np.abs(det) > 0.25) & (np.abs(det) < 4.0) & (np.abs(j00) + np.abs(j01) < 3.0)
+                    & (np.abs(j10) + np.abs(j11) < 3.0))
             if not sane.all():
                 live.pending[gi[~sane]] = True
                 keep = np.flatnonzero(sane)
                 if keep.size == 0:
                     return
-                gi, mc, ma, af, cu, cv_ = gi[keep], mc[keep], ma[keep], af[keep], cu[keep], cv_[keep]
+                gi = gi[keep]
                 j00, j01, j10, j11 = j00[keep], j01[keep], j10[keep], j11[keep]
                 n = gi.size
         else:
             j00 = j11 = np.ones(n)
             j01 = j10 = np.zeros(n)
-        o = (np.arange(s, dtype=np.float32) - half)
-        ox, oy = o[None, None, :], o[None, :, None]
-        ax = (live.au[gi] - 0.5 + m).astype(np.float32)[:, None, None]
-        ay = (live.av[gi] - 0.5).astype(np.float32)[:, None, None]
-        tmx = ax + j00.astype(np.float32)[:, None, None] * ox + j01.astype(np.float32)[:, None, None] * oy
-        tmy = ay + j10.astype(np.float32)[:, None, None] * ox + j11.astype(np.float32)[:, None, None] * oy
-        ix = np.rint(x1[gi, 0])
-        iy = np.rint(x1[gi, 1])
-        cmx = np.broadcast_to((ix[:, None, None] + ox).astype(np.float32), (n, s, s))
-        cmy = np.broadcast_to((iy[:, None, None] + oy).astype(np.float32), (n, s, s))
-        tiles_t = np.empty((n, s, s), np.uint8)
-        tiles_c = np.empty((n, s, s), np.uint8)
+        mc, ma, af = live.mode[gi], live.amode[gi], live.aframe[gi]
+        # --- template (window plus a 1-pixel ring for its gradient), resampled from the anchor
+        ob = np.arange(-r - 1, r + 2, dtype=f32)
+        sb = ob.size
+        ax = (live.au[gi] - 0.5 + m).astype(f32)
+        ay = (live.av[gi] - 0.5).astype(f32)
+        tmx = ((ax[:, None] + j01.astype(f32)[:, None] * ob)[:, :, None]
+               + (j00.astype(f32)[:, None] * ob)[:, None, :]).reshape(n, sb * sb)
+        tmy = ((ay[:, None] + j11.astype(f32)[:, None] * ob)[:, :, None]
+               + (j10.astype(f32)[:, None] * ob)[:, None, :]).reshape(n, sb * sb)
+        tb = np.empty((n, sb * sb), np.uint8)
         key = af * 2 + ma
-        for k in np.unique(key):
-            g = np.flatnonzero(key == k)
-            img = self.images.get(int(k // 2), int(k % 2))
-            tiles_t[g] = cv2.remap(img, tmx[g].reshape(g.size, s * s), tmy[g].reshape(g.size, s * s),
-                                   cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).reshape(g.size, s, s)
-        for mode in (_EQUIRECT, _ROTATED):
-            g = np.flatnonzero(mc == mode)
-            if g.size:
-                img = self.images.get(c, mode)
-                tiles_c[g] = cv2.remap(img, np.ascontiguousarray(cmx[g]).reshape(g.size, s * s),
-                                   np.ascontiguousarray(cmy[g]).reshape(g.size, s * s),
-                                       cv2.INTER_NEAREST, borderMode=cv2.BORDER_REPLICATE).reshape(g.size, s, s)
-        cols = min(n, 64)
-        rows = -(-n // cols)
-
-        def mosaic(t):
-            full = np.zeros((rows * cols, s, s), np.uint8)
-            full[:n] = t
-            return np.ascontiguousarray(full.reshape(rows, cols, s, s).transpose(0, 2, 1, 3)
-                                        .reshape(rows * s, cols * s))
-
-        slot = np.arange(n)
-        centre = np.stack([(slot % cols) * s + half, (slot // cols) * s + half], axis=1).astype(np.float32)
-        start = centre + np.stack([x1[gi, 0] - ix, x1[gi, 1] - iy], axis=1).astype(np.float32)
-        res, st, err = self._klt(mosaic(tiles_t), mosaic(tiles_c), centre, start, 0)
-        shift = res - start
-        good = st & (err <= prm.template_max_error) & (np.hypot(shift[:, 0], shift[:, 1])
-                                                         <= prm.template_max_shift_px)
-        x1[gi[good]] += shift[good]
+        ukeys = np.unique(key)
+        for k in ukeys:
+            g = np.flatnonzero(key == k) if ukeys.size > 1 else slice(None)
+            tb[g] = cv2.remap(self.images.get(int(k // 2), int(k % 2)), tmx[g], tmy[g],
+                              cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        tb = tb.reshape(n, sb, sb).astype(f32)
+        tpl = tb[:, 1:-1, 1:-1].reshape(n, -1)
+        tx = (0.5 * (tb[:, 1:-1, 2:] - tb[:, 1:-1, :-2])).reshape(n, -1)
+        ty = (0.5 * (tb[:, 2:, 1:-1] - tb[:, :-2, 1:-1])).reshape(n, -1)
+        o = ob[1:-1]
+        gx = np.tile(o, o.size)            # column offset of every window pixel
+        gy = np.repeat(o, o.size)          # row offset
+        # photometric: the template is compared after removing its mean (the bias is estimated)
+        tmean = tpl.mean(axis=1, keepdims=True)
+        tz = tpl - tmean
+        # steepest-descent images and Gauss–Newton Hessians (inverse compositional: fixed)
+        if prm.template_affine:
+            sd = np.stack([tx * gx, tx * gy, ty * gx, ty * gy, tx, ty], axis=2)
+            npar = 6
+        else:
+            sd = np.stack([tx, ty], axis=2)
+            npar = 2
+        hess = np.matmul(sd.transpose(0, 2, 1), sd).astype(np.float64)
+        diag = np.einsum("nii->ni", hess)
+        # mild ridge on the deformation parameters: ill-conditioned warps stay near their start
+        if npar == 6:
+            ridge = 1e-3 * diag[:, :4].mean(axis=1) + 1e-6
+            hess[:, np.arange(4), np.arange(4)] += ridge[:, None]
+        ok_h = np.linalg.det(hess[:, -2:, -2:]) > 1e-9 * np.maximum(diag[:, -2:].prod(axis=1), 1e-30)
+        hess[~ok_h] = np.eye(npar)
+        hinv = np.linalg.inv(hess).astype(f32)
+        # --- state: current-frame position and residual deformation A = I + D
+        pos = x1[gi].astype(f32).copy()
+        a = np.empty((n, 2, 2), f32)
+        d0 = live.deform[gi] if prm.template_affine else np.zeros((n, 4))
+        a[:, 0, 0], a[:, 0, 1], a[:, 1, 0], a[:, 1, 1] = 1 + d0[:, 0], d0[:, 1], d0[:, 2], 1 + d0[:, 3]
+        imgs = [(mode, np.flatnonzero(mc == mode)) for mode in (_EQUIRECT, _ROTATED)]
+        imgs = [(self.images.get(c, mode), g) for mode, g in imgs if g.size]
+        active = np.ones(n, bool)
+        err = np.zeros(n, f32)
+        gain = np.ones(n, f32)
+        for _ in range(prm.template_iterations):
+            idx = np.flatnonzero(active)
+            if idx.size == 0:
+                break
+            ai, pi = a[idx], pos[idx]
+            mx = pi[:, 0, None] + ai[:, 0, 0, None] * gx + ai[:, 0, 1, None] * gy
+            my = pi[:, 1, None] + ai[:, 1, 0, None] * gx + ai[:, 1, 1, None] * gy
+            iw = np.empty(mx.shape, f32)
+            for img, g in imgs:
+                sel = np.flatnonzero(np.isin(idx, g)) if len(imgs) > 1 else slice(None)
+                iw[sel] = cv2.remap(img, mx[sel], my[sel], cv2.INTER_LINEAR,
+                                    borderMode=cv2.BORDER_REPLICATE)
+            # gain and bias of the current patch relative to the template (exposure changes)
+            iz = iw - iw.mean(axis=1, keepdims=True)
+            if prm.template_gain:
+                var = np.einsum("np,np->n", tz[idx], tz[idx])
+                gn = np.einsum("np,np->n", iz, tz[idx]) / np.maximum(var, 1e-6)
+                gn = np.clip(gn, 0.25, 4.0)
+            else:
+                gn = np.ones(idx.size, f32)
+            e = iz / gn[:, None] - tz[idx]
+            err[idx] = np.abs(e).mean(axis=1)
+            gain[idx] = gn
+            b = np.einsum("npk,np->nk", sd[idx], e)
+            dp = np.einsum("nkj,nj->nk", hinv[idx], b)
+            dt = dp[:, -2:]
+            if npar == 6:
+                # W ← W ∘ W(Δp)⁻¹:  A ← A (I + ΔD)⁻¹,  c ← c − A Δt
+                m00, m01, m10, m11 = 1 + dp[:, 0], dp[:, 1], dp[:, 2], 1 + dp[:, 3]
+                dd = m00 * m11 - m01 * m10
+                dd = np.where(np.abs(dd) < 1e-6, 1e-6, dd)
+                inv = np.stack([m11, -m01, -m10, m00], axis=1).reshape(-1, 2, 2) / dd[:, None, None]
+                ai = np.matmul(ai, inv)
+                a[idx] = ai
+            pos[idx] = pi - np.einsum("nij,nj->ni", ai, dt)
+            active[idx] = np.hypot(dt[:, 0], dt[:, 1]) > prm.lk_epsilon
+        shift = pos - x1[gi]
+        d = np.stack([a[:, 0, 0] - 1, a[:, 0, 1], a[:, 1, 0], a[:, 1, 1] - 1], axis=1)
+        good = (ok_h & np.all(np.isfinite(pos), axis=1) & (err <= prm.template_max_error)
+                & (np.hypot(shift[:, 0], shift[:, 1]) <= prm.template_max_shift_px)
+                & (np.abs(d).max(axis=1) <= prm.template_max_deform))
+        x1[gi[good]] = pos[good]
+        live.deform[gi[good]] = d[good]
         live.pending[gi[~good]] = True
+
+    def _template_map(self, live: _Live, gi, cu, cv_, c: int):
+        """Local affine map (2×2 per point) from current-copy pixels around ``(cu, cv_)`` in frame
+        c to anchor-copy pixels of each point's anchor frame, under the rotation-only model."""
+        w = self.w
+        n = gi.size
+        mc, ma, af = live.mode[gi], live.amode[gi], live.aframe[gi]
+        # copy-c bearing → copy-a bearing: Mₐᵀ G_a G_cᵀ M_c
+        q = (np.transpose(self.copy_rot[ma], (0, 2, 1)) @ self.g[af]
+             @ self.g[c].T[None] @ self.copy_rot[mc])
+        # central differences (±1 px)
+        uu = np.concatenate([cu + 1.0, cu - 1.0, cu, cu])
+        vv = np.concatenate([cv_, cv_, cv_ + 1.0, cv_ - 1.0])
+        pu, pv = self._move(np.mod(uu, w), vv, np.concatenate([q, q, q, q]))
+        pu, pv = pu.reshape(4, n), pv.reshape(4, n)
+        return (0.5 * _wrap_half(pu[0] - pu[1], w), 0.5 * _wrap_half(pu[2] - pu[3], w),
+                0.5 * (pv[0] - pv[1]), 0.5 * (pv[2] - pv[3]))
 
     # --- detection -------------------------------------------------------------------------
     def detect(self, live: _Live, c: int) -> None:
@@ -945,9 +1046,8 @@ class _Tracker:
 
     def backward(self, progress, done, total) -> None:
         if self.n < 2 or self.next_tid == 0:
+            report(progress, total, total, "tracking backward: nothing to extend")
             return
-        from scipy.spatial import cKDTree
-
         prm = self.p
         det_frame = np.concatenate(self.det_frame)
         det_u, det_v = np.concatenate(self.det_u), np.concatenate(self.det_v)
@@ -957,6 +1057,11 @@ class _Tracker:
         last_anchor = self.n
         for c in range(self.n - 2, -1, -1):
             p = c + 1
+            if p in self.cuts:     # never extend across a cut the forward pass found
+                live = _Live()
+                done += 1
+                report(progress, done, total, f"tracking backward: frame {c + 1}/{self.n}, cut")
+                continue
             seeds = order[starts[p]:starts[p + 1]]
             if seeds.size:
                 fu, fv = det_u[seeds], det_v[seeds]
@@ -1090,17 +1195,29 @@ def _main(argv=None) -> None:
     ap.add_argument("--bench", action="store_true")
     ap.add_argument("--width", type=int, default=1024)
     ap.add_argument("--frames", type=int, default=60)
-    ap.add_argument("--no-backward", action="store_true")
+    ap.add_argument("--repeat", type=int, default=3, help="report the fastest of this many runs")
+    ap.add_argument("--cache", help="optional .npy file to keep the synthetic frames in")
     a = ap.parse_args(argv)
-    frames = _bench_frames(a.width, a.width // 2, a.frames)
-    params = TrackingParams(backward_pass=not a.no_backward)
-    t0 = time.perf_counter()
-    tracks = track_frames(frames, params)
-    dt = time.perf_counter() - t0
-    print(f"{a.width}×{a.width // 2}, {a.frames} frames: {1e3 * dt / a.frames:.1f} ms/frame "
-          f"(backward pass {'off' if a.no_backward else 'on'}, {cv2.getNumThreads()} OpenCV threads)")
+    h = a.width // 2
+    if a.cache and os.path.exists(a.cache):
+        frames = np.load(a.cache, allow_pickle=False)
+    else:
+        frames = _bench_frames(a.width, h, a.frames)
+        if a.cache:
+            np.save(a.cache, frames, allow_pickle=False)
+    print(f"{a.width}×{h}, {len(frames)} frames (yaw 1.5°/frame + pitch 0.8°/frame), "
+          f"{cv2.getNumThreads()} OpenCV threads, {os.cpu_count()} CPUs")
+    for backward in (False, True):
+        params = TrackingParams(backward_pass=backward)
+        best = (math.inf, math.inf)
+        for _ in range(a.repeat):
+            t0, c0 = time.perf_counter(), time.process_time()
+            tracks = track_frames(frames, params)
+            best = min(best, (time.perf_counter() - t0, time.process_time() - c0))
+        print(f"  backward pass {'on ' if backward else 'off'}: {1e3 * best[0] / len(frames):6.1f} ms/frame"
+              f" wall, {1e3 * best[1] / len(frames):6.1f} ms/frame CPU (all threads)")
     for k, v in tracks.stats().items():
-        print(f"  {k}: {v}")
+        print(f"    {k}: {v}")
 
 
 if __name__ == "__main__":
