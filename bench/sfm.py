@@ -1,0 +1,292 @@
+"""SfM benchmark: panocomp vs pycolmap on synthetic 360° videos with exact ground truth.
+
+    python bench/sfm.py run   [--frames 300 --width 1920 --data bench/data]   # table of every path
+    python bench/sfm.py colmap [--step 3]                                      # the peer, same videos
+    python bench/sfm.py sweep  [--frames 150]                                  # time vs error, Pareto PNG
+    python bench/sfm.py report                                                 # markdown from the JSONs
+
+Run by hand (it takes tens of minutes on 2 cores). Results go to bench/results/ with the machine,
+the command and the date. Errors are measured after a Sim(3) Umeyama alignment of the camera
+centres; rotation errors after the same alignment and one constant camera-frame correction (so a
+peer with another camera-axis convention is measured fairly; ours should need the identity).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import shutil
+import sys
+import time
+from datetime import date
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from engine.geometry import read_tum, rotation_angle, umeyama  # noqa: E402
+
+SHARED_TUM = ROOT.parent / "shared" / "assets" / "trajectories" / "tum_fr1_xyz_groundtruth.txt"
+PATHS = ["line", "line_jitter", "circle", "circle_jitter", "tum", "tumble"]
+PAPER_MM = {"line": 5.4, "line_jitter": 4.0, "circle": 8.6, "circle_jitter": 18.9, "tum": 2.9}
+RESULTS = ROOT / "bench" / "results"
+
+
+def machine() -> dict:
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    import os
+
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
+            "platform": platform.platform(), "date": date.today().isoformat(),
+            "command": " ".join([Path(sys.executable).name] + sys.argv)}
+
+
+def ensure_sequence(data: Path, name: str, frames: int, width: int, seed: int) -> Path:
+    out = data / f"{name}_{width}_{frames}_s{seed}"
+    if (out / "video.mp4").is_file() and (out / "groundtruth.tum").is_file():
+        return out
+    from engine.synth import render_synthetic
+
+    path = f"tum:{SHARED_TUM}" if name == "tum" else name
+    if name == "tum" and not SHARED_TUM.is_file():
+        raise SystemExit(f"{SHARED_TUM} is missing: skip the tum row with --paths")
+    print(f"rendering {out.name} …", flush=True)
+    render_synthetic(out, path=path, frames=frames, width=width, seed=seed)
+    return out
+
+
+def evaluate(gt, frame_ids, centres, rotations) -> dict:
+    """Position (mm, % of path) and rotation (deg) errors after Sim(3) alignment."""
+    g_c = gt.centres[frame_ids]
+    s, r, t = umeyama(centres, g_c)
+    aligned = s * centres @ r.T + t
+    err = np.linalg.norm(aligned - g_c, axis=1)
+    length = gt.path_length()
+    ra = r @ rotations                                    # estimated camera axes in GT world
+    m = np.einsum("nji,njk->ik", ra, gt.rotations[frame_ids])  # Σ raᵀ R_gt
+    u, _, vt = np.linalg.svd(m)
+    k = u @ np.diag([1, 1, np.sign(np.linalg.det(u @ vt))]) @ vt  # constant camera-frame fix
+    rerr = np.rad2deg(rotation_angle(np.swapaxes(ra @ k, 1, 2) @ gt.rotations[frame_ids]))
+    return {"pos_mean_mm": float(err.mean() * 1e3), "pos_std_mm": float(err.std() * 1e3),
+            "pos_mean_pct": float(100 * err.mean() / length) if length > 0 else None,
+            "rot_mean_deg": float(rerr.mean()), "rot_max_deg": float(rerr.max()),
+            "frame_fix_deg": float(np.rad2deg(rotation_angle(k))), "path_m": float(length)}
+
+
+def decode_floor(video: Path, size) -> float:
+    from sfm.pipeline import decode_for_tracking
+
+    t = time.perf_counter()
+    decode_for_tracking(video, size)
+    return time.perf_counter() - t
+
+
+def run_ours(seq: Path, out: Path, working_width=None, features=None, parallax=None, dense=None) -> dict:
+    from sfm.pipeline import TrackOptions, track_video, working_size
+    from engine.video import probe_video
+
+    opts = TrackOptions()
+    if working_width is not None:
+        opts.working_width = working_width
+    if features is not None:
+        opts.tracking.max_features = features
+    if parallax is not None:
+        opts.sfm.keyframes.min_parallax_deg = parallax
+    if dense is not None:
+        opts.sfm.bundle.dense_step = dense
+    video = seq / "video.mp4"
+    info = probe_video(video)
+    t = time.perf_counter()
+    rec = track_video(video, out, opts)
+    wall = time.perf_counter() - t
+    gt = read_tum(seq / "groundtruth.tum")
+    frames = np.arange(len(rec.trajectory))
+    res = evaluate(gt, frames, rec.trajectory.centres, rec.trajectory.rotations)
+    size = working_size(info.width, info.height, opts.working_width)
+    res.update({"registered": int(rec.registered.sum()), "frames": len(frames), "wall_s": wall,
+                "stages_s": rec.report["timings_s"], "decode_floor_s": decode_floor(video, size),
+                "decode_full_s": decode_floor(video, (info.width, info.height)),
+                "reproj_median_px": rec.report["reprojection_error_px"]["median"],
+                "working_size": list(size)})
+    res["ratio_to_decode"] = wall / res["decode_floor_s"]
+    return res
+
+
+def run_colmap(seq: Path, out: Path, step: int) -> dict:
+    import cv2
+    from pycolmap import panorama
+
+    from engine.video import VideoReader
+
+    images = out / "images"
+    if out.exists():
+        shutil.rmtree(out)
+    images.mkdir(parents=True)
+    t0 = time.perf_counter()
+    with VideoReader(seq / "video.mp4") as reader:
+        ids = list(range(0, reader.frame_count, step))
+        for i, frame in reader.frames(0, None, step):
+            cv2.imwrite(str(images / f"{i:06d}.jpg"), frame[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, 95])
+    t1 = time.perf_counter()
+    opts = panorama.PanoramaReconstructionOptions(render_type=panorama.PanoRenderType.SPHERICAL,
+                                                  use_gpu=False, show_progress=False)
+    recs = panorama.reconstruct(images, out, opts)
+    wall = time.perf_counter() - t1
+    if not recs:
+        return {"registered": 0, "frames": len(ids), "wall_s": wall, "error": "no reconstruction"}
+    best = max(recs.values(), key=lambda r: r.num_reg_images())
+    frame_ids, centres, rots = [], [], []
+    for img in best.images.values():
+        if not img.has_pose:
+            continue
+        cfw = img.cam_from_world()
+        r_cw = cfw.rotation.matrix()
+        r_wc = r_cw.T
+        frame_ids.append(int(Path(img.name).stem))
+        centres.append(-r_wc @ cfw.translation)
+        rots.append(r_wc)
+    order = np.argsort(frame_ids)
+    frame_ids = np.array(frame_ids)[order]
+    gt = read_tum(seq / "groundtruth.tum")
+    res = evaluate(gt, frame_ids, np.array(centres)[order], np.array(rots)[order])
+    res.update({"registered": int(len(frame_ids)), "frames": len(ids), "wall_s": wall,
+                "extract_s": t1 - t0, "per_frame_s": wall / len(ids), "step": step})
+    return res
+
+
+def write_json(name: str, payload: dict) -> Path:
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    path = RESULTS / name
+    path.write_text(json.dumps(payload, indent=2))
+    print(f"wrote {path}")
+    return path
+
+
+def cmd_run(args):
+    rows = {}
+    for name in args.paths:
+        seq = ensure_sequence(args.data, name, args.frames, args.width, args.seed)
+        print(f"panocomp on {seq.name} …", flush=True)
+        rows[name] = run_ours(seq, seq / "ours")
+        print(json.dumps(rows[name], indent=1), flush=True)
+    write_json(f"sfm_ours_{args.width}x{args.frames}.json", {"machine": machine(), "rows": rows})
+
+
+def cmd_colmap(args):
+    rows = {}
+    for name in args.paths:
+        seq = ensure_sequence(args.data, name, args.frames, args.width, args.seed)
+        print(f"pycolmap on {seq.name} (every {args.step}th frame) …", flush=True)
+        rows[name] = run_colmap(seq, seq / "colmap", args.step)
+        print(json.dumps(rows[name], indent=1), flush=True)
+    write_json(f"sfm_colmap_{args.width}x{args.frames}.json", {"machine": machine(), "rows": rows})
+
+
+SWEEP = [  # (working_width, features, parallax_deg, dense_step)
+    (512, 800, 1.5, 0), (768, 1000, 1.5, 0), (1024, 1500, 1.5, 0), (1024, 1000, 1.5, 0),
+    (1024, 2500, 1.5, 0), (1024, 1500, 3.0, 0), (1024, 1500, 0.8, 0), (1024, 1500, 1.5, 3),
+    (1536, 1500, 1.5, 0), (1920, 1500, 1.5, 0),
+]
+
+
+def cmd_sweep(args):
+    rows = []
+    for name in args.paths:
+        seq = ensure_sequence(args.data, name, args.frames, args.width, args.seed)
+        for ww, feat, par, dense in SWEEP:
+            label = f"w{ww}_f{feat}_p{par}_d{dense}"
+            print(f"sweep {name} {label} …", flush=True)
+            r = run_ours(seq, seq / f"sweep_{label}", ww, feat, par, dense)
+            r.update({"sequence": name, "working_width": ww, "features": feat, "parallax": par,
+                      "dense_step": dense})
+            rows.append(r)
+    write_json(f"sfm_sweep_{args.width}x{args.frames}.json", {"machine": machine(), "rows": rows})
+    plot_sweep(rows, RESULTS / f"sfm_pareto_{args.width}x{args.frames}.png")
+
+
+def plot_sweep(rows, path: Path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for name in sorted({r["sequence"] for r in rows}):
+        rr = [r for r in rows if r["sequence"] == name]
+        x = [r["wall_s"] / r["frames"] for r in rr]
+        y = [r["pos_mean_mm"] for r in rr]
+        ax.scatter(x, y, label=name)
+        for r, xi, yi in zip(rr, x, y):
+            ax.annotate(f"{r['working_width']}/{r['features']}/{r['parallax']}/{r['dense_step']}",
+                        (xi, yi), fontsize=6)
+        pts = sorted(zip(x, y))
+        front, best = [], np.inf
+        for xi, yi in pts:
+            if yi < best:
+                front.append((xi, yi))
+                best = yi
+        ax.plot(*zip(*front), "--", lw=1)
+    ax.set_xlabel("tracking + SfM time per frame (s)")
+    ax.set_ylabel("mean position error after Sim(3) (mm)")
+    ax.set_yscale("log")
+    ax.set_title("panocomp SfM: working width / features / keyframe parallax / dense step")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    print(f"wrote {path}")
+
+
+def cmd_report(args):
+    lines = ["# SfM benchmark", ""]
+    for ours_file in sorted(RESULTS.glob("sfm_ours_*.json")):
+        ours = json.loads(ours_file.read_text())
+        colmap_file = RESULTS / ours_file.name.replace("ours", "colmap")
+        peer = json.loads(colmap_file.read_text())["rows"] if colmap_file.is_file() else {}
+        m = ours["machine"]
+        lines += [f"## {ours_file.stem}", "",
+                  f"Machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}; date {m['date']}; "
+                  f"command `{m['command']}`.", "",
+                  "| path | ours mm (mean ± std) | % path | rot ° | reg. | time s | decode s | ×decode "
+                  "| pycolmap mm | pycolmap reg. | pycolmap s/frame | time ratio | paper mm |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for name, r in ours["rows"].items():
+            p = peer.get(name, {})
+            ratio = (p["per_frame_s"] / (r["wall_s"] / r["frames"])) if p.get("per_frame_s") else None
+            lines.append(
+                f"| {name} | {r['pos_mean_mm']:.3f} ± {r['pos_std_mm']:.3f} | {r['pos_mean_pct']:.4f} | "
+                f"{r['rot_mean_deg']:.4f} | {r['registered']}/{r['frames']} | {r['wall_s']:.1f} | "
+                f"{r['decode_floor_s']:.1f} | {r['ratio_to_decode']:.1f} | "
+                + (f"{p['pos_mean_mm']:.3f} ± {p['pos_std_mm']:.3f} | {p['registered']}/{p['frames']} | "
+                   f"{p['per_frame_s']:.2f} | {ratio:.1f}× |" if p.get("pos_mean_mm") is not None
+                   else "– | – | – | – |")
+                + f" {PAPER_MM.get(name, '–')} |")
+        lines.append("")
+    out = RESULTS / "sfm.md"
+    out.write_text("\n".join(lines) + "\n")
+    print(out.read_text())
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("command", choices=["run", "colmap", "sweep", "report"])
+    ap.add_argument("--frames", type=int, default=300)
+    ap.add_argument("--width", type=int, default=1920)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--step", type=int, default=3, help="pycolmap: every n-th frame")
+    ap.add_argument("--paths", nargs="+", default=PATHS)
+    ap.add_argument("--data", type=Path, default=ROOT / "bench" / "data")
+    args = ap.parse_args()
+    {"run": cmd_run, "colmap": cmd_colmap, "sweep": cmd_sweep, "report": cmd_report}[args.command](args)
+
+
+if __name__ == "__main__":
+    main()
