@@ -20,6 +20,7 @@ PATH_CHOICES = "line | line_jitter | circle | circle_jitter | tumble | tum:FILE"
 
 
 def _progress(args):
+    """A Progress wired to a tqdm bar (silent with --quiet); returns (progress, listener)."""
     from engine.progress import Progress, TqdmListener
 
     listener = TqdmListener(disable=getattr(args, "quiet", False))
@@ -165,6 +166,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--force", action="store_true", help="regenerate even if it exists")
     s.add_argument("--quiet", action="store_true")
     s.set_defaults(func=cmd_demo)
+
+    from . import cli_lighting
+
+    cli_lighting.register(sub)
     return p
 
 
