@@ -1,6 +1,250 @@
 """`panocomp` subcommands of the lighting stages (stabilise, itm, sun, light, process)."""
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
+PROJECT_FILE = "project.json"
+
+
+def _progress(args):
+    from app.cli import _progress as progress
+
+    return progress(args)
+
+
+def _is_project(path: str) -> bool:
+    p = Path(path)
+    return (p.is_dir() and (p / PROJECT_FILE).is_file()) or (p.is_file() and p.name == PROJECT_FILE)
+
+
+def _load_project(path: str):
+    from engine.errors import InputError
+    from engine.project import load_project
+
+    if not _is_project(path):
+        p = Path(path)
+        what = "folder has no project.json" if p.is_dir() else ("not found" if not p.exists() else
+                                                              "is not a project folder")
+        raise InputError(f"{what}; create one with `panocomp new PROJECT VIDEO`", p)
+    return load_project(path)
+
+
+def _fmt_vec(v) -> str:
+    return "(" + ", ".join(f"{float(x):+.4f}" for x in v) + ")"
+
+
+# --- subcommands ---------------------------------------------------------------------------------
+
+def cmd_stabilise(args) -> int:
+    import numpy as np
+
+    from engine.errors import InputError
+    from lighting.stabilise import stabilise_video
+
+    if _is_project(args.input):
+        from lighting.stage import stabilisation_for_project
+
+        if args.trajectory or args.up or args.points:
+            raise InputError("--trajectory, --up and --points are for a bare video; a project "
+                             "uses its own SfM results and ground plane")
+        project = _load_project(args.input)
+        rotations = stabilisation_for_project(project)
+        video, up_text = project.video_path, "from the project's ground plane / light stage"
+        traj = None
+    else:
+        from engine.geometry import read_tum
+        from engine.io import read_ply
+        from lighting.stabilise import fit_ground, mean_camera_up
+
+        video = Path(args.input)
+        if not video.is_file():
+            raise InputError("not found (give a video file or a project folder)", video)
+        if not args.trajectory:
+            raise InputError("a bare video needs --trajectory TUM (camera-to-world poses, one per "
+                             "frame), or give a project folder processed by `panocomp process`")
+        traj = read_tum(args.trajectory)
+        rotations = None
+        if args.up:
+            up, up_text = np.asarray(args.up, float), "--up"
+        elif args.points:
+            pts, _ = read_ply(args.points)
+            ground = fit_ground(pts, traj.centres, mean_camera_up(traj.rotations))
+            up, up_text = ground.normal, f"ground plane of {Path(args.points).name} ({ground.inliers} inliers)"
+        else:
+            up, up_text = None, "mean camera up (pass --up or --points to level by the ground)"
+    progress, listener = _progress(args)
+    try:
+        if rotations is not None:
+            out = stabilise_video(video, None, args.out, progress=progress, crf=args.crf,
+                                  rotations=rotations)
+        else:
+            out = stabilise_video(video, traj, args.out, up=up, progress=progress, crf=args.crf)
+    finally:
+        listener.close()
+    print(f"wrote {out} (stabilised, levelled: {up_text}; 360° metadata)")
+    return 0
+
+
+def cmd_sun(args) -> int:
+    import numpy as np
+
+    from lighting.key_light import estimate_key_light, read_equirect_image
+
+    img = read_equirect_image(args.image)
+    h, w = img.shape[:2]
+    lights = estimate_key_light(img, max_lights=args.max_lights)
+    kind = "LDR" if img.dtype == np.uint8 else "HDR"
+    if args.json:
+        print(json.dumps({"schema_version": 1, "image": str(args.image), "width": w, "height": h,
+                          "input": kind, "frame": "the image's camera frame (docs/conventions.md: "
+                          "x right, y up, camera looks along -z)",
+                          "lights": [lt.to_dict() for lt in lights]}, indent=2))
+        return 0
+    if not lights:
+        print(f"no dominant light found in {args.image} ({kind} {w}×{h}): nothing stands out "
+              "from the sky/background")
+        return 0
+    for lt in lights:
+        radius = np.degrees(lt.angular_radius)
+        rtext = f"{'≤ ' if not lt.resolved else ''}{radius:.2f}°"
+        inten = ", ".join(f"{v:.4g}" for v in lt.intensity)
+        print(f"{lt.kind}: direction {_fmt_vec(lt.direction)} (x right, y up, -z forward); "
+              f"pixel (u, v) = ({lt.pixel[0]:.1f}, {lt.pixel[1]:.1f}) of {w}×{h}; "
+              f"elevation {lt.elevation_deg:.1f}°, azimuth {lt.azimuth_deg:.1f}°; "
+              f"angular radius {rtext}; intensity (RGB) {inten}"
+              + (" (clipped LDR: lower bound)" if lt.saturated else ""))
+    return 0
+
+
+def _print_stage(res) -> None:
+    state = "up to date (cached)" if res.skipped else "done"
+    print(f"{res.stage}: {state} → {res.path}")
+
+
+def cmd_light(args) -> int:
+    from lighting.stage import run_light
+
+    project = _load_project(args.project)
+    progress, listener = _progress(args)
+    try:
+        res = run_light(project, progress)
+    finally:
+        listener.close()
+    _print_stage(res)
+    _print_light_summary(res)
+    return 0
+
+
+def _print_light_summary(res) -> None:
+    rep = res.summary or {}
+    if rep:
+        print(f"  up: {rep.get('up_source')}; {rep.get('probes')} probe(s); "
+              f"{rep.get('lights')} light(s) ({rep.get('lights_source')})")
+    try:
+        lights = json.loads((res.path / "lights.json").read_text("utf-8"))["lights"]
+    except (OSError, ValueError, KeyError):
+        lights = []
+    for lt in lights:
+        d = lt["direction"]
+        print(f"  {lt['kind']}: direction ({d[0]:+.4f}, {d[1]:+.4f}, {d[2]:+.4f}) levelled world, "
+              f"elevation {lt['elevation_deg']:.1f}°")
+    for w in rep.get("warnings", []):
+        print(f"warning: {w}")
+
+
+def cmd_process(args) -> int:
+    from lighting.stage import run_process
+
+    project = _load_project(args.project)
+    progress, listener = _progress(args)
+    try:
+        results = run_process(project, progress)
+    finally:
+        listener.close()
+    for res in results:
+        _print_stage(res)
+    _print_light_summary(results[-1])
+    return 0
+
+
+def cmd_itm(args) -> int:
+    from engine.errors import InputError
+
+    src = Path(args.input)
+    if not src.is_file():
+        raise InputError("file not found", src)
+    if src.suffix.lower() in (".exr", ".hdr", ".pic"):
+        raise InputError("the map is already HDR: inverse tone mapping takes an 8-bit LDR image "
+                         "(PNG/JPEG)", src)
+    if Path(args.out).suffix.lower() != ".exr":
+        raise InputError("the output must be an .exr file", args.out)
+    try:
+        from lighting.itm.api import itm_file
+    except ImportError as exc:
+        raise InputError(f"inverse tone mapping is not available in this build "
+                         f"(lighting.itm.api: {exc})") from None
+    result = itm_file(str(src), str(args.out), method=args.method)
+    extra = ""
+    if isinstance(result, dict):
+        parts = [f"method {result['method']}" if "method" in result else "",
+                 f"peak {result['max']:.4g} × clip level" if "max" in result else "",
+                 f"{result['seconds']:.2f} s" if "seconds" in result else ""]
+        extra = " (" + ", ".join(p for p in parts if p) + ")"
+    print(f"wrote {args.out}{extra}")
+    return 0
+
+
+# --- parser --------------------------------------------------------------------------------------
+
+def _three_floats(text: str):
+    import argparse
+
+    parts = text.replace(",", " ").split()
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected three numbers X,Y,Z, got {text!r}") from None
+    if len(vals) != 3 or not all(abs(v) < float("inf") for v in vals) or not any(vals):
+        raise argparse.ArgumentTypeError(f"expected a non-zero vector X,Y,Z, got {text!r}")
+    return vals
+
 
 def register(sub) -> None:
     """Add the lighting subcommands to the main parser's subparsers."""
+    from app.cli import _positive_int
+
+    s = sub.add_parser("stabilise", help="write the video rotated into the levelled world frame")
+    s.add_argument("input", metavar="VIDEO_OR_PROJECT")
+    s.add_argument("out", metavar="OUT.mp4")
+    s.add_argument("--trajectory", metavar="TUM", default=None,
+                   help="camera-to-world poses, one per frame (required for a bare video)")
+    s.add_argument("--up", type=_three_floats, default=None, metavar="X,Y,Z",
+                   help="world up in the trajectory's frame (bare video)")
+    s.add_argument("--points", metavar="PLY", default=None,
+                   help="sparse points: level by their ground plane (bare video)")
+    s.add_argument("--crf", type=int, default=18, help="H.264 quality (0–51, lower is better)")
+    s.add_argument("--quiet", action="store_true")
+    s.set_defaults(func=cmd_stabilise)
+
+    s = sub.add_parser("sun", help="find the sun / dominant light in one equirect image")
+    s.add_argument("image", help="LDR (PNG/JPEG) or HDR (EXR/HDR) equirect image")
+    s.add_argument("--json", action="store_true", help="machine-readable output")
+    s.add_argument("--max-lights", type=_positive_int, default=1, help="report up to N lights")
+    s.set_defaults(func=cmd_sun)
+
+    s = sub.add_parser("light", help="lighting stage of a project: ground, stabilisation, probes, key light")
+    s.add_argument("project")
+    s.add_argument("--quiet", action="store_true")
+    s.set_defaults(func=cmd_light)
+
+    s = sub.add_parser("process", help="every preprocessing stage (tracking, SfM, lighting), cached")
+    s.add_argument("project")
+    s.add_argument("--quiet", action="store_true")
+    s.set_defaults(func=cmd_process)
+
+    s = sub.add_parser("itm", help="inverse tone mapping: LDR equirect image → HDR EXR")
+    s.add_argument("input", metavar="IN")
+    s.add_argument("out", metavar="OUT.exr")
+    s.add_argument("--method", default="auto", help="method of lighting.itm (default auto)")
+    s.set_defaults(func=cmd_itm)

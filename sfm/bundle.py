@@ -98,7 +98,7 @@ def _huber_cost(norms: np.ndarray, k: float) -> float:
 
 def _segment_sum(values: np.ndarray, index: np.ndarray, n: int) -> np.ndarray:
     """Sum rows of ``values`` (M, …) into ``n`` bins by ``index`` (a vectorised np.add.at)."""
-    flat = values.reshape(len(values), -1)
+    flat = values.reshape(len(values), int(np.prod(values.shape[1:], dtype=np.int64)))
     out = np.empty((n, flat.shape[1]))
     for k in range(flat.shape[1]):
         out[:, k] = np.bincount(index, weights=flat[:, k], minlength=n)

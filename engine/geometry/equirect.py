@@ -101,10 +101,11 @@ def sample_equirect(img: np.ndarray, bearings: np.ndarray) -> np.ndarray:
 
 
 def rotate_equirect(img: np.ndarray, rotation: np.ndarray, out_size: tuple[int, int] | None = None) -> np.ndarray:
-    """The image seen by a camera rotated by ``rotation``: output bearing d samples input at R·d.
+    """Resample the sphere: the output pixel with bearing d samples the input at bearing R·d.
 
-    ``out_size`` is (width, height), default the input's. Stabilising a frame with camera-to-world
-    ``R_wc`` is ``rotate_equirect(frame, R_wc)``.
+    ``out_size`` is (width, height), default the input's. The world-aligned view of a frame with
+    camera-to-world ``R_wc`` is ``rotate_equirect(frame, R_wc.T)``; what that camera sees of a
+    world-aligned map is ``rotate_equirect(world_map, R_wc)`` (docs/conventions.md).
     """
     h, w = np.asarray(img).shape[:2]
     ow, oh = out_size if out_size is not None else (w, h)

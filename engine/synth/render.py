@@ -217,7 +217,7 @@ def _scene_json(scene, *, seed, path, path_info, frames, fps, width, height, sam
                 "height": env_width // 2, "dtype": "float32",
                 "dtype_note": "float32, not half: the sun's pixel exceeds half-float's 65504",
                 "frame": "camera (same orientation as the video frame); "
-                         "rotate_equirect(env, R_wc) gives the world-aligned map",
+                         "rotate_equirect(env, R_wc.T) gives the world-aligned map",
                 "content": "linear HDR radiance, area average of the frame's HDR render"
                            if env_width <= width else "linear HDR radiance, rendered at env size"},
         "points": {"file": "points.ply", "count": n_points,

@@ -1,0 +1,482 @@
+"""The ``light`` and ``process`` stages of a project (``panocomp light`` / ``panocomp process``).
+
+``run_process(project)`` runs every preprocessing stage, each skipped when its cache entry exists:
+
+- ``track`` (tracking + SfM, sfm.pipeline.track_video) into ``cache/track/<key>/``,
+  ``key = cache_key("track", track_params(project), [video (+ mask)])``;
+- ``light`` into ``cache/light/<key>/``, ``key = cache_key("light", light_params(project),
+  [video], upstream=[track key])``, holding
+
+  ===========================  =================================================================
+  ``ground.json``              ground plane (SfM world), up, camera height, metres per unit,
+                               levelling rotation L, floor height in the levelled world
+  ``stabilisation.npz``        ``rotations`` (N,3,3) S_i = L·R_wc,i (levelled world from camera),
+                               ``sampling_rotations`` S_iᵀ (what the viewport shader multiplies a
+                               world direction by), ``levelling`` L, ``up`` (SfM world)
+  ``trajectory_levelled.tum``  the camera path in the levelled world (L·R_wc, L·c)
+  ``probes/``                  probes.json, probe_XX.exr, probe_XX_ggx.npz (lighting.probes)
+  ``lights.json``              key light(s), levelled world (estimated, or the user's)
+  ``report.json``              timings, sources, warnings
+  ===========================  =================================================================
+
+``run_light(project)`` alone needs the track entry (else: "run `panocomp process PROJECT` first").
+
+Project settings read (``project.json`` → ``settings``): ``working_width``, ``camera_height_m``,
+``probe_segments``, and in ``settings`` extras: ``nadir_mask_deg`` (probes, default 20),
+``track_nadir_mask_deg`` (tracking, default 0), ``mask`` (user mask image, camera frame, white =
+usable; relative to the project folder), ``ground_selection`` (indices into points.ply),
+``lights`` (a list of user-placed lights: ``{"direction": [x, y, z], "intensity": …,
+"angular_radius_deg": …, "kind": "sun"|"lamp"}`` in the levelled world — no estimation then),
+``max_lights`` (default 1), ``probe_width`` (default 1024), ``itm_method`` (default "auto").
+"""
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from engine.atomic import atomic_write_text
+from engine.errors import InputError
+from engine.geometry import Trajectory, read_tum, write_tum
+from engine.progress import Progress, report
+
+TRACK_STAGE = "track"
+LIGHT_STAGE = "light"
+LIGHT_VERSION = 1            # bump when the light stage's outputs change meaning
+SCHEMA_VERSION = 1
+RUN_FIRST = "run `panocomp process PROJECT` first"
+
+
+@dataclass
+class StageResult:
+    stage: str
+    key: str
+    path: Path
+    skipped: bool
+    summary: dict = field(default_factory=dict)
+
+
+# --------------------------------------------------------------------------------------------
+# parameters and keys
+
+
+def _extra(project, name, default=None):
+    return project.settings.extra.get(name, default)
+
+
+def _mask_path(project) -> Path | None:
+    m = _extra(project, "mask")
+    if not m:
+        return None
+    p = project.resolve(str(m))
+    if not p.is_file():
+        raise InputError("mask image not found (settings.mask)", p)
+    return p
+
+
+def track_options(project):
+    """The sfm.pipeline.TrackOptions ``panocomp process`` tracks the project's video with."""
+    from sfm.pipeline import DEFAULT_WORKING_WIDTH, TrackOptions
+
+    s = project.settings
+    mask = _mask_path(project)
+    return TrackOptions(working_width=s.working_width or DEFAULT_WORKING_WIDTH,
+                        camera_height=s.camera_height_m,
+                        nadir_mask_deg=float(_extra(project, "track_nadir_mask_deg", 0.0)),
+                        mask_path=None if mask is None else str(mask), force=True)
+
+
+def track_params(project) -> dict:
+    """The params of the track stage's cache key (every option that changes its result)."""
+    opts = track_options(project)
+    return {"working_width": opts.working_width, "camera_height": opts.camera_height,
+            "nadir_mask_deg": opts.nadir_mask_deg, "mask": opts.mask_path is not None,
+            "tracking": opts.tracking.to_dict(), "sfm": opts.sfm.to_dict()}
+
+
+def _track_inputs(project) -> list[Path]:
+    mask = _mask_path(project)
+    return [project.video_path] + ([mask] if mask is not None else [])
+
+
+def _cache(project):
+    from engine.project import StageCache
+
+    return StageCache(project.cache_dir)
+
+
+def _check_video(project) -> Path:
+    video = project.video_path
+    if not video.is_file():
+        raise InputError("the project's video is missing; relink it in the editor or edit "
+                         "project.json", video)
+    return video
+
+
+def track_key(project, progress: Progress | None = None) -> str:
+    _check_video(project)
+    return _cache(project).key(TRACK_STAGE, track_params(project), _track_inputs(project),
+                               progress=progress)
+
+
+def light_params(project) -> dict:
+    from .prefilter import DEFAULT_BASE_WIDTH, DEFAULT_LEVELS
+    from .probes import DEFAULT_NADIR_MASK_DEG, DEFAULT_PROBE_WIDTH
+
+    s = project.settings
+    return {"version": LIGHT_VERSION, "probe_segments": s.probe_segments,
+            "camera_height_m": s.camera_height_m,
+            "nadir_mask_deg": float(_extra(project, "nadir_mask_deg", DEFAULT_NADIR_MASK_DEG)),
+            "mask": _mask_path(project) is not None,
+            "ground_selection": _extra(project, "ground_selection"),
+            "lights": _extra(project, "lights"),
+            "max_lights": int(_extra(project, "max_lights", 1)),
+            "probe_width": int(_extra(project, "probe_width", DEFAULT_PROBE_WIDTH)),
+            "itm_method": str(_extra(project, "itm_method", "auto")),
+            "itm_available": _itm_available(),
+            "ggx": [DEFAULT_LEVELS, DEFAULT_BASE_WIDTH]}
+
+
+def _itm_available() -> bool:
+    try:
+        import lighting.itm.api  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def light_key(project, track: str, progress: Progress | None = None) -> str:
+    return _cache(project).key(LIGHT_STAGE, light_params(project), _track_inputs(project),
+                               upstream=[track], progress=progress)
+
+
+# --------------------------------------------------------------------------------------------
+# the track stage
+
+
+def run_track(project, progress: Progress | None = None) -> StageResult:
+    """Tracking + SfM into ``cache/track/<key>/`` (skipped when the entry exists)."""
+    from sfm.pipeline import track_video
+
+    video = _check_video(project)
+    cache = _cache(project)
+    key = track_key(project, progress.sub("hashing") if progress else None)
+    hit = cache.lookup(TRACK_STAGE, key)
+    if hit is not None:
+        return StageResult(TRACK_STAGE, key, hit, True)
+    with cache.write(TRACK_STAGE, key) as tmp:
+        rec = track_video(video, tmp, track_options(project), progress)
+    hit = cache.lookup(TRACK_STAGE, key)
+    return StageResult(TRACK_STAGE, key, hit, False,
+                       {"registered_frames": rec.report.get("registered_frames"),
+                        "points": rec.report.get("points")})
+
+
+def find_track_result(project) -> tuple[str, Path]:
+    """The track entry for the project's video: the current key's, else the newest entry tracked
+    from the same video file. InputError ("run `panocomp process PROJECT` first") when none."""
+    video = _check_video(project)
+    cache = _cache(project)
+    key = track_key(project)
+    hit = cache.lookup(TRACK_STAGE, key)
+    if hit is not None:
+        return key, hit
+    for k, path in cache.entries(TRACK_STAGE):
+        try:
+            cams = json.loads((path / "cameras.json").read_text("utf-8"))
+            if os.path.samefile(cams.get("video", ""), video):
+                return k, path
+        except (OSError, ValueError, TypeError):
+            continue
+    raise InputError(f"the video has no SfM results (camera path, points) yet: {RUN_FIRST}", project.root)
+
+
+# --------------------------------------------------------------------------------------------
+# the light stage
+
+
+def _load_track(path: Path):
+    from engine.io import read_ply
+
+    for name in ("trajectory.tum", "cameras.json", "points.ply"):
+        if not (path / name).is_file():
+            raise InputError(f"the SfM results lack {name}: {RUN_FIRST}", path)
+    traj = read_tum(path / "trajectory.tum")
+    cams = json.loads((path / "cameras.json").read_text("utf-8"))
+    points, _colours = read_ply(path / "points.ply")
+    return traj, cams, np.asarray(points, np.float64).reshape(-1, 3)
+
+
+def _video_trajectory(traj: Trajectory, cams: dict, n: int, fps: float, video) -> Trajectory:
+    """One pose per video frame (timestamps frame/fps), interpolated where the SfM skipped frames."""
+    from .stabilise import frame_rotations
+
+    rots = frame_rotations(traj, n, fps, path=video)
+    if len(traj) == n and int(cams.get("first_frame", 0)) == 0:
+        centres = traj.centres
+    else:
+        centres = traj.interpolate(np.arange(n) / fps).centres
+    return Trajectory(np.arange(n) / fps, rots, centres)
+
+
+def level_and_ground(traj: Trajectory, points: np.ndarray, cams: dict, project,
+                     video=None) -> tuple[np.ndarray, dict, list[str]]:
+    """(up in the SfM world, ground.json document, warnings): ground plane first, then the
+    vertical vanishing direction of a few frames, then the mean camera up."""
+    from .stabilise import fit_ground, levelling_rotation, mean_camera_up
+
+    warnings: list[str] = []
+    camera_up = mean_camera_up(traj.rotations)
+    selection = _extra(project, "ground_selection")
+    ground = None
+    doc: dict = {"schema_version": SCHEMA_VERSION}
+    if cams.get("scale") == "none":
+        warnings.append("rotation-only SfM result: no ground plane (no scale, no points)")
+    else:
+        try:
+            ground = fit_ground(points, traj.centres, camera_up, selection=selection,
+                                camera_height_m=project.settings.camera_height_m,
+                                metric=cams.get("scale") == "metric")
+        except InputError as exc:
+            if selection is not None:
+                raise InputError(f"ground selection: {exc.message}", project.json_path) from None
+            warnings.append(f"ground plane: {exc.message}")
+    if ground is not None:
+        up, source = ground.normal, f"ground plane ({ground.source})"
+        warnings.extend(ground.warnings)
+        doc.update({"plane": ground.to_dict()})
+    else:
+        up, source = None, None
+        if video is not None:
+            try:
+                up, info = _up_from_lines(video, traj)
+                source = f"vertical lines ({info['inliers']} of {info['lines']})"
+            except InputError as exc:
+                warnings.append(f"vertical lines: {exc.message}")
+        if up is None:
+            up, source = camera_up, "mean camera up (no ground plane or vertical lines found)"
+        doc["plane"] = None
+    lev = levelling_rotation(up)
+    doc.update({
+        "up": [float(v) for v in up], "up_source": source,
+        "levelling": np.round(lev, 12).tolist(),
+        "levelling_note": "x_levelled = levelling · x_sfm; rotations S = levelling · R_wc",
+        "camera_height": None if ground is None else ground.camera_height,
+        "metres_per_unit": None if ground is None else ground.metres_per_unit,
+        "floor_y_levelled": None if ground is None else -float(ground.offset),
+        "camera_up_mean": [float(v) for v in camera_up],
+        "tilt_corrected_deg": float(np.degrees(np.arccos(np.clip(up @ camera_up, -1, 1)))),
+        "warnings": warnings,
+    })
+    return np.asarray(up, np.float64), doc, warnings
+
+
+def _up_from_lines(video, traj: Trajectory, frames: int = 6, width: int = 1024):
+    from engine.video import VideoReader
+
+    from .stabilise import up_from_vertical_lines
+
+    n = len(traj)
+    idx = np.unique(np.linspace(0, n - 1, min(frames, n)).round().astype(int))
+    with VideoReader(video) as probe:
+        w0, h0 = probe.width, probe.height
+    size = None if w0 <= width else (width, max(2, int(round(width * h0 / w0))))
+    with VideoReader(video, size=size) as reader:
+        imgs = [reader.read(int(i)) for i in idx]
+    return up_from_vertical_lines(imgs, traj.rotations[idx])
+
+
+def _user_lights(project):
+    from .key_light import Light
+
+    raw = _extra(project, "lights")
+    if raw is None:
+        return None
+    if not isinstance(raw, list):
+        raise InputError("settings.lights must be a list of lights", project.json_path)
+    return [Light.from_dict(d, f"settings.lights[{i}]") for i, d in enumerate(raw)]
+
+
+def _refine_intensity(lights, probes_dir: Path, probes_doc: dict) -> None:
+    """A light found as a clipped LDR blob has no intensity: measure it in the probes' HDR maps."""
+    from engine.geometry import angular_distance
+    from engine.io import read_hdr_image
+
+    from .key_light import estimate_key_light
+
+    for lt in lights:
+        if not lt.saturated:
+            continue
+        found = []
+        for pr in probes_doc["probes"]:
+            hdr = read_hdr_image(probes_dir / pr["exr"])
+            for c in estimate_key_light(hdr, max_lights=3):
+                if angular_distance(c.direction, lt.direction) < np.deg2rad(3.0) and not c.saturated:
+                    found.append(c)
+                    break
+        if found:
+            lt.intensity = np.median(np.array([c.intensity for c in found]), axis=0)
+            lt.extra["intensity_source"] = f"probe HDR ({', '.join(probes_doc['itm'])}), {len(found)} probe(s)"
+            if all(m == "inverse_srgb_fallback" for m in probes_doc["itm"]):
+                lt.extra["intensity_source"] += ": inverse sRGB only, a lower bound"
+        else:
+            lt.extra["intensity_source"] = "clipped LDR: unknown (lower bound)"
+
+
+def _write_json(path: Path, doc: dict) -> None:
+    atomic_write_text(path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
+
+
+def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress | None = None) -> dict:
+    """Everything of the light stage into ``out`` (a fresh folder); returns the report."""
+    from engine.io import save_npz
+    from engine.video import probe_video
+
+    from .key_light import estimate_key_light_video
+    from .probes import DEFAULT_NADIR_MASK_DEG, DEFAULT_SPACING_M, build_probes
+    from .stabilise import levelling_rotation, viewport_sampling_rotation
+
+    t0 = time.perf_counter()
+    timings: dict[str, float] = {}
+    video = _check_video(project)
+    info = probe_video(video)
+    raw_traj, cams, points = _load_track(track_dir)
+    traj = _video_trajectory(raw_traj, cams, info.frame_count, info.fps, video)
+
+    t = time.perf_counter()
+    up, ground_doc, warnings = level_and_ground(traj, points, cams, project, video)
+    lev = levelling_rotation(up)
+    _write_json(out / "ground.json", ground_doc)
+    timings["ground_s"] = time.perf_counter() - t
+
+    s_rot = np.einsum("ij,njk->nik", lev, traj.rotations)
+    centres = traj.centres @ lev.T
+    save_npz(out / "stabilisation.npz", rotations=s_rot, sampling_rotations=viewport_sampling_rotation(s_rot),
+             levelling=lev, up=up, timestamps=traj.timestamps)
+    write_tum(out / "trajectory_levelled.tum", Trajectory(traj.timestamps, s_rot, centres),
+              header="panocomp light: camera path in the levelled world (levelling · SfM world)")
+    report(progress, 1, 4, "ground and stabilisation")
+
+    t = time.perf_counter()
+    mpu = ground_doc.get("metres_per_unit")
+    if mpu is None and ground_doc.get("camera_height"):
+        mpu = 1.6 / float(ground_doc["camera_height"])   # nominal 1.6 m camera height
+        warnings.append("probe spacing assumes a 1.6 m camera height (set camera_height_m)")
+    spacing = DEFAULT_SPACING_M / mpu if mpu else DEFAULT_SPACING_M
+    mask_path = _mask_path(project)
+    user_mask = None
+    if mask_path is not None:
+        import cv2
+
+        m = cv2.imread(str(mask_path), cv2.IMREAD_GRAYSCALE)
+        if m is None:
+            raise InputError("cannot read mask image (expected PNG/JPEG, white = usable)", mask_path)
+        user_mask = m > 127
+    probes_dir = out / "probes"
+    probes_doc = build_probes(video, traj, probes_dir, n_segments=project.settings.probe_segments,
+                              nadir_mask_deg=float(_extra(project, "nadir_mask_deg", DEFAULT_NADIR_MASK_DEG)),
+                              progress=progress.sub("probes") if progress else None, up=up, spacing=spacing,
+                              probe_width=int(_extra(project, "probe_width", 1024)), user_mask=user_mask,
+                              itm_method=str(_extra(project, "itm_method", "auto")))
+    timings["probes_s"] = time.perf_counter() - t
+    if any(m == "inverse_srgb_fallback" for m in probes_doc["itm"]):
+        warnings.append("inverse tone mapping unavailable (lighting.itm.api): probes use the "
+                        "inverse sRGB curve, bright lights are underestimated")
+    report(progress, 3, 4, "key light")
+
+    t = time.perf_counter()
+    user = _user_lights(project)
+    if user is not None:
+        lights, source = user, "user"
+    else:
+        lights = estimate_key_light_video(video, s_rot, centres, max_lights=int(_extra(project, "max_lights", 1)),
+                                          progress=progress.sub("key light") if progress else None)
+        _refine_intensity(lights, probes_dir, probes_doc)
+        source = "estimated" if lights else "none"
+        if not lights:
+            warnings.append("no dominant light visible in the video: place the light by hand")
+    _write_json(out / "lights.json", {
+        "schema_version": SCHEMA_VERSION, "source": source, "frame": "levelled world (ground.json)",
+        "lights": [lt.to_dict() for lt in lights]})
+    timings["key_light_s"] = time.perf_counter() - t
+    timings["total_s"] = time.perf_counter() - t0
+    rep = {"schema_version": SCHEMA_VERSION, "stage": LIGHT_STAGE, "frames": info.frame_count,
+           "up_source": ground_doc["up_source"], "probes": len(probes_doc["probes"]),
+           "lights": len(lights), "lights_source": source, "itm": probes_doc["itm"],
+           "timings_s": {k: round(v, 3) for k, v in timings.items()}, "warnings": warnings}
+    _write_json(out / "report.json", rep)
+    report(progress, 4, 4, "done")
+    return rep
+
+
+def run_light(project, progress: Progress | None = None, track: tuple[str, Path] | None = None) -> StageResult:
+    """The light stage into ``cache/light/<key>/``; skipped when that entry exists."""
+    if isinstance(project, (str, os.PathLike)):
+        from engine.project import load_project
+
+        project = load_project(project)
+    tkey, tpath = track if track is not None else find_track_result(project)
+    cache = _cache(project)
+    key = light_key(project, tkey)
+    hit = cache.lookup(LIGHT_STAGE, key)
+    if hit is not None:
+        return StageResult(LIGHT_STAGE, key, hit, True, _read_report(hit))
+    with cache.write(LIGHT_STAGE, key) as tmp:
+        rep = build_light_outputs(project, tpath, tmp, progress)
+    return StageResult(LIGHT_STAGE, key, cache.lookup(LIGHT_STAGE, key), False, rep)
+
+
+def _read_report(path: Path) -> dict:
+    try:
+        return json.loads((path / "report.json").read_text("utf-8"))
+    except (OSError, ValueError):
+        return {}
+
+
+def run_process(project, progress: Progress | None = None) -> list[StageResult]:
+    """Every preprocessing stage in order (track, light), each skipped when its inputs are unchanged."""
+    if isinstance(project, (str, os.PathLike)):
+        from engine.project import load_project
+
+        project = load_project(project)
+    tr = run_track(project, progress.sub("track") if progress else None)
+    lt = run_light(project, progress.sub("light") if progress else None, track=(tr.key, tr.path))
+    return [tr, lt]
+
+
+def light_result(project) -> Path | None:
+    """The light entry for the project's current inputs, or None (nothing run yet)."""
+    try:
+        tkey, _ = find_track_result(project)
+    except InputError:
+        return None
+    return _cache(project).lookup(LIGHT_STAGE, light_key(project, tkey))
+
+
+def stabilisation_for_project(project) -> np.ndarray:
+    """(N, 3, 3) stabilising rotations of the project's video: from the light entry when there is
+    one, else computed from the SfM results (ground plane → up). InputError without SfM results."""
+    from engine.io import load_npz
+    from engine.video import probe_video
+
+    entry = light_result(project)
+    if entry is not None:
+        return load_npz(entry / "stabilisation.npz")["rotations"]
+    _, tpath = find_track_result(project)
+    video = _check_video(project)
+    info = probe_video(video)
+    raw_traj, cams, points = _load_track(tpath)
+    traj = _video_trajectory(raw_traj, cams, info.frame_count, info.fps, video)
+    up, _, _ = level_and_ground(traj, points, cams, project, video)
+    from .stabilise import stabilising_rotations
+
+    return stabilising_rotations(traj.rotations, up)
+
+
+__all__ = ["run_process", "run_light", "run_track", "find_track_result", "track_params", "track_options",
+           "light_params", "track_key", "light_key", "light_result", "stabilisation_for_project",
+           "level_and_ground", "build_light_outputs", "StageResult", "TRACK_STAGE", "LIGHT_STAGE"]

@@ -1,0 +1,308 @@
+"""Key light (lighting.key_light): analytic suns (seam, zenith, LDR clipping), lamps, bad input,
+the real HDR maps of ../shared/assets/hdr, the synthetic renderer's sun in world coordinates, and
+``panocomp sun``."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from engine.errors import InputError
+from engine.geometry import (angular_distance, bearing_to_pixel, lonlat_to_bearing, pixel_grid_bearings,
+                             pixel_to_bearing, read_tum, rotate_equirect, rotation_from_rotvec)
+from lighting.key_light import (Light, estimate_key_light, estimate_key_light_video, median_direction,
+                                triangulate_rays)
+from lighting.sh import solid_angles
+from lighting.stabilise import stabilise_frame
+
+ROOT = Path(__file__).resolve().parents[1]
+HDR_DIR = next((p for p in (ROOT.parent / "shared/assets/hdr", Path("/work/shared/assets/hdr"))
+                if p.is_dir()), None)
+
+
+def _gl_reason():
+    try:
+        from engine.synth.renderer import gl_unavailable_reason
+    except Exception as exc:  # pragma: no cover
+        return str(exc)
+    return gl_unavailable_reason()
+
+
+_GL_REASON = _gl_reason()
+gl = pytest.mark.skipif(_GL_REASON is not None, reason=f"no headless OpenGL 3.3 context: {_GL_REASON}")
+
+
+def deg(a, b):
+    return float(np.degrees(angular_distance(np.asarray(a, float), np.asarray(b, float))))
+
+
+def sky_map(w=512, h=256, suns=(), ss=4):
+    """Linear HDR: a blue-ish gradient sky over a darker ground, plus discs (direction, radius_rad,
+    radiance) integrated with ss×ss samples per pixel. Returns (map, exact ∫L dω of each disc)."""
+    d = pixel_grid_bearings(w, h)
+    y = d[..., 1:2]
+    img = np.where(y > 0, 0.6 + 0.6 * y * np.array([0.6, 0.8, 1.4]), 0.25 * np.array([1.0, 0.9, 0.7]))
+    img = img.astype(np.float64)
+    energies = []
+    if suns:
+        o = (np.arange(ss) + 0.5) / ss
+        for sd, radius, radiance in suns:
+            sd = np.asarray(sd, float) / np.linalg.norm(sd)
+            near = (d @ sd) > np.cos(radius + 2 * np.pi / w * 2)
+            jj, ii = np.nonzero(near)
+            frac = np.zeros(len(jj))
+            for a in o:
+                for b in o:
+                    bb = pixel_to_bearing(ii + a, jj + b, w, h)
+                    frac += (bb @ sd) > np.cos(radius)
+            frac /= ss * ss
+            img[jj, ii] += frac[:, None] * np.asarray(radiance, float)
+            # as drawn (≈ 2π(1 − cos r)·L; exact for the supersampled disc)
+            energies.append((frac * solid_angles(w, h)[jj]).sum() * np.asarray(radiance, float))
+    return img.astype(np.float32), energies
+
+
+def to_ldr(img, exposure=1.0):
+    x = np.clip(img * exposure, 0, 1)
+    return np.round(255 * np.where(x <= 0.0031308, 12.92 * x, 1.055 * x ** (1 / 2.4) - 0.055)).astype(np.uint8)
+
+
+# ---------------------------------------------------------------------------------------------
+# analytic maps
+
+
+@pytest.mark.parametrize("lon,lat", [(0.3, 0.6), (np.pi - 1e-3, 0.4), (-np.pi + 0.01, 0.2),
+                                     (1.0, 1.55), (-2.0, 0.02)])
+def test_sun_direction_pixel_intensity_radius(lon, lat):
+    """Anywhere: across the seam (λ = ±π), at the zenith, at the horizon."""
+    sd = lonlat_to_bearing(lon, lat)
+    img, (energy,) = sky_map(suns=[(sd, np.deg2rad(1.5), [4000.0, 3800.0, 3500.0])])
+    lights = estimate_key_light(img)
+    assert len(lights) == 1
+    lt = lights[0]
+    assert lt.kind == "sun" and lt.frame == "camera"
+    assert deg(lt.direction, sd) < 0.3
+    u, v = bearing_to_pixel(sd, 512, 256)
+    du = (lt.pixel[0] - u + 256) % 512 - 256
+    assert abs(du) < 1.0 or lat > 1.5 and abs(lt.pixel[1] - v) < 1.0
+    np.testing.assert_allclose(lt.intensity, energy, rtol=0.05)
+    assert np.degrees(lt.angular_radius) == pytest.approx(1.5, abs=0.3)
+    assert lt.resolved and not lt.saturated
+    json.dumps(lt.to_dict(), allow_nan=False)
+
+
+def test_unresolved_sun_and_ldr_clipping():
+    sd = lonlat_to_bearing(-0.7, 0.5)
+    img, (energy,) = sky_map(suns=[(sd, np.deg2rad(0.27), [2e5, 1.9e5, 1.8e5])])
+    lt = estimate_key_light(img)[0]
+    assert deg(lt.direction, sd) < 0.5 and not lt.resolved
+    np.testing.assert_allclose(lt.intensity, energy, rtol=0.1)
+    # LDR: the sun is a clipped blob (with bloom); the sky is not clipped
+    ldr = to_ldr(img, exposure=0.5)
+    lt2 = estimate_key_light(ldr)[0]
+    assert lt2.saturated and deg(lt2.direction, sd) < 1.0 and lt2.kind == "sun"
+
+
+def test_world_frame_and_upper_hemisphere():
+    """With the image's rotation the upper hemisphere is the world's and the direction is world."""
+    sd_world = lonlat_to_bearing(0.4, 0.7)
+    low_world = lonlat_to_bearing(2.0, -0.8)            # a brighter blob below the horizon
+    world_img, _ = sky_map(suns=[(sd_world, np.deg2rad(2), [3000.0] * 3),
+                                 (low_world, np.deg2rad(4), [5000.0] * 3)])
+    r_wc = rotation_from_rotvec([0.6, -1.0, 0.4])
+    cam_img = rotate_equirect(world_img, r_wc)          # what the tilted camera sees
+    lights = estimate_key_light(cam_img, rotation=r_wc)
+    assert lights[0].frame == "world" and deg(lights[0].direction, sd_world) < 0.5
+    assert deg(lights[0].camera_direction, r_wc.T @ sd_world) < 0.5
+    # without the rotation the low blob may be "up" for the tilted camera: the frame matters
+    assert deg(stabilise_frame(cam_img, r_wc)[0, 0], world_img[0, 0]) < 1.0
+
+
+def test_indoor_lamps_and_no_light():
+    a = lonlat_to_bearing(-1.0, 0.9)
+    b = lonlat_to_bearing(1.5, 0.6)
+    img, _ = sky_map(suns=[(a, np.deg2rad(3), [300.0] * 3), (b, np.deg2rad(3), [200.0] * 3)])
+    lights = estimate_key_light(img, max_lights=3)
+    assert len(lights) == 2
+    assert deg(lights[0].direction, a) < 0.5 and deg(lights[1].direction, b) < 0.5
+    assert lights[1].kind == "lamp"
+    overcast, _ = sky_map()
+    assert estimate_key_light(overcast) == []
+    assert estimate_key_light(to_ldr(overcast, 0.5)) == []
+    # an overexposed LDR sky is one huge clipped region, not a light
+    assert estimate_key_light(to_ldr(overcast, 4.0)) == []
+
+
+@pytest.mark.parametrize("img,msg", [
+    (np.zeros((64, 128, 3), np.uint8), "black"),
+    (np.full((64, 128, 3), 255, np.uint8), "white"),
+    (np.full((64, 128, 3), 120, np.uint8), "constant"),
+    (np.zeros((64, 128, 3), np.float32), "black"),
+    (np.full((64, 128, 3), 2.0, np.float32), "constant"),
+    (np.full((64, 128, 3), np.nan, np.float32), "NaN"),
+])
+def test_bad_images_give_a_clear_message(img, msg):
+    with pytest.raises(InputError, match=msg):
+        estimate_key_light(img)
+
+
+def test_user_light_validation():
+    lt = Light.from_dict({"direction": [0, 2, 0], "intensity": 5})
+    np.testing.assert_allclose(lt.direction, [0, 1, 0])
+    assert lt.source == "user"
+    d = lt.to_dict()
+    json.dumps(d, allow_nan=False)
+    for bad in ({}, {"direction": [0, 0, 0]}, {"direction": [1, 2]}, {"direction": [0, 1, 0], "kind": "x"},
+                {"direction": [0, 1, 0], "intensity": [-1, 0, 0]}):
+        with pytest.raises(InputError):
+            Light.from_dict(bad)
+
+
+def test_video_median_and_lamp_parallax():
+    """A lamp at P seen from a moving camera: its direction moves → kind lamp, triangulated."""
+    rng = np.random.default_rng(0)
+    n = 12
+    centres = np.c_[np.linspace(-1.5, 1.5, n), np.full(n, 1.5), np.zeros(n)]
+    lamp = np.array([0.3, 2.8, -1.2])
+    rots = np.stack([rotation_from_rotvec(rng.normal(size=3) * 0.4) for _ in range(n)])
+    frames = []
+    for c, r in zip(centres, rots):
+        d = lamp - c
+        world, _ = sky_map(256, 128, suns=[(d, np.deg2rad(4), [400.0] * 3)], ss=2)
+        frames.append(rotate_equirect(world, r))
+    lights = estimate_key_light_video(frames, rots, centres)
+    assert len(lights) == 1 and lights[0].kind == "lamp"
+    assert np.linalg.norm(lights[0].position - lamp) < 0.15
+    # the same frames with a sun (fixed direction): kind sun, median direction
+    sd = lonlat_to_bearing(0.5, 0.6)
+    world, _ = sky_map(256, 128, suns=[(sd, np.deg2rad(1), [4000.0] * 3)], ss=2)
+    sun = estimate_key_light_video([rotate_equirect(world, r) for r in rots], rots, centres)
+    assert sun[0].kind == "sun" and deg(sun[0].direction, sd) < 0.5 and sun[0].frames == n
+    assert triangulate_rays(np.zeros((3, 3)), np.tile([0, 0, 1.0], (3, 1))) is None
+    np.testing.assert_allclose(median_direction(np.array([[0, 1, 0], [0, 1, 0], [1, 0, 0.]])), [0, 1, 0],
+                               atol=1e-6)
+
+
+# ---------------------------------------------------------------------------------------------
+# real maps (skipped when ../shared/assets is absent)
+
+
+def _real(name):
+    if HDR_DIR is None or not (HDR_DIR / name).is_file():
+        pytest.skip(f"{name} not present in ../shared/assets/hdr")
+    from engine.io import read_hdr_image
+
+    return read_hdr_image(HDR_DIR / name)
+
+
+@pytest.mark.shared
+@pytest.mark.parametrize("name,pixel", [
+    ("sky.hdr", (609.5, 119.5)),                  # clear sun disc (2 pixels above half max)
+    ("immenstadter_horn_1k.hdr", (614.5, 155.5)),  # sun through thin cloud
+])
+def test_sun_on_real_maps(name, pixel):
+    img = _real(name)
+    lt = estimate_key_light(img)[0]
+    h, w = img.shape[:2]
+    truth = pixel_to_bearing(*pixel, w, h)
+    err = deg(lt.direction, truth)
+    print(f"{name}: {err:.2f}° from the sun pixel {pixel}")
+    assert err < 1.0 and lt.kind == "sun"
+
+
+@pytest.mark.shared
+def test_dawn_glow_on_real_map():
+    """kiara_1_dawn: the sun is just below the horizon; the light is the glow above it."""
+    img = _real("kiara_1_dawn_1k.hdr")
+    h, w = img.shape[:2]
+    y = img @ np.array([0.2126, 0.7152, 0.0722], np.float32)
+    upper = np.zeros_like(y, bool)
+    upper[: h // 2 + 10] = True
+    core = upper & (y > 0.5 * y[upper].max())
+    wgt = (y * core * solid_angles(w, h)[:, None])[..., None]
+    truth = (pixel_grid_bearings(w, h) * wgt).sum((0, 1))
+    lt = estimate_key_light(img)[0]
+    print(f"kiara dawn: {deg(lt.direction, truth):.2f}° from the glow centroid, elevation {lt.elevation_deg:.1f}°")
+    assert deg(lt.direction, truth) < 3.0
+    assert -1.0 < lt.elevation_deg < 10.0
+
+
+# ---------------------------------------------------------------------------------------------
+# the synthetic renderer: its sun in the world frame (scene.json) through the GT camera path
+
+
+@pytest.fixture(scope="module")
+def sunny_render(tmp_path_factory):
+    if _GL_REASON is not None:
+        pytest.skip(f"no headless OpenGL 3.3 context: {_GL_REASON}")
+    from engine.synth import render_synthetic
+
+    out = tmp_path_factory.mktemp("sun") / "s29"
+    # seed 29's window lets the camera see the sun from part of the jittered circle
+    render_synthetic(out, path="circle_jitter", frames=30, width=256, seed=29, samples=2, env_width=128)
+    return out
+
+
+@gl
+@pytest.mark.gl
+def test_synthetic_sun_in_world_coordinates(sunny_render):
+    from engine.io import read_hdr_image
+
+    out = sunny_render
+    doc = json.loads((out / "scene.json").read_text())
+    sun = np.asarray(doc["light"]["sun_direction"])
+    traj = read_tum(out / "groundtruth.tum")
+    envs = [read_hdr_image(p) for p in sorted((out / "env").glob("frame_*.exr"))]
+    lights = estimate_key_light_video(envs, traj.rotations, traj.centres)
+    assert lights and lights[0].kind == "sun" and lights[0].frames >= 3
+    err_hdr = deg(lights[0].direction, sun)
+    np.testing.assert_allclose(lights[0].intensity, doc["light"]["sun_irradiance"], rtol=0.15)
+    # the LDR video as the pipeline sees it
+    ldr = estimate_key_light_video(out / "video.mp4", traj.rotations, traj.centres)
+    err_ldr = deg(ldr[0].direction, sun)
+    print(f"synthetic sun: HDR env {err_hdr:.2f}°, LDR video {err_ldr:.2f}° over {ldr[0].frames} frames")
+    assert err_hdr < 1.0 and err_ldr < 2.0 and ldr[0].saturated
+    # the world-aligned map puts the sun's pixel where scene.json says (R_wcᵀ resampling)
+    k = lights[0].extra["frame_indices"][0]
+    world = stabilise_frame(envs[k], traj.rotations[k])
+    j, i = np.unravel_index(np.argmax(world.sum(-1)), world.shape[:2])
+    assert deg(pixel_to_bearing(i + 0.5, j + 0.5, 128, 64), sun) < 3.0
+
+
+# ---------------------------------------------------------------------------------------------
+# the CLI
+
+
+def _panocomp(*args):
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.run([sys.executable, "-m", "app.cli", *map(str, args)], capture_output=True,
+                          text=True, env=env, timeout=120)
+
+
+def test_cli_sun(tmp_path):
+    import cv2
+
+    from engine.io import write_exr
+
+    sd = lonlat_to_bearing(1.2, 0.5)
+    img, _ = sky_map(suns=[(sd, np.deg2rad(1.0), [5000.0] * 3)])
+    write_exr(tmp_path / "m.exr", img, half=False)
+    r = _panocomp("sun", tmp_path / "m.exr", "--json")
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(r.stdout)
+    lt = doc["lights"][0]
+    assert deg(lt["direction"], sd) < 0.3
+    u, v = bearing_to_pixel(sd, 512, 256)
+    assert abs(lt["pixel"][0] - u) < 1.0 and abs(lt["pixel"][1] - v) < 1.0
+    r = _panocomp("sun", tmp_path / "m.exr")
+    assert r.returncode == 0 and "direction" in r.stdout and "pixel (u, v)" in r.stdout
+    cv2.imwrite(str(tmp_path / "black.png"), np.zeros((64, 128, 3), np.uint8))
+    r = _panocomp("sun", tmp_path / "black.png")
+    assert r.returncode == 2 and "all black" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    r = _panocomp("itm", tmp_path / "m.exr", tmp_path / "o.exr")
+    assert r.returncode == 2 and "already HDR" in r.stderr

@@ -1,0 +1,251 @@
+"""The light and process stages (lighting.stage) on project folders: cache layout and skipping,
+levelling by the ground plane, probes and lights in the levelled world, user overrides, the
+"no SfM results" message, and the CLI. SfM results are written from ground truth (the track
+stage itself is sfm's, tested there); one test runs the whole chain on a synthetic render."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from engine.errors import InputError
+from engine.geometry import (Trajectory, angular_distance, lonlat_to_bearing, pixel_grid_bearings, read_tum,
+                             rotate_equirect, rotation_angle, rotation_from_rotvec, write_tum)
+from engine.io import load_npz, write_ply
+from engine.project import StageCache, create_project, load_project, save_project
+from lighting import stage
+from lighting.stabilise import levelling_rotation
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _gl_reason():
+    try:
+        from engine.synth.renderer import gl_unavailable_reason
+    except Exception as exc:  # pragma: no cover
+        return str(exc)
+    return gl_unavailable_reason()
+
+
+_GL_REASON = _gl_reason()
+gl = pytest.mark.skipif(_GL_REASON is not None, reason=f"no headless OpenGL 3.3 context: {_GL_REASON}")
+
+SUN = lonlat_to_bearing(0.8, 0.6)            # world direction of the analytic sun
+TILT_UP = np.array([0.12, 1.0, -0.07])       # the SfM world's idea of "up" (≈ 8° off)
+
+
+def world_ldr(w=256, h=128):
+    """Textured walls, a brighter sky half, a clipped sun disc of 3° at SUN (world frame)."""
+    d = pixel_grid_bearings(w, h)
+    rng = np.random.default_rng(2)
+    tex = np.zeros((h, w, 3))
+    for c in range(3):
+        for _ in range(6):
+            k = rng.normal(size=3) * 5.0
+            tex[..., c] += np.cos(d @ k + rng.uniform(0, 2 * np.pi))
+    img = 0.35 + 0.05 * tex + 0.15 * np.clip(d[..., 1:2], 0, 1)
+    img = np.clip(img, 0, 0.9)
+    img[d @ SUN > np.cos(np.deg2rad(3.0))] = 1.0
+    return np.round(img * 255).astype(np.uint8)
+
+
+def make_case(tmp_path, n=12):
+    """A project whose video is the world seen by rotated cameras along a line, plus SfM results
+    in a tilted world (T maps true up to TILT_UP) with floor points at y = 0."""
+    from engine.video import VideoWriter
+
+    rng = np.random.default_rng(5)
+    rots = np.stack([rotation_from_rotvec(rng.normal(size=3) * 0.3) for _ in range(n)])
+    centres = np.c_[np.linspace(-1.0, 1.0, n), np.full(n, 1.5), np.linspace(0, 0.5, n)]
+    world = world_ldr()
+    video = tmp_path / "video.mp4"
+    with VideoWriter(video, 256, 128, 10.0, crf=12) as vw:
+        for r in rots:
+            vw.write(rotate_equirect(world, r))
+    floor = np.c_[rng.uniform(-3, 3, 400), np.zeros(400), rng.uniform(-3, 3, 400)]
+    wall = np.c_[rng.uniform(-3, 3, 150), rng.uniform(0, 2.7, 150), np.full(150, -3.0)]
+    tilt = levelling_rotation(TILT_UP).T                      # y → TILT_UP, minimal
+    sfm = Trajectory(np.arange(n) / 10.0, tilt @ rots, centres @ tilt.T)
+    project = create_project(tmp_path / "proj", video)
+    return project, sfm, np.r_[floor, wall] @ tilt.T, rots, centres
+
+
+def write_track_entry(project, traj, points, scale="metric"):
+    cache = StageCache(project.cache_dir)
+    key = stage.track_key(project)
+    with cache.write("track", key) as tmp:
+        write_tum(tmp / "trajectory.tum", traj)
+        write_ply(tmp / "points.ply", points)
+        (tmp / "cameras.json").write_text(json.dumps({
+            "schema_version": 1, "video": str(project.video_path), "fps": 10.0, "first_frame": 0,
+            "frames": len(traj), "scale": scale}))
+        (tmp / "report.json").write_text("{}")
+    return key
+
+
+@pytest.fixture(scope="module")
+def processed(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("light")
+    project, sfm, points, rots, centres = make_case(tmp)
+    write_track_entry(project, sfm, points)
+    res = stage.run_light(project)
+    return project, res, rots, centres
+
+
+def test_light_stage_outputs_in_the_levelled_world(processed):
+    project, res, rots, centres = processed
+    assert not res.skipped and res.path.parent.name == "light"
+    for name in ("ground.json", "stabilisation.npz", "trajectory_levelled.tum", "lights.json",
+                 "report.json", "probes/probes.json", "probes/probe_00.exr", "probes/probe_00_ggx.npz"):
+        assert (res.path / name).is_file(), name
+    ground = json.loads((res.path / "ground.json").read_text())
+    assert list(ground)[0] == "schema_version"
+    assert ground["up_source"].startswith("ground plane")
+    up_err = np.degrees(angular_distance(np.array(ground["up"]), TILT_UP / np.linalg.norm(TILT_UP)))
+    assert up_err < 0.5
+    assert ground["camera_height"] == pytest.approx(1.5, rel=0.02)
+    assert ground["metres_per_unit"] == 1.0 and abs(ground["floor_y_levelled"]) < 0.02
+    # the stabilising rotations undo the tilt: S_i = L·T·R_i ≈ R_i (true world)
+    stab = load_npz(res.path / "stabilisation.npz")
+    assert stab["rotations"].shape == (12, 3, 3)
+    worst = max(np.degrees(rotation_angle(s @ r.T)) for s, r in zip(stab["rotations"], rots))
+    assert worst < 0.5
+    np.testing.assert_allclose(stab["sampling_rotations"], np.swapaxes(stab["rotations"], 1, 2))
+    lev_traj = read_tum(res.path / "trajectory_levelled.tum")
+    np.testing.assert_allclose(lev_traj.centres, centres, atol=0.05)
+    # the sun of the video, in the levelled world
+    lights = json.loads((res.path / "lights.json").read_text())
+    assert lights["source"] == "estimated" and len(lights["lights"]) == 1
+    sun_err = np.degrees(angular_distance(np.array(lights["lights"][0]["direction"]), SUN))
+    print(f"light stage: up {up_err:.2f}° off, sun {sun_err:.2f}° off")
+    assert sun_err < 2.0 and lights["lights"][0]["kind"] == "sun"
+    # probes: positions in the levelled world, default count from the path length (≈ 2.1 m)
+    probes = json.loads((res.path / "probes" / "probes.json").read_text())
+    assert len(probes["probes"]) == 2
+    for pr in probes["probes"]:
+        np.testing.assert_allclose(pr["position"], centres[pr["frame"]], atol=0.05)
+    rep = json.loads((res.path / "report.json").read_text())
+    assert rep["probes"] == 2 and rep["lights"] == 1
+    for path in res.path.rglob("*.json"):
+        json.loads(path.read_text(), parse_constant=lambda c: pytest.fail(f"{path}: {c}"))
+
+
+def test_light_stage_is_cached_and_rekeyed_by_settings(processed):
+    project, res, _, _ = processed
+    again = stage.run_light(project)
+    assert again.skipped and again.key == res.key
+    project.settings.probe_segments = 1
+    save_project(project)
+    one = stage.run_light(load_project(project.root))
+    assert not one.skipped and one.key != res.key
+    assert len(json.loads((one.path / "probes" / "probes.json").read_text())["probes"]) == 1
+    # the stabilisation the CLI uses comes from the light entry
+    rots = stage.stabilisation_for_project(load_project(project.root))
+    np.testing.assert_allclose(rots, load_npz(one.path / "stabilisation.npz")["rotations"])
+    project.settings.probe_segments = None
+    save_project(project)
+
+
+def test_user_light_skips_estimation_and_bad_ground_selection(processed):
+    project, _, _, _ = processed
+    p = load_project(project.root)
+    p.settings.extra["lights"] = [{"direction": [0, 1, 1], "intensity": 10.0}]
+    save_project(p)
+    res = stage.run_light(load_project(project.root))
+    lights = json.loads((res.path / "lights.json").read_text())
+    assert lights["source"] == "user"
+    np.testing.assert_allclose(lights["lights"][0]["direction"], np.array([0, 1, 1]) / np.sqrt(2))
+    p.settings.extra.pop("lights")
+    p.settings.extra["ground_selection"] = [3, 4]
+    save_project(p)
+    with pytest.raises(InputError, match="at least 3"):
+        stage.run_light(load_project(project.root))
+    p.settings.extra.pop("ground_selection")
+    save_project(p)
+
+
+def test_light_without_sfm_results_says_run_process(tmp_path):
+    project, *_ = make_case(tmp_path, n=4)
+    with pytest.raises(InputError, match="panocomp process"):
+        stage.run_light(project)
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    r = subprocess.run([sys.executable, "-m", "app.cli", "light", str(project.root)], capture_output=True,
+                       text=True, env=env, timeout=120)
+    assert r.returncode == 2 and "panocomp process" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    assert not (project.cache_dir / "light").exists() or not any((project.cache_dir / "light").iterdir())
+
+
+def test_process_runs_track_then_light_and_skips_unchanged(tmp_path, monkeypatch):
+    import sfm.pipeline
+
+    project, sfm_traj, points, _, _ = make_case(tmp_path, n=8)
+    calls = []
+
+    class _Rec:
+        report = {"registered_frames": 8, "points": len(points)}
+
+    def fake_track(video, out_dir, options=None, progress=None):
+        calls.append(Path(video))
+        out = Path(out_dir)
+        write_tum(out / "trajectory.tum", sfm_traj)
+        write_ply(out / "points.ply", points)
+        (out / "cameras.json").write_text(json.dumps({"video": str(video), "fps": 10.0, "first_frame": 0,
+                                                      "frames": 8, "scale": "first_baseline"}))
+        return _Rec()
+
+    monkeypatch.setattr(sfm.pipeline, "track_video", fake_track)
+    first = stage.run_process(project)
+    assert [r.stage for r in first] == ["track", "light"] and not any(r.skipped for r in first)
+    assert first[0].path == project.cache_dir / "track" / first[0].key
+    assert first[0].key == stage.track_key(project)
+    second = stage.run_process(load_project(project.root))
+    assert all(r.skipped for r in second) and len(calls) == 1
+    assert [r.key for r in second] == [r.key for r in first]
+    ground = json.loads((first[1].path / "ground.json").read_text())
+    assert ground["metres_per_unit"] is None                   # unknown scale, no camera height
+    # a camera height is a tracking option (metric SfM) too: both stages run again
+    p = load_project(project.root)
+    p.settings.camera_height_m = 1.5
+    save_project(p)
+    third = stage.run_process(load_project(project.root))
+    assert not any(r.skipped for r in third) and len(calls) == 2
+    g3 = json.loads((third[1].path / "ground.json").read_text())
+    assert g3["metres_per_unit"] == pytest.approx(1.0, rel=0.02)
+
+
+# ---------------------------------------------------------------------------------------------
+# the whole chain on a synthetic render (sun through a window, ground-truth SfM)
+
+
+@gl
+@pytest.mark.gl
+def test_light_stage_on_a_synthetic_sunny_room(tmp_path):
+    from engine.synth import render_synthetic
+
+    out = tmp_path / "s29"
+    render_synthetic(out, path="circle_jitter", frames=30, width=256, seed=29, samples=2, env_width=64)
+    doc = json.loads((out / "scene.json").read_text())
+    project = create_project(tmp_path / "proj", out / "video.mp4")
+    traj = read_tum(out / "groundtruth.tum")
+    from engine.io import read_ply
+
+    pts, _ = read_ply(out / "points.ply")
+    write_track_entry(project, traj, pts)
+    res = stage.run_light(project)
+    ground = json.loads((res.path / "ground.json").read_text())
+    lights = json.loads((res.path / "lights.json").read_text())["lights"]
+    up_err = np.degrees(angular_distance(np.array(ground["up"]), [0, 1, 0]))
+    sun_err = np.degrees(angular_distance(np.array(lights[0]["direction"]), doc["light"]["sun_direction"]))
+    height_err = abs(ground["camera_height"] - doc["camera_height"])
+    rep = json.loads((res.path / "report.json").read_text())
+    print(f"synthetic room: up {up_err:.2f}°, sun {sun_err:.2f}° ({lights[0]['frames']} frames), "
+          f"camera height {ground['camera_height']:.3f} m (true {doc['camera_height']:.3f}), "
+          f"probes {rep['probes']} in {rep['timings_s']['probes_s']:.2f} s, light stage {rep['timings_s']['total_s']:.2f} s")
+    assert up_err < 0.5 and height_err < 0.05
+    assert sun_err < 5.0 and lights[0]["kind"] == "sun"
