@@ -1,48 +1,61 @@
 """360° KLT feature tracking on equirectangular video (the paper's Sec. 3.1, improved).
 
-What it does, per frame, all points of a frame at once (no Python loop over points):
+Per frame, all points at once (no Python loop over points; loops over frames, the two image
+copies and anchor images only):
 
 * **Detection** — Shi–Tomasi corners (``cv2.goodFeaturesToTrack``) with a minimum distance; new
-  corners are only looked for outside discs around the live points, so replenishing keeps the count
-  up without duplicates. Detection near the poles happens in the *rotated* image (below).
-* **Tracking** — pyramidal KLT (``cv2.calcOpticalFlowPyrLK``) frame to frame gives a prediction,
-  which is then refined by KLT *from the feature's template*: the patch in the frame where the
-  feature was (re-)anchored, with ``OPTFLOW_USE_INITIAL_FLOW`` (the paper's change 2: no sliding).
-  Points are grouped by anchor frame, one KLT call per group. Anchoring happens only every
-  ``anchor_every`` frames (and on detection frames), so only a handful of anchor images are alive.
-* **Seam** — KLT runs on images padded left and right by ``margin = lk_win_size · 2^lk_levels``
-  wrapped columns; u is wrapped back into ``[0, W)``, so tracks cross ``u = 0 ≡ W`` (change 1).
-* **Forward–backward check** — every step is tracked back to the previous frame; a track whose
-  round trip misses by more than ``fb_max_error_px`` ends (change 4), as do LK failures and
-  LK errors above ``lk_max_error``.
-* **Poles** — a second copy of every frame, rotated 90° about the camera x axis (the same pixels
-  ``rotate_equirect(frame, R_x(90°))`` gives; zenith and nadir on its equator), is used for points
-  with ``|latitude| > pole_latitude_deg`` (hysteresis ``pole_hysteresis_deg``): their positions are
-  converted through bearings, tracked there and converted back.
-* **Backward pass** — afterwards the frames are walked in reverse and every track is extended
-  before the frame where it was detected, with the same checks, starting from its first
-  appearance's template (change 3). An extension stops when it comes within
-  ``duplicate_distance_px`` of another track's observation in the same frame (no duplicates).
+  corners are only looked for outside discs around the live points, so replenishing keeps the
+  count up without duplicates. Near the poles detection happens in the rotated copy (below).
+* **Frame to frame** — pyramidal KLT (``cv2.calcOpticalFlowPyrLK``) from where the estimated
+  camera rotation moves each point (constant angular velocity; the rotation is re-estimated every
+  frame from the tracks by a robust Kabsch fit of bearings).
+* **Templates** (the paper's change 2: no sliding) — the prediction is refined by KLT against the
+  feature's template, the patch where it was (re-)anchored, so errors do not accumulate. The
+  template is resampled through the local affine map that the estimated rotation predicts
+  between the anchor and the current frame (rotating patches — at the poles, under pitch and
+  roll — otherwise bias translation-only KLT by ~0.1 px per degree), optionally composed with an
+  estimated residual affine deformation (``template_affine``: perspective change under camera
+  translation), and its gain/bias is matched on exposure changes. All points are refined by one
+  OpenCV KLT call on two tile mosaics (templates / current image). A template is re-anchored
+  after ``max_template_age`` frames or when it no longer matches (error, disagreement with the
+  frame-to-frame prediction); the point then continues from the prediction.
+* **Seam** (change 1) — KLT runs on images padded left and right by
+  ``margin = lk_win_size · 2^lk_levels`` wrapped columns; u is wrapped back into ``[0, W)``.
+* **Forward–backward check** (change 4) — every step is tracked back to the previous frame
+  (starting from the rotation prior, never from the forward result); a round trip missing by
+  more than ``fb_max_error_px`` ends the track, as do KLT failures and errors above
+  ``lk_max_error``. A step in which most tracks fail is a cut: all tracks end there.
+* **Poles** — a second copy of every frame, rotated 90° about the camera x axis
+  (``rotate_equirect(frame, R_x(90°))``, computed once per frame from fixed maps; zenith and nadir
+  on its equator), is used for points with ``|latitude| > pole_latitude_deg`` (hysteresis
+  ``pole_hysteresis_deg``): positions are converted through bearings, tracked there, converted
+  back; templates carry over between the copies through the warp.
+* **Backward pass** (change 3) — afterwards the frames are walked in reverse and every track is
+  extended before the frame where it was detected, with the same checks, from its first
+  appearance's template. An extension stops within ``duplicate_distance_px`` of another track's
+  observation in the same frame (no duplicate tracks), and never crosses a cut.
 
 Memory: the whole working-resolution video is held in memory as grey frames (``track_frames``
 takes a sequence; RGB input is converted to one ``(N, H, W)`` uint8 array once): 750 frames of
-1024×512 are 390 MB. The tracker itself keeps only a few padded images per live anchor frame.
+1024×512 are 390 MB. The tracker keeps the padded images (both copies) of the live anchor frames:
+at most ``2·max_template_age`` images of ``(W + 2·margin) × H`` bytes (40 MB at 1024×512).
 
-Coordinates follow docs/conventions.md: our pixel centres are at ``i + 0.5``; OpenCV's at ``i``
+Coordinates follow docs/conventions.md: our pixel centres are at ``i + 0.5``, OpenCV's at ``i``
 (``x_cv = u − 0.5``, plus the padding margin). Pixel ↔ bearing goes through ``engine.geometry``.
 
-Timing at a glance: ``python -m sfm.tracking --bench`` (synthetic rotating sphere).
+Quick timing (not a test): ``python -m sfm.tracking --bench [--width 1024] [--frames 60]``.
 """
 from __future__ import annotations
 
 import dataclasses
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Sequence
 
 import cv2
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 from scipy.spatial import cKDTree
 
 from engine.errors import InputError
@@ -97,7 +110,7 @@ class TrackingParams:
     """A region is only searched when it lacks at least this many features."""
 
     # --- KLT ---
-    lk_win_size: int = 11
+    lk_win_size: int = 9
     """Frame-to-frame and forward–backward KLT window side (pixels, odd)."""
     lk_levels: int = 3
     """KLT pyramid levels above the base (OpenCV ``maxLevel``); the seam padding is
@@ -121,11 +134,11 @@ class TrackingParams:
     # --- templates ---
     max_template_age: int = 30
     """Re-anchor a feature's template (to its current position) after this many frames."""
-    anchor_every: int = 1
+    anchor_every: int = 5
     """Templates are (re-)anchored only on every this-many-th frame (and on detection frames);
-    points that need a new template are tracked frame to frame until then. Larger values bound
-    the anchor images kept in memory (at most ``2·max_template_age / anchor_every`` padded
-    images)."""
+    points that need a new template continue frame to frame until then. Bounds the anchor
+    images alive (≈ 2·max_template_age / anchor_every) and so the per-frame cost of resampling
+    templates from them; accuracy is practically the same as re-anchoring at once."""
     warp_templates: bool = True
     """Resample each template through the local affine map predicted by the estimated camera
     rotation between its anchor frame and the current frame (rotating / distorting patches near
@@ -133,17 +146,26 @@ class TrackingParams:
     rotation_prior: bool = True
     """Start KLT from where the estimated inter-frame camera rotation (constant angular velocity
     forward; the forward estimate in the backward pass) moves each point."""
-    template_win_size: int = 15
+    template_win_size: int = 13
     """KLT window side of the refinement against the template (pixels, odd)."""
-    template_affine: bool = True
-    """Estimate the template's affine deformation (perspective change under camera translation)
-    in the refinement, not only its position."""
     template_gain: bool = True
-    """Estimate a gain (contrast) and bias between template and current patch (exposure)."""
-    template_iterations: int = 8
-    """Gauss–Newton iterations of the refinement (it stops earlier when converged)."""
+    """Compensate gain (contrast) and bias between template and current patch (exposure) ..."""
+    template_gain_min: float = 0.1
+    """... when contrast differs by more than this fraction or the mean by more than this
+    fraction of 255 (matching the statistics of two windows that are not exactly aligned adds
+    noise of its own)."""
+    template_affine: bool = True
+    """Also estimate each template's residual affine deformation, i.e. what the rotation does not
+    predict: perspective change under camera translation (one vectorised inverse-compositional
+    Gauss–Newton step per update, the estimate carried over between frames). On the engine.synth
+    room with the camera walking 0.9 m/s it halves the tracks' triangulation residuals (median
+    0.43 → 0.20 px, p90 1.6 → 1.0 px at 1024×512); off saves ~10 % time."""
+    affine_every: int = 3
+    """With ``template_affine``: update the deformation of each point every this many frames
+    (round robin over the points), to spread the cost (every frame: +25 % time, hardly better)."""
     template_max_deform: float = 0.3
-    """Re-anchor when the estimated residual deformation exceeds this (matrix entries)."""
+    """With ``template_affine``: re-anchor when the estimated deformation exceeds this (entries
+    of A − I)."""
     template_max_shift_px: float = 1.5
     """When template refinement and frame-to-frame prediction disagree by more than this, the
     appearance changed too much: keep the prediction and re-anchor the template."""
@@ -190,7 +212,8 @@ class TrackingParams:
         need(self.lk_max_error > 0 and self.template_max_error > 0, "LK error limits must be > 0")
         need(self.max_template_age >= 1 and self.anchor_every >= 1, "template ages must be ≥ 1")
         need(self.template_max_shift_px > 0, "template_max_shift_px must be > 0")
-        need(self.template_iterations >= 1, "template_iterations must be ≥ 1")
+        need(self.affine_every >= 1, "affine_every must be ≥ 1")
+        need(self.template_gain_min >= 0, "template_gain_min must be ≥ 0")
         need(self.template_max_deform > 0, "template_max_deform must be > 0")
         need(0.0 < self.pole_latitude_deg <= 90.0, "pole_latitude_deg must be in (0, 90]")
         need(0.0 <= self.pole_hysteresis_deg < self.pole_latitude_deg,
@@ -649,6 +672,9 @@ class _Tracker:
         self.dup_chord = 2.0 * math.sin(0.5 * dup * 2.0 * math.pi / w)
         # a position may be at most this far outside [0, W) in the padded image
         self.reach = self.m - params.lk_win_size
+        # template tiles: the KLT window plus room for the refinement to move
+        self.twin = (params.template_win_size, params.template_win_size)
+        self.tile = params.template_win_size + 2 * (int(math.ceil(params.template_max_shift_px)) + 1)
         # orientation of every frame relative to frame 0: frame-f bearing = G[f] · frame-0 bearing
         self.g = np.repeat(np.eye(3)[None], max(n, 1), axis=0)
         self.copy_rot = np.stack([np.eye(3), self.sphere.r])   # copy bearing → frame bearing
@@ -795,18 +821,17 @@ class _Tracker:
     def _refine(self, live: _Live, gi: np.ndarray, x1: np.ndarray, c: int) -> None:
         """Refine the predictions ``x1[gi]`` against each feature's template, all points at once.
 
-        The template is the anchor patch resampled through the local affine map that the
-        estimated camera rotation predicts from the current frame to the anchor frame (copy to
-        copy), so rotating and distorting patches near the poles still match. What the rotation
-        cannot predict — perspective change from camera translation — is estimated: a vectorised
-        inverse-compositional KLT over an affine warp (6 parameters, with gain and bias), started
-        from the frame-to-frame prediction and the point's previous residual deformation. (A
-        translation-only refinement drifts by ~0.1 px per frame on a translating camera.)
+        The template is the anchor patch resampled through the local affine map from the current
+        frame to the anchor frame that the estimated camera rotation predicts (copy to copy, so
+        rotating and distorting patches near the poles still match), composed with the point's
+        residual deformation when ``template_affine``. The current image is cut into tiles around
+        the predictions and one OpenCV KLT call (one level) on the two tile mosaics refines every
+        position. Points whose template no longer matches keep their frame-to-frame prediction
+        and are re-anchored.
         """
-        prm, m, w = self.p, self.m, self.w
+        prm, m = self.p, self.m
         f32 = np.float32
         n = gi.size
-        r = prm.template_win_size // 2
         cu = x1[gi, 0].astype(np.float64) + 0.5 - m
         cv_ = x1[gi, 1].astype(np.float64) + 0.5
         if prm.warp_templates:
@@ -826,102 +851,138 @@ class _Tracker:
             j00 = j11 = np.ones(n)
             j01 = j10 = np.zeros(n)
         mc, ma, af = live.mode[gi], live.amode[gi], live.aframe[gi]
-        # --- template (window plus a 1-pixel ring for its gradient), resampled from the anchor
-        ob = np.arange(-r - 1, r + 2, dtype=f32)
-        sb = ob.size
+        # residual deformation A (current offsets = A · rotation-predicted offsets): the template
+        # samples the anchor at  anchor + J · A⁻¹ · y
+        d = live.deform[gi]
+        a00, a01, a10, a11 = 1.0 + d[:, 0], d[:, 1], d[:, 2], 1.0 + d[:, 3]
+        adet = a00 * a11 - a01 * a10
+        i00, i01, i10, i11 = a11 / adet, -a01 / adet, -a10 / adet, a00 / adet
+        k00, k01 = j00 * i00 + j01 * i10, j00 * i01 + j01 * i11
+        k10, k11 = j10 * i00 + j11 * i10, j10 * i01 + j11 * i11
+        # --- template tiles (one remap per anchor image)
+        s = self.tile
+        half = s // 2
+        o = np.arange(s, dtype=f32) - half
         ax = (live.au[gi] - 0.5 + m).astype(f32)
         ay = (live.av[gi] - 0.5).astype(f32)
-        tmx = ((ax[:, None] + j01.astype(f32)[:, None] * ob)[:, :, None]
-               + (j00.astype(f32)[:, None] * ob)[:, None, :]).reshape(n, sb * sb)
-        tmy = ((ay[:, None] + j11.astype(f32)[:, None] * ob)[:, :, None]
-               + (j10.astype(f32)[:, None] * ob)[:, None, :]).reshape(n, sb * sb)
-        tb = np.empty((n, sb * sb), np.uint8)
+        tmx = ((ax[:, None] + k01.astype(f32)[:, None] * o)[:, :, None]
+               + (k00.astype(f32)[:, None] * o)[:, None, :]).reshape(n, s * s)
+        tmy = ((ay[:, None] + k11.astype(f32)[:, None] * o)[:, :, None]
+               + (k10.astype(f32)[:, None] * o)[:, None, :]).reshape(n, s * s)
+        tiles_t = np.empty((n, s * s), np.uint8)
         key = af * 2 + ma
         ukeys = np.unique(key)
         for k in ukeys:
             g = np.flatnonzero(key == k) if ukeys.size > 1 else slice(None)
-            tb[g] = cv2.remap(self.images.get(int(k // 2), int(k % 2)), tmx[g], tmy[g],
-                              cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        tb = tb.reshape(n, sb, sb).astype(f32)
-        tpl = tb[:, 1:-1, 1:-1].reshape(n, -1)
-        tx = (0.5 * (tb[:, 1:-1, 2:] - tb[:, 1:-1, :-2])).reshape(n, -1)
-        ty = (0.5 * (tb[:, 2:, 1:-1] - tb[:, :-2, 1:-1])).reshape(n, -1)
-        o = ob[1:-1]
+            tiles_t[g] = cv2.remap(self.images.get(int(k // 2), int(k % 2)), tmx[g], tmy[g],
+                                   cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        tiles_t = tiles_t.reshape(n, s, s)
+        # --- current tiles: cut at whole pixels around the predictions (KLT gets the fraction)
+        tiles_c = np.empty((n, s, s), np.uint8)
+        ox0 = np.zeros(n, np.int64)
+        oy0 = np.zeros(n, np.int64)
+        for mode in (_EQUIRECT, _ROTATED):
+            g = np.flatnonzero(mc == mode)
+            if g.size:
+                img = self.images.get(c, mode)
+                ox0[g] = np.clip(np.rint(x1[gi[g], 0]).astype(np.int64) - half, 0, img.shape[1] - s)
+                oy0[g] = np.clip(np.rint(x1[gi[g], 1]).astype(np.int64) - half, 0, img.shape[0] - s)
+                tiles_c[g] = sliding_window_view(img, (s, s))[oy0[g], ox0[g]]
+        lk_t = self._match_exposure(tiles_t, tiles_c) if prm.template_gain else tiles_t
+        # --- one KLT call (single level) on the two tile mosaics
+        cols = min(n, 64)
+        rows = -(-n // cols)
+
+        def mosaic(t):
+            full = np.zeros((rows * cols, s, s), np.uint8)
+            full[:n] = t
+            return np.ascontiguousarray(full.reshape(rows, cols, s, s).transpose(0, 2, 1, 3)
+                                        .reshape(rows * s, cols * s))
+
+        slot = np.arange(n)
+        tile_x, tile_y = (slot % cols) * s, (slot // cols) * s
+        centre = np.stack([tile_x + half, tile_y + half], axis=1).astype(f32)
+        start = np.stack([tile_x + (x1[gi, 0] - ox0), tile_y + (x1[gi, 1] - oy0)], axis=1).astype(f32)
+        res, st, err = self._klt(mosaic(lk_t), mosaic(tiles_c), centre, start, 0, self.twin)
+        pos = np.stack([res[:, 0] - tile_x + ox0, res[:, 1] - tile_y + oy0], axis=1).astype(f32)
+        shift = pos - x1[gi]
+        good = st & (err <= prm.template_max_error) & (np.hypot(shift[:, 0], shift[:, 1])
+                                                         <= prm.template_max_shift_px)
+        # --- residual deformation, re-estimated for a round-robin share of the points
+        if prm.template_affine:
+            sub = np.flatnonzero(good & ((live.tid[gi] + c) % prm.affine_every == 0))
+            if sub.size:
+                da, p2, ok2 = self._affine_step(lk_t[sub], pos[sub], mc[sub], c)
+                na00 = da[:, 0, 0] * a00[sub] + da[:, 0, 1] * a10[sub]
+                na01 = da[:, 0, 0] * a01[sub] + da[:, 0, 1] * a11[sub]
+                na10 = da[:, 1, 0] * a00[sub] + da[:, 1, 1] * a10[sub]
+                na11 = da[:, 1, 0] * a01[sub] + da[:, 1, 1] * a11[sub]
+                nd = np.stack([na00 - 1.0, na01, na10, na11 - 1.0], axis=1)
+                sh2 = p2 - x1[gi[sub]]
+                ok2 &= ((np.abs(nd).max(axis=1) <= prm.template_max_deform)
+                        & (np.hypot(sh2[:, 0], sh2[:, 1]) <= prm.template_max_shift_px))
+                upd = sub[ok2]
+                pos[upd] = p2[ok2]
+                live.deform[gi[upd]] = nd[ok2]
+        x1[gi[good]] = pos[good]
+        live.pending[gi[~good]] = True
+
+    def _affine_step(self, tiles: np.ndarray, pos: np.ndarray, modes: np.ndarray, c: int):
+        """One inverse-compositional Gauss–Newton step of an affine warp (with gain and bias),
+        vectorised: ``tiles`` (k, s, s) are the templates as used (already warped by the current
+        estimate), ``pos`` the converged positions (padded coordinates of frame c). Returns ΔA
+        (current = ΔA · template offsets), the corrected positions and a validity mask. The
+        deformation changes slowly, so one step per frame keeps up with it."""
+        prm = self.p
+        f32 = np.float32
+        k, s = tiles.shape[:2]
+        r = prm.template_win_size // 2
+        a, b = s // 2 - r, s // 2 + r + 1
+        t = tiles.astype(f32)
+        tpl = t[:, a:b, a:b].reshape(k, -1)
+        tx = (0.5 * (t[:, a:b, a + 1:b + 1] - t[:, a:b, a - 1:b - 1])).reshape(k, -1)
+        ty = (0.5 * (t[:, a + 1:b + 1, a:b] - t[:, a - 1:b - 1, a:b])).reshape(k, -1)
+        o = np.arange(-r, r + 1, dtype=f32)
         gx = np.tile(o, o.size)            # column offset of every window pixel
         gy = np.repeat(o, o.size)          # row offset
-        # photometric: the template is compared after removing its mean (the bias is estimated)
-        tmean = tpl.mean(axis=1, keepdims=True)
-        tz = tpl - tmean
-        # steepest-descent images and Gauss–Newton Hessians (inverse compositional: fixed)
-        if prm.template_affine:
-            sd = np.stack([tx * gx, tx * gy, ty * gx, ty * gy, tx, ty], axis=2)
-            npar = 6
+        # current patch at the converged positions
+        mx = pos[:, 0, None] + gx
+        my = pos[:, 1, None] + gy
+        iw = np.empty(mx.shape, f32)
+        for mode in (_EQUIRECT, _ROTATED):
+            g = np.flatnonzero(modes == mode)
+            if g.size:
+                g = slice(None) if g.size == k else g
+                iw[g] = cv2.remap(self.images.get(c, mode), mx[g], my[g], cv2.INTER_LINEAR,
+                                  borderMode=cv2.BORDER_REPLICATE)
+        tz = tpl - tpl.mean(axis=1, keepdims=True)
+        iz = iw - iw.mean(axis=1, keepdims=True)
+        if prm.template_gain:
+            gn = np.clip(np.einsum("np,np->n", iz, tz) / np.maximum(np.einsum("np,np->n", tz, tz), 1e-6),
+                         0.25, 4.0)
+            e = iz / gn[:, None] - tz
         else:
-            sd = np.stack([tx, ty], axis=2)
-            npar = 2
-        hess = np.matmul(sd.transpose(0, 2, 1), sd).astype(np.float64)
+            e = iz - tz
+        sd = (tx * gx, tx * gy, ty * gx, ty * gy, tx, ty)
+        hess = np.empty((k, 6, 6))
+        for i in range(6):
+            for j in range(i, 6):
+                hess[:, i, j] = hess[:, j, i] = np.einsum("np,np->n", sd[i], sd[j])
+        rhs = np.stack([np.einsum("np,np->n", sd[i], e) for i in range(6)], axis=1)
         diag = np.einsum("nii->ni", hess)
-        # mild ridge on the deformation parameters: ill-conditioned warps stay near their start
-        if npar == 6:
-            ridge = 1e-3 * diag[:, :4].mean(axis=1) + 1e-6
-            hess[:, np.arange(4), np.arange(4)] += ridge[:, None]
-        ok_h = np.linalg.det(hess[:, -2:, -2:]) > 1e-9 * np.maximum(diag[:, -2:].prod(axis=1), 1e-30)
-        hess[~ok_h] = np.eye(npar)
-        hinv = np.linalg.inv(hess).astype(f32)
-        # --- state: current-frame position and residual deformation A = I + D
-        pos = x1[gi].astype(f32).copy()
-        a = np.empty((n, 2, 2), f32)
-        d0 = live.deform[gi] if prm.template_affine else np.zeros((n, 4))
-        a[:, 0, 0], a[:, 0, 1], a[:, 1, 0], a[:, 1, 1] = 1 + d0[:, 0], d0[:, 1], d0[:, 2], 1 + d0[:, 3]
-        imgs = [(mode, np.flatnonzero(mc == mode)) for mode in (_EQUIRECT, _ROTATED)]
-        imgs = [(self.images.get(c, mode), g) for mode, g in imgs if g.size]
-        active = np.ones(n, bool)
-        err = np.zeros(n, f32)
-        gain = np.ones(n, f32)
-        for _ in range(prm.template_iterations):
-            idx = np.flatnonzero(active)
-            if idx.size == 0:
-                break
-            ai, pi = a[idx], pos[idx]
-            mx = pi[:, 0, None] + ai[:, 0, 0, None] * gx + ai[:, 0, 1, None] * gy
-            my = pi[:, 1, None] + ai[:, 1, 0, None] * gx + ai[:, 1, 1, None] * gy
-            iw = np.empty(mx.shape, f32)
-            for img, g in imgs:
-                sel = np.flatnonzero(np.isin(idx, g)) if len(imgs) > 1 else slice(None)
-                iw[sel] = cv2.remap(img, mx[sel], my[sel], cv2.INTER_LINEAR,
-                                    borderMode=cv2.BORDER_REPLICATE)
-            # gain and bias of the current patch relative to the template (exposure changes)
-            iz = iw - iw.mean(axis=1, keepdims=True)
-            if prm.template_gain:
-                var = np.einsum("np,np->n", tz[idx], tz[idx])
-                gn = np.einsum("np,np->n", iz, tz[idx]) / np.maximum(var, 1e-6)
-                gn = np.clip(gn, 0.25, 4.0)
-            else:
-                gn = np.ones(idx.size, f32)
-            e = iz / gn[:, None] - tz[idx]
-            err[idx] = np.abs(e).mean(axis=1)
-            gain[idx] = gn
-            b = np.einsum("npk,np->nk", sd[idx], e)
-            dp = np.einsum("nkj,nj->nk", hinv[idx], b)
-            dt = dp[:, -2:]
-            if npar == 6:
-                # W ← W ∘ W(Δp)⁻¹:  A ← A (I + ΔD)⁻¹,  c ← c − A Δt
-                m00, m01, m10, m11 = 1 + dp[:, 0], dp[:, 1], dp[:, 2], 1 + dp[:, 3]
-                dd = m00 * m11 - m01 * m10
-                dd = np.where(np.abs(dd) < 1e-6, 1e-6, dd)
-                inv = np.stack([m11, -m01, -m10, m00], axis=1).reshape(-1, 2, 2) / dd[:, None, None]
-                ai = np.matmul(ai, inv)
-                a[idx] = ai
-            pos[idx] = pi - np.einsum("nij,nj->ni", ai, dt)
-            active[idx] = np.hypot(dt[:, 0], dt[:, 1]) > prm.lk_epsilon
-        shift = pos - x1[gi]
-        d = np.stack([a[:, 0, 0] - 1, a[:, 0, 1], a[:, 1, 0], a[:, 1, 1] - 1], axis=1)
-        good = (ok_h & np.all(np.isfinite(pos), axis=1) & (err <= prm.template_max_error)
-                & (np.hypot(shift[:, 0], shift[:, 1]) <= prm.template_max_shift_px)
-                & (np.abs(d).max(axis=1) <= prm.template_max_deform))
-        x1[gi[good]] = pos[good]
-        live.deform[gi[good]] = d[good]
-        live.pending[gi[~good]] = True
+        hess[:, np.arange(4), np.arange(4)] += (1e-3 * diag[:, :4].mean(axis=1) + 1e-6)[:, None]
+        ok = np.linalg.det(hess[:, 4:, 4:]) > 1e-9 * np.maximum(diag[:, 4:].prod(axis=1), 1e-30)
+        hess[~ok] = np.eye(6)
+        dp = np.linalg.solve(hess, rhs[:, :, None])[:, :, 0].astype(f32)
+        # W ← W ∘ W(Δp)⁻¹:  ΔA = (I + ΔD)⁻¹,  p ← p − ΔA Δt
+        m00, m01, m10, m11 = 1 + dp[:, 0], dp[:, 1], dp[:, 2], 1 + dp[:, 3]
+        dd = m00 * m11 - m01 * m10
+        ok &= np.abs(dd) > 0.5
+        dd = np.where(ok, dd, f32(1.0))
+        da = np.stack([m11, -m01, -m10, m00], axis=1).reshape(-1, 2, 2) / dd[:, None, None]
+        p2 = pos - np.matmul(da, dp[:, 4:, None])[:, :, 0]
+        ok &= np.isfinite(p2).all(axis=1)
+        return da, p2, ok
 
     def _template_map(self, live: _Live, gi, cu, cv_, c: int):
         """Local affine map (2×2 per point) from current-copy pixels around ``(cu, cv_)`` in frame
@@ -939,6 +1000,29 @@ class _Tracker:
         pu, pv = pu.reshape(4, n), pv.reshape(4, n)
         return (0.5 * _wrap_half(pu[0] - pu[1], w), 0.5 * _wrap_half(pu[2] - pu[3], w),
                 0.5 * (pv[0] - pv[1]), 0.5 * (pv[2] - pv[3]))
+
+    def _match_exposure(self, tiles_t: np.ndarray, tiles_c: np.ndarray) -> np.ndarray:
+        """Templates with the mean and contrast of their current tiles (over the KLT window)
+        where these differ clearly (exposure, lighting); matching the statistics of two windows
+        that are not exactly aligned adds noise of its own, hence the threshold."""
+        n, s = tiles_t.shape[:2]
+        r = self.p.template_win_size // 2
+        a, b = s // 2 - r, s // 2 + r + 1
+        tt = tiles_t[:, a:b, a:b].reshape(n, -1).astype(np.float32)
+        ct = tiles_c[:, a:b, a:b].reshape(n, -1).astype(np.float32)
+        mt, mc = tt.mean(axis=1), ct.mean(axis=1)
+        st = np.sqrt(np.maximum(np.einsum("ij,ij->i", tt, tt) / tt.shape[1] - mt * mt, 0.0))
+        sc = np.sqrt(np.maximum(np.einsum("ij,ij->i", ct, ct) / ct.shape[1] - mc * mc, 0.0))
+        gain = np.clip(np.where(st > 1.0, sc / np.maximum(st, 1.0), 1.0), 0.25, 4.0)
+        fix = np.abs(np.log(gain)) > math.log(1.0 + self.p.template_gain_min)
+        fix |= np.abs(mc - mt) > 255.0 * self.p.template_gain_min
+        if not fix.any():
+            return tiles_t
+        out = tiles_t.copy()
+        t = tiles_t[fix].astype(np.float32)
+        out[fix] = np.clip(np.rint((t - mt[fix, None, None]) * gain[fix][:, None, None]
+                                   + mc[fix, None, None]), 0, 255).astype(np.uint8)
+        return out
 
     # --- detection -------------------------------------------------------------------------
     def detect(self, live: _Live, c: int) -> None:
@@ -1197,7 +1281,10 @@ def _main(argv=None) -> None:
     ap.add_argument("--frames", type=int, default=60)
     ap.add_argument("--repeat", type=int, default=3, help="report the fastest of this many runs")
     ap.add_argument("--cache", help="optional .npy file to keep the synthetic frames in")
+    ap.add_argument("--threads", type=int, default=0, help="OpenCV threads (0: OpenCV's default)")
     a = ap.parse_args(argv)
+    if a.threads:
+        cv2.setNumThreads(a.threads)
     h = a.width // 2
     if a.cache and os.path.exists(a.cache):
         frames = np.load(a.cache, allow_pickle=False)
