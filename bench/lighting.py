@@ -1,0 +1,251 @@
+"""HDR-recovery (ITM) benchmark: every method on every HDR map of ../shared/assets/hdr + synth maps.
+
+    python bench/lighting.py [--methods gamma,classical,learned] [--no-synth] [--out bench/results]
+
+For each ground-truth HDR map: an 8-bit LDR is made (auto exposure: median Rec.709 luminance → 0.18,
+clip at 1, sRGB OETF, round), each method recovers HDR from it, and lighting/hdr_metrics.py measures
+diffuse and glossy sphere renders (scale-invariant RMSE relative to the mean ground-truth render),
+the shadow-share error (share of ground irradiance from the brightest 0.5 % of the sky), and the sun
+direction error on sun scenes (only when lighting.key_light.estimate_key_light exists; else "n/a").
+Time is per frame at 1024×512 (the map's own size), wall clock, this machine. The maps in
+tools/train_itm.py HOLDOUT and the synthetic maps (seeds not used in training) were never seen by the
+learned model; the headline medians are over the held-out real maps. Skips cleanly when the maps are
+absent. Results: bench/results/lighting.md and lighting.json.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import tempfile
+import time
+from datetime import date
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from engine.io import read_hdr_image  # noqa: E402
+from engine.synth.tone import srgb_oetf  # noqa: E402
+from lighting.hdr_metrics import LUMA, lighting_errors  # noqa: E402
+
+HDR_DIR = ROOT.parent / "shared" / "assets" / "hdr"
+RESULTS = ROOT / "bench" / "results"
+SUN_SCENES = {"sky.hdr", "immenstadter_horn_1k.hdr", "kiara_1_dawn_1k.hdr"}
+BENCH_SYNTH = [(7, "sun"), (8, "lamp")]          # disjoint from tools/train_itm.py SYNTH_SEEDS
+METRICS = ("diffuse_si_rmse", "glossy_si_rmse", "shadow_share_error")
+
+
+def holdout() -> list[str]:
+    sys.path.insert(0, str(ROOT / "tools"))
+    from train_itm import HOLDOUT
+
+    return list(HOLDOUT)
+
+
+def make_ldr(hdr: np.ndarray, key: float = 0.18) -> np.ndarray:
+    lum = hdr @ LUMA.astype(np.float32)
+    med = float(np.median(lum))
+    if not med > 0:
+        med = max(float(lum.mean()), 1e-6)
+    x = np.clip(hdr * np.float32(key / med), 0.0, 1.0)
+    return np.clip(np.round(255.0 * srgb_oetf(x)), 0, 255).astype(np.uint8)
+
+
+def machine() -> dict:
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
+            "platform": platform.platform(), "date": date.today().isoformat(),
+            "command": " ".join(["python", "bench/lighting.py"] + sys.argv[1:])}
+
+
+def synth_maps() -> list[tuple[str, np.ndarray]]:
+    from engine.synth import gl_unavailable_reason, render_synthetic
+
+    if gl_unavailable_reason():
+        return []
+    out = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for seed, light in BENCH_SYNTH:
+            d = Path(tmp) / f"s{seed}"
+            render_synthetic(d, path="circle", frames=1, width=1024, seed=seed, light=light,
+                             samples=1, env_width=1024, crf=28)
+            out.append((f"synth_{light}_s{seed}", read_hdr_image(d / "env" / "frame_000000.exr")))
+    return out
+
+
+def key_light_fn():
+    try:
+        from lighting.key_light import estimate_key_light  # another engineer's module
+    except Exception:
+        return None
+    return estimate_key_light
+
+
+def sun_dir_gt(hdr: np.ndarray) -> np.ndarray:
+    """Ground-truth sun direction: luminance-weighted centroid of the brightest 0.01 % of pixels."""
+    from engine.geometry import pixel_grid_bearings
+
+    h, w = hdr.shape[:2]
+    lum = hdr @ LUMA.astype(np.float32)
+    thr = np.quantile(lum, 0.9999)
+    sel = lum >= thr
+    d = pixel_grid_bearings(w, h)[sel]
+    v = (d * lum[sel][:, None]).sum(0)
+    return v / np.linalg.norm(v)
+
+
+def sun_error(fn, est: np.ndarray, gt: np.ndarray):
+    if fn is None:
+        return None
+    try:
+        res = fn(est)
+        if isinstance(res, (list, tuple)):
+            if not res:
+                return "none found"
+            res = res[0]
+        d = None
+        for attr in ("direction", "dir", "bearing"):
+            if hasattr(res, attr):
+                d = np.asarray(getattr(res, attr), float)
+                break
+            if isinstance(res, dict) and attr in res:
+                d = np.asarray(res[attr], float)
+                break
+        if d is None:
+            d = np.asarray(res, float)
+        d = d.reshape(-1)[:3]
+        g = sun_dir_gt(gt)
+        from engine.geometry import angular_distance
+
+        return float(np.degrees(angular_distance(d / np.linalg.norm(d), g)))
+    except Exception:
+        return None
+
+
+def run(methods: list[str], use_synth: bool) -> dict:
+    from lighting.itm.api import recover_hdr
+
+    files = sorted(p for p in HDR_DIR.glob("*") if p.suffix.lower() in (".hdr", ".exr"))
+    maps = [(p.name, read_hdr_image(p)) for p in files]
+    if use_synth:
+        maps += synth_maps()
+    held = set(holdout())
+    kl = key_light_fn()
+    rows = []
+    for name, gt in maps:
+        ldr = make_ldr(gt)
+        for m in methods:
+            recover_hdr(ldr[:64, :128], m)               # warm up (session load) outside the timing
+            t0 = time.perf_counter()
+            est = recover_hdr(ldr, m)
+            dt = time.perf_counter() - t0
+            err = lighting_errors(est, gt)
+            sun = sun_error(kl, est, gt) if name in SUN_SCENES else None
+            row = {"map": name, "method": m, "heldout": name in held or name.startswith("synth_"),
+                   "real": not name.startswith("synth_"), "size": [int(gt.shape[1]), int(gt.shape[0])],
+                   "seconds": dt, "sun_error_deg": sun, **err}
+            rows.append(row)
+            print(f"{name:28s} {m:9s} diff {err['diffuse_si_rmse']:.3f} gloss {err['glossy_si_rmse']:.3f} "
+                  f"share {err['shadow_share_gt']:.3f}/{err['shadow_share_est']:.3f} "
+                  f"err {err['shadow_share_error']:.3f} {dt * 1000:.0f} ms", flush=True)
+    summary = {}
+    groups = {"heldout_real": lambda r: r["heldout"] and r["real"],
+              "heldout_all": lambda r: r["heldout"],
+              "all": lambda r: True}
+    for m in methods:
+        summary[m] = {}
+        for g, pred in groups.items():
+            sel = [r for r in rows if r["method"] == m and pred(r)]
+            summary[m][g] = {k: float(np.median([r[k] for r in sel])) for k in METRICS} if sel else {}
+            summary[m][g]["n"] = len(sel)
+        suns = [r["sun_error_deg"] for r in rows if r["method"] == m and isinstance(r["sun_error_deg"], float)]
+        summary[m]["sun_error_deg_median"] = float(np.median(suns)) if suns else "n/a"
+        ts = [r["seconds"] for r in rows if r["method"] == m and r["size"] == [1024, 512]]
+        summary[m]["seconds_per_1024x512"] = float(np.median(ts)) if ts else None
+    return {"schema_version": 1, "machine": machine(), "holdout": sorted(held),
+            "ldr": "median Rec.709 luminance → 0.18, clip to [0, 1], sRGB OETF, 8 bit",
+            "key_light": "lighting.key_light.estimate_key_light" if kl else "n/a (module absent)",
+            "summary": summary, "rows": rows}
+
+
+def write_md(res: dict, path: Path) -> None:
+    m = res["machine"]
+    lines = ["# Lighting benchmark: HDR recovery (inverse tone mapping)", "",
+             f"- Date: {m['date']}; machine: {m['cpu']}, {m['cores']} cores; Python {m['python']}",
+             f"- Command: `{m['command']}`",
+             f"- LDR: {res['ldr']}",
+             f"- Held-out maps (never seen in training): {', '.join(res['holdout'])}; synthetic maps "
+             "use seeds not in training.",
+             f"- Sun direction: {res['key_light']}", "",
+             "## Medians on the held-out real maps (targets: diffuse ≤ 0.20, shadow share ≤ 0.08)", "",
+             "| method | diffuse si-RMSE | glossy si-RMSE | shadow-share error | sun error (°) | s / 1024×512 frame |",
+             "|---|---|---|---|---|---|"]
+    for meth, s in res["summary"].items():
+        h = s["heldout_real"]
+        sun = s["sun_error_deg_median"]
+        sun = f"{sun:.1f}" if isinstance(sun, float) else sun
+        t = s["seconds_per_1024x512"]
+        t = "n/a" if t is None else f"{t:.3f}"
+        lines.append(f"| {meth} | {h['diffuse_si_rmse']:.3f} | {h['glossy_si_rmse']:.3f} | "
+                     f"{h['shadow_share_error']:.3f} | {sun} | {t} |")
+    lines.append("")
+    for meth, s in res["summary"].items():
+        h = s["heldout_real"]
+        ok_d, ok_s = h["diffuse_si_rmse"] <= 0.20, h["shadow_share_error"] <= 0.08
+        lines.append(f"- {meth}: diffuse target {'met' if ok_d else 'missed'}, shadow-share target "
+                     f"{'met' if ok_s else 'missed'}")
+    for g, title in (("heldout_all", "held-out real + synthetic"), ("all", "all maps (training maps included)")):
+        lines += ["", f"## Medians on {title}", "", "| method | n | diffuse | glossy | shadow share |",
+                  "|---|---|---|---|---|"]
+        for meth, s in res["summary"].items():
+            h = s[g]
+            lines.append(f"| {meth} | {h['n']} | {h['diffuse_si_rmse']:.3f} | {h['glossy_si_rmse']:.3f} "
+                         f"| {h['shadow_share_error']:.3f} |")
+    lines += ["", "## Per map", "", "| map | held out | method | diffuse | glossy | share gt | share est | "
+              "share err | sun (°) | ms |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in res["rows"]:
+        sun = r["sun_error_deg"]
+        sun = "n/a" if sun is None else (f"{sun:.1f}" if isinstance(sun, float) else sun)
+        lines.append(f"| {r['map']} | {'yes' if r['heldout'] else ''} | {r['method']} | {r['diffuse_si_rmse']:.3f} "
+                     f"| {r['glossy_si_rmse']:.3f} | {r['shadow_share_gt']:.3f} | {r['shadow_share_est']:.3f} "
+                     f"| {r['shadow_share_error']:.3f} | {sun} | {r['seconds'] * 1000:.0f} |")
+    path.write_text("\n".join(lines) + "\n")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--methods", default="gamma,classical,learned")
+    ap.add_argument("--no-synth", action="store_true")
+    ap.add_argument("--out", type=Path, default=RESULTS)
+    args = ap.parse_args(argv)
+    if not HDR_DIR.is_dir():
+        print(f"skipped: no HDR maps at {HDR_DIR}")
+        return 0
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    from lighting.itm.learned import model_available
+
+    if "learned" in methods and not model_available():
+        print("learned model missing (resources/models/itm.onnx): skipping that method")
+        methods.remove("learned")
+    res = run(methods, not args.no_synth)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "lighting.json").write_text(json.dumps(res, indent=2) + "\n")
+    write_md(res, args.out / "lighting.md")
+    print((args.out / "lighting.md").read_text())
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,126 @@
+"""HDR recovery (inverse tone mapping) of 8-bit 360° frames: ``recover_hdr``, ``load_ldr``, ``itm_file``.
+
+Methods: ``gamma`` (inverse sRGB only), ``classical`` (classical.py: inverse sRGB + saturated-blob
+expansion), ``learned`` (learned.py: ONNX model), ``auto`` = ``AUTO_METHOD``, the benchmark winner.
+Output is linear float32 RGB, scaled so that the LDR clip level is 1.0; always finite and ≥ 0.
+"""
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from engine.errors import InputError
+
+METHODS = ("auto", "learned", "classical", "gamma")
+# Winner of bench/results/lighting.md (python bench/lighting.py, 2026-12-13): on the held-out real
+# maps learned / classical / gamma = diffuse si-RMSE 0.264 / 0.326 / 0.531, glossy 1.09 / 1.25 / 1.44,
+# shadow-share error 0.127 / 0.112 / 0.319 (held-out real + synthetic: diffuse 0.172 / 0.440 / 0.531).
+AUTO_METHOD = "learned"
+HDR_EXTENSIONS = (".exr", ".hdr", ".pic")
+BLACK_CODE = 3       # every pixel ≤ this: nothing to recover
+WHITE_CODE = 252     # every pixel ≥ this in every channel: all clipped
+
+
+def _as_rgb8(img: np.ndarray, path=None) -> np.ndarray:
+    a = np.asarray(img)
+    if a.ndim == 2:
+        a = np.repeat(a[..., None], 3, axis=2)
+    if a.ndim != 3 or a.shape[2] not in (1, 3, 4) or a.shape[0] < 2 or a.shape[1] < 2:
+        raise InputError(f"expected an (H, W, 3) RGB image, got shape {a.shape}", path)
+    if a.shape[2] == 1:
+        a = np.repeat(a, 3, axis=2)
+    a = a[..., :3]
+    if a.dtype == np.uint16:
+        a = np.round(a.astype(np.float64) / 257.0).astype(np.uint8)
+    elif a.dtype != np.uint8:
+        if np.issubdtype(a.dtype, np.floating):
+            raise InputError("expected 8-bit LDR codes; a float image is already HDR (linear) and "
+                             "needs no inverse tone mapping", path)
+        a = np.clip(a, 0, 255).astype(np.uint8)
+    return np.ascontiguousarray(a)
+
+
+def validate_ldr(ldr: np.ndarray, path=None) -> np.ndarray:
+    """uint8 (H, W, 3) or an InputError for images with nothing to recover."""
+    a = _as_rgb8(ldr, path)
+    if int(a.max()) <= BLACK_CODE:
+        raise InputError("the image is all black: there is no light to recover HDR from", path)
+    if int(a.min()) >= WHITE_CODE:
+        raise InputError("the image is all white (completely overexposed): there is no detail to "
+                         "recover HDR from", path)
+    return a
+
+
+def recover_hdr(ldr_uint8_rgb: np.ndarray, method: str = "auto") -> np.ndarray:
+    """(H, W, 3) uint8 sRGB → (H, W, 3) float32 linear HDR (clip level 1), never NaN/inf."""
+    if method not in METHODS:
+        raise InputError(f"unknown ITM method {method!r}; valid: {', '.join(METHODS)}")
+    ldr = validate_ldr(ldr_uint8_rgb)
+    if method == "auto":
+        method = resolve_auto()
+    if method == "gamma":
+        from .classical import inverse_gamma
+
+        out = inverse_gamma(ldr)
+    elif method == "classical":
+        from .classical import classical_itm
+
+        out = classical_itm(ldr)
+    else:
+        from .learned import learned_itm
+
+        out = learned_itm(ldr)
+    out = np.nan_to_num(np.asarray(out, np.float32), nan=0.0, posinf=0.0, neginf=0.0)
+    return np.ascontiguousarray(np.maximum(out, 0.0))
+
+
+def resolve_auto() -> str:
+    """``AUTO_METHOD``, or ``classical`` when the learned model file is missing."""
+    if AUTO_METHOD == "learned":
+        from .learned import model_available
+
+        if not model_available():
+            return "classical"
+    return AUTO_METHOD
+
+
+def load_ldr(path: str | os.PathLike) -> np.ndarray:
+    """Read an 8-bit PNG/JPEG (etc.) as uint8 RGB; InputError for HDR files and unusable images."""
+    import cv2
+
+    path = Path(path)
+    if path.suffix.lower() in HDR_EXTENSIONS:
+        raise InputError("the image is already HDR (linear radiance); it needs no inverse tone "
+                         "mapping — use it directly as an environment map", path)
+    if not path.is_file():
+        raise InputError("file not found", path)
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise InputError("cannot read the image (expected PNG or JPEG)", path)
+    if img.dtype in (np.float32, np.float64):
+        raise InputError("the image is already HDR (float pixels); it needs no inverse tone mapping",
+                         path)
+    if img.ndim == 3:
+        img = img[..., [2, 1, 0]] if img.shape[2] >= 3 else img
+    return validate_ldr(img, path)
+
+
+def itm_file(in_path, out_path, method: str = "auto") -> dict:
+    """Read an LDR image, recover HDR, write an EXR atomically; returns stats for the CLI."""
+    from engine.io import write_exr
+
+    t0 = time.perf_counter()
+    ldr = load_ldr(in_path)
+    used = resolve_auto() if method == "auto" else method
+    hdr = recover_hdr(ldr, used)
+    peak = float(hdr.max())
+    write_exr(out_path, hdr, half=peak < 60000.0)
+    return {"input": str(in_path), "output": str(out_path), "method": used,
+            "width": int(ldr.shape[1]), "height": int(ldr.shape[0]),
+            "saturated_fraction": float((ldr.max(axis=-1) >= 250).mean()),
+            "max": peak, "mean": float(hdr.mean()), "dynamic_range_over_clip": peak,
+            "exr_dtype": "half" if peak < 60000.0 else "float32",
+            "seconds": round(time.perf_counter() - t0, 3)}

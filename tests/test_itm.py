@@ -1,0 +1,138 @@
+"""lighting.itm: classical and learned inverse tone mapping, input validation, never NaN."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from engine.errors import InputError
+from engine.synth.tone import srgb_eotf, srgb_oetf
+from lighting.itm import itm_file, load_ldr, recover_hdr
+from lighting.itm.classical import classical_itm, inverse_gamma
+from lighting.itm.learned import MODEL_PATH, learned_itm, model_available
+
+
+def _scene(w=256, seed=0):
+    """A smooth sky with a small very bright 'sun' and a larger moderately bright window."""
+    rng = np.random.default_rng(seed)
+    h = w // 2
+    yy, xx = np.mgrid[0:h, 0:w]
+    hdr = (0.2 + 0.3 * (1 - yy / h))[..., None] * np.array([0.8, 0.9, 1.1]) * rng.uniform(0.9, 1.1, (h, w, 1))
+    hdr[(yy - 20) ** 2 + (xx - 60) ** 2 < 16] = 500.0
+    hdr[50:70, 150:190] = 3.0
+    return hdr.astype(np.float32)
+
+
+def _ldr(hdr):
+    return np.clip(np.round(255 * srgb_oetf(np.clip(hdr, 0, 1))), 0, 255).astype(np.uint8)
+
+
+def test_classical_expands_saturated_and_keeps_the_rest():
+    ldr = _ldr(_scene())
+    out = classical_itm(ldr)
+    lin = inverse_gamma(ldr)
+    assert out.dtype == np.float32 and np.all(np.isfinite(out)) and out.min() >= 0
+    sat = ldr.max(-1) >= 250
+    unsat = ldr.max(-1) < 230
+    assert out[sat].max() > 1.5
+    assert np.allclose(out[unsat], lin[unsat], atol=1e-6)
+    assert np.allclose(lin, srgb_eotf(ldr / 255.0), atol=1e-6)
+    # the small bright blob gets more per-pixel boost than the big window
+    assert out[18:23, 58:63].mean() > out[52:68, 152:188].mean()
+
+
+def test_classical_is_monotone_in_the_code():
+    ramp = np.tile(np.arange(256, dtype=np.uint8)[None, :, None], (8, 1, 3))
+    out = classical_itm(ramp)[4, :, 0]
+    assert np.all(np.diff(out[:250]) >= 0)
+    assert np.all(np.isfinite(out))
+
+
+def test_methods_give_finite_nonnegative_hdr():
+    ldr = _ldr(_scene())
+    for m in ("gamma", "classical", "auto"):
+        out = recover_hdr(ldr, m)
+        assert out.shape == ldr.shape and out.dtype == np.float32
+        assert np.all(np.isfinite(out)) and out.min() >= 0
+
+
+@pytest.mark.skipif(not model_available(), reason=f"learned model not trained yet ({MODEL_PATH})")
+def test_learned_model_runs_on_256x128():
+    ldr = _ldr(_scene())
+    out = learned_itm(ldr)
+    assert out.shape == (128, 256, 3) and np.all(np.isfinite(out)) and out.min() >= 0
+    unsat = ldr.max(-1) < 230
+    assert np.allclose(out[unsat], inverse_gamma(ldr)[unsat], atol=1e-6)
+    assert out[ldr.max(-1) == 255].max() > 1.0
+    out2 = recover_hdr(ldr, "learned")
+    assert np.array_equal(out, out2)
+
+
+def test_bad_inputs_raise_input_error(tmp_path):
+    import cv2
+
+    black = tmp_path / "black.png"
+    white = tmp_path / "white.jpg"
+    cv2.imwrite(str(black), np.zeros((32, 64, 3), np.uint8))
+    cv2.imwrite(str(white), np.full((32, 64, 3), 255, np.uint8))
+    with pytest.raises(InputError, match="all black") as e:
+        load_ldr(black)
+    assert e.value.path == str(black)
+    with pytest.raises(InputError, match="all white") as e:
+        load_ldr(white)
+    assert "white.jpg" in str(e.value)
+    from engine.io import write_exr
+
+    exr = tmp_path / "env.exr"
+    write_exr(exr, np.ones((8, 16, 3), np.float32))
+    with pytest.raises(InputError, match="already HDR"):
+        load_ldr(exr)
+    with pytest.raises(InputError, match="already HDR"):
+        itm_file(exr, tmp_path / "out.exr")
+    with pytest.raises(InputError):
+        load_ldr(tmp_path / "missing.png")
+    with pytest.raises(InputError, match="already HDR"):
+        recover_hdr(np.ones((8, 16, 3), np.float32))
+    with pytest.raises(InputError, match="unknown ITM method"):
+        recover_hdr(_ldr(_scene(64)), "magic")
+    assert not (tmp_path / "out.exr").exists()
+
+
+def test_itm_file_writes_exr(tmp_path):
+    import cv2
+
+    from engine.io import read_hdr_image
+
+    ldr = _ldr(_scene())
+    src = tmp_path / "frame.png"
+    cv2.imwrite(str(src), ldr[..., ::-1])
+    stats = itm_file(src, tmp_path / "frame.exr", method="classical")
+    out = read_hdr_image(tmp_path / "frame.exr")
+    assert out.shape == ldr.shape and np.all(np.isfinite(out))
+    assert stats["method"] == "classical" and stats["max"] > 1.0
+    assert np.allclose(load_ldr(src), ldr)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(arrays(np.uint8, st.tuples(st.integers(2, 24), st.integers(2, 48), st.just(3))),
+       st.sampled_from(["gamma", "classical", "learned", "auto"]))
+def test_recover_hdr_never_nan(img, method):
+    if method == "learned" and not model_available():
+        method = "classical"
+    try:
+        out = recover_hdr(img, method)
+    except InputError:
+        assert img.max() <= 3 or img.min() >= 252
+        return
+    assert out.shape == img.shape and np.all(np.isfinite(out)) and out.min() >= 0
+
+
+@pytest.mark.parametrize("fill", [0, 255])
+def test_pathological_saturation_patterns(fill):
+    img = np.full((16, 32, 3), fill, np.uint8)
+    img[::2, ::3] = 255 - fill
+    for m in ("gamma", "classical", "learned" if model_available() else "classical"):
+        out = recover_hdr(img, m)
+        assert np.all(np.isfinite(out)) and out.min() >= 0

@@ -1,0 +1,483 @@
+"""Train the learned inverse-tone-mapping model and export it to resources/models/itm.onnx.
+
+    .venv/bin/pip install torch==2.13.0 onnx          # training only; the product needs onnxruntime
+    nice -n 10 .venv/bin/python tools/train_itm.py [--minutes 15] [--seed 0]
+
+Reproducible: every random choice comes from ``numpy.random.default_rng(seed)`` / ``torch.manual_seed``
+and one CPU thread; the only non-determinism left is the wall-clock training budget (``--minutes``
+bounds the time; ``--steps`` fixes the number of steps instead, which is bit-reproducible).
+
+Data (built here, nothing downloaded):
+- the HDR maps in ../shared/assets/hdr except the fixed hold-out list ``HOLDOUT`` (never read);
+- ``engine.synth.render_synthetic`` renders of a few small synthetic rooms (sun and lamp; seeds
+  ``SYNTH_SEEDS``, disjoint from the benchmark's), their env/frame_*.exr ground-truth HDR maps.
+Each sample: random rotation (``engine.geometry.rotate_equirect``: any yaw, small pitch/roll), mirror,
+optional 2× downscale, auto exposure (median luminance → key ∈ [0.08, 0.45]), a camera curve (sRGB,
+pure gamma 1.8–2.4, or the extended-Reinhard shoulder of engine/synth/tone.py with white 2–24 then
+sRGB), clipping and 8-bit quantisation; then the features of ``lighting.itm.features`` at 128×64.
+Yaw rolls and flips are re-applied per batch (exact on the sphere).
+
+Model: a small U-Net on the 128×64 sphere (columns wrap at the seam) with a global-context branch;
+it predicts log y ≥ 0, the radiance of the saturated part of each cell in clip units; the HDR is
+``lin + soft_mask · (y − 1)`` (unsaturated pixels stay inverse sRGB). Loss: multi-scale
+solid-angle-weighted log-L1 of the map (128, 32, 8 px wide) + scale-invariant error of diffuse
+and glossy sphere renders + |shadow share error| (lighting/hdr_metrics.py definitions).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import sys
+import tempfile
+import time
+from datetime import date
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from engine.geometry import rotate_equirect, rotation_from_rotvec  # noqa: E402
+from engine.io import read_hdr_image  # noqa: E402
+from lighting.hdr_metrics import (DEFAULT_VIEWS, LUMA, _kernels, downsample_env,  # noqa: E402
+                                  solid_angle_weights)
+from lighting.itm import features as F  # noqa: E402
+
+HDR_DIR = ROOT.parent / "shared" / "assets" / "hdr"
+# Never read by this script: the benchmark's "never seen in training" maps.
+HOLDOUT = ["venice.hdr", "immenstadter_horn_1k.hdr", "hall.hdr", "forest_slope_1k.hdr",
+           "empty_warehouse_01_1k.hdr"]
+SYNTH_SEEDS = [(101, "sun"), (102, "lamp"), (103, "sun"), (104, "lamp"), (105, "sun"), (106, "lamp")]
+MODEL_PATH = ROOT / "resources" / "models" / "itm.onnx"
+CARD_PATH = ROOT / "resources" / "models" / "ITM_MODEL_CARD.md"
+
+
+# ------------------------------------------------------------------------------------------ data
+def load_maps(use_synth: bool, log) -> list[tuple[str, np.ndarray]]:
+    maps = []
+    files = sorted(p for p in HDR_DIR.glob("*") if p.suffix.lower() in (".hdr", ".exr"))
+    for p in files:
+        if p.name in HOLDOUT:
+            continue
+        img = read_hdr_image(p)
+        if img.shape[:2] != (512, 1024):
+            img = downsample_env(img, 1024) if img.shape[1] >= 1024 else _upsize(img)
+        maps.append((p.name, img))
+    log(f"real training maps: {[n for n, _ in maps]}")
+    if use_synth:
+        from engine.synth import gl_unavailable_reason, render_synthetic
+
+        why = gl_unavailable_reason()
+        if why:
+            log(f"no synthetic renders (no GL: {why})")
+        else:
+            with tempfile.TemporaryDirectory() as tmp:
+                for seed, light in SYNTH_SEEDS:
+                    out = Path(tmp) / f"s{seed}"
+                    render_synthetic(out, path="circle", frames=2, width=1024, seed=seed, light=light,
+                                     samples=1, env_width=1024, crf=28)
+                    for k, exr in enumerate(sorted((out / "env").glob("*.exr"))):
+                        maps.append((f"synth_{light}_s{seed}_f{k}", read_hdr_image(exr)))
+            log(f"synthetic maps: {len(maps) - len(files) + len(HOLDOUT)}")
+    return maps
+
+
+def _upsize(img):
+    import cv2
+
+    return cv2.resize(img, (1024, 512), interpolation=cv2.INTER_LINEAR)
+
+
+def _srgb_oetf32(y: np.ndarray) -> np.ndarray:
+    y = np.clip(y, 0.0, 1.0).astype(np.float32)
+    return np.where(y <= 0.0031308, 12.92 * y, 1.055 * np.power(np.maximum(y, 0.0031308), 1 / 2.4) - 0.055)
+
+
+def camera_curve(x: np.ndarray, rng) -> tuple[np.ndarray, str]:
+    """8-bit codes through a random camera curve (sRGB / pure gamma / Reinhard shoulder + sRGB)."""
+    kind = rng.choice(["srgb", "gamma", "reinhard"], p=[0.4, 0.3, 0.3])
+    x = np.maximum(x, 0.0).astype(np.float32)
+    if kind == "srgb":
+        e = _srgb_oetf32(x)
+        name = "srgb"
+    elif kind == "gamma":
+        g = rng.uniform(1.8, 2.4)
+        e = np.power(np.clip(x, 0, 1), np.float32(1.0 / g))
+        name = f"gamma{g:.2f}"
+    else:
+        w = np.float32(rng.uniform(2.0, 24.0))
+        y = x * (1.0 + x / (w * w)) / (1.0 + x)
+        e = _srgb_oetf32(y)
+        name = f"reinhard{w:.1f}"
+    return np.clip(np.round(255.0 * e), 0, 255).astype(np.uint8), name
+
+
+def make_sample(hdr: np.ndarray, rng) -> np.ndarray:
+    """One (8, 64, 128) float32 sample: lin_low (3), soft mask, white mask, ground truth (3)."""
+    h, w = hdr.shape[:2]
+    img = np.roll(hdr, int(rng.integers(0, w)), axis=1)            # yaw: exact column roll
+    if rng.random() < 0.5:                                          # small pitch/roll
+        rv = np.array([rng.normal(0, 0.08), 0.0, rng.normal(0, 0.08)])
+        img = rotate_equirect(img, rotation_from_rotvec(rv))
+    if rng.random() < 0.5:
+        img = img[:, ::-1]
+    if rng.random() < 0.25:
+        img = downsample_env(img, w // 2)
+    img = np.ascontiguousarray(img, dtype=np.float32)
+    lum = img @ LUMA.astype(np.float32)
+    med = float(np.median(lum))
+    if not med > 0:
+        med = max(float(lum.mean()), 1e-6)
+    key = math.exp(rng.uniform(math.log(0.08), math.log(0.45)))
+    x = img * np.float32(key / med)
+    ldr, _ = camera_curve(x, rng)
+    lin_low, m_low, w_low = F.lowres_stack(ldr)
+    gt_low = downsample_env(x, F.MODEL_W)
+    return np.concatenate([lin_low, m_low[..., None], w_low[..., None], gt_low], -1).transpose(2, 0, 1)
+
+
+def build_dataset(maps, n: int, seed: int, max_seconds: float, log) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    order = rng.permutation(np.resize(np.arange(len(maps)), n))
+    out = []
+    t0 = time.time()
+    for i, k in enumerate(order):
+        out.append(make_sample(maps[k][1], rng).astype(np.float32))
+        if time.time() - t0 > max_seconds:
+            log(f"dataset: stopped at {i + 1} samples (time budget)")
+            break
+    data = np.stack(out)
+    log(f"dataset: {len(data)} samples in {time.time() - t0:.0f} s")
+    return data
+
+
+# ----------------------------------------------------------------------------------------- model
+def build_model(torch):
+    nn = torch.nn
+    Fn = torch.nn.functional
+
+    def wrap(x):  # columns wrap at the seam; rows are zero-padded by the conv
+        return torch.cat([x[..., -1:], x, x[..., :1]], dim=-1)
+
+    class Conv(nn.Module):
+        def __init__(self, cin, cout, stride=1):
+            super().__init__()
+            self.c = nn.Conv2d(cin, cout, 3, stride=stride, padding=(1, 0))
+            self.stride = stride
+
+        def forward(self, x):
+            return Fn.leaky_relu(self.c(wrap(x)), 0.1)
+
+    class Block(nn.Module):
+        def __init__(self, cin, cout, stride=1):
+            super().__init__()
+            self.a = Conv(cin, cout, stride)
+            self.b = Conv(cout, cout)
+
+        def forward(self, x):
+            return self.b(self.a(x))
+
+    class UNet(nn.Module):
+        def __init__(self, ch=(12, 24, 32, 48, 64)):
+            super().__init__()
+            self.e0 = Block(F.N_IN, ch[0])
+            self.e1 = Block(ch[0], ch[1], 2)
+            self.e2 = Block(ch[1], ch[2], 2)
+            self.e3 = Block(ch[2], ch[3], 2)
+            self.e4 = Block(ch[3], ch[4], 2)
+            self.g = nn.Linear(ch[4], ch[4])
+            self.d3 = Block(ch[4] * 2 + ch[3], ch[3])
+            self.d2 = Block(ch[3] + ch[2], ch[2])
+            self.d1 = Block(ch[2] + ch[1], ch[1])
+            self.d0 = Block(ch[1] + ch[0], ch[0])
+            self.head = nn.Conv2d(ch[0], 3, 1)
+
+        def forward(self, x):
+            x0 = self.e0(x)
+            x1 = self.e1(x0)
+            x2 = self.e2(x1)
+            x3 = self.e3(x2)
+            x4 = self.e4(x3)
+            g = Fn.leaky_relu(self.g(x4.mean(dim=(2, 3))), 0.1)[:, :, None, None].expand_as(x4)
+            up = lambda t, ref: Fn.interpolate(t, size=ref.shape[-2:], mode="bilinear", align_corners=False)
+            y = self.d3(torch.cat([up(torch.cat([x4, g], 1), x3), x3], 1))
+            y = self.d2(torch.cat([up(y, x2), x2], 1))
+            y = self.d1(torch.cat([up(y, x1), x1], 1))
+            y = self.d0(torch.cat([up(y, x0), x0], 1))
+            z = self.head(y)
+            # smooth clamp of log y to [0, MAX_LOG_GAIN]: a hard clamp has no gradient and can kill
+            return Fn.softplus(z) - Fn.softplus(z - F.MAX_LOG_GAIN)
+
+    return UNet()
+
+
+class Loss:
+    def __init__(self, torch):
+        self.t = torch
+        h, w = F.MODEL_H, F.MODEL_W
+        self.sa = torch.tensor(solid_angle_weights(h, w), dtype=torch.float32).expand(h, w).contiguous()
+        kd, kg = _kernels(64, 16, tuple(float(v) for v in DEFAULT_VIEWS), 64.0)
+        self.kd = torch.tensor(kd)
+        self.kg = torch.tensor(kg)
+        lat = 0.5 * np.pi - np.pi * (np.arange(h) + 0.5) / h
+        cos_up = np.repeat(np.maximum(np.sin(lat), 0.0)[:, None], w, 1)
+        self.cos_up = torch.tensor(cos_up, dtype=torch.float32)
+        self.upper = h // 2
+        self.luma = torch.tensor(LUMA, dtype=torch.float32)
+
+    def pool(self, img, k):
+        t = self.t
+        num = t.nn.functional.avg_pool2d(img * self.sa, k)
+        den = t.nn.functional.avg_pool2d(self.sa[None, None], k)
+        return num / den, den[0, 0] * k * k
+
+    def share(self, img):
+        t = self.t
+        u = self.upper
+        y = t.einsum("bchw,c->bhw", img[:, :, :u], self.luma).flatten(1)
+        sa = self.sa[:u].flatten()
+        contrib = y * (self.cos_up[:u].flatten() * sa)
+        total = contrib.sum(1) + 1e-12
+        order = t.argsort(y.detach(), dim=1, descending=True)
+        sa_s = sa[order]
+        c_s = t.gather(contrib, 1, order)
+        before = t.cumsum(sa_s, 1) - sa_s
+        budget = 0.005 * float(sa.sum())
+        wgt = t.clamp((budget - before) / sa_s, 0.0, 1.0)
+        return (wgt * c_s).sum(1) / total
+
+    def __call__(self, pred, gt):
+        t = self.t
+        total = 0.0
+        parts = {}
+        for k in (1, 4, 16):
+            p, sw = self.pool(pred, k)
+            g, _ = self.pool(gt, k)
+            l1 = (t.abs(t.log(p + 0.02) - t.log(g + 0.02)) * sw).sum((1, 2, 3)) / (3 * sw.sum())
+            parts[f"log{k}"] = l1.mean()
+            total = total + l1.mean()
+            if k == 1:
+                pass
+        p2, _ = self.pool(pred, 2)
+        g2, _ = self.pool(gt, 2)
+        pe = p2.flatten(2).transpose(1, 2)   # (B, 2048, 3)
+        ge = g2.flatten(2).transpose(1, 2)
+        for name, ker, wgt in (("diff", self.kd, 1.0), ("gloss", self.kg, 0.3)):
+            rp = t.matmul(ker, pe).flatten(1)
+            rg = t.matmul(ker, ge).flatten(1)
+            alpha = (rp * rg).sum(1) / ((rp * rp).sum(1) + 1e-12)
+            err = t.sqrt(((alpha[:, None] * rp - rg) ** 2).mean(1) + 1e-12) / (rg.mean(1) + 1e-12)
+            parts[name] = err.mean()
+            total = total + wgt * err.mean()
+        sh = t.abs(self.share(pred) - self.share(gt))
+        parts["share"] = sh.mean()
+        total = total + 2.0 * sh.mean()
+        return total, parts
+
+
+def compose(torch, batch, logy):
+    lin = batch[:, 0:3]
+    m = batch[:, 3:4]
+    return lin + m * (torch.exp(logy) - 1.0)
+
+
+def to_inputs(torch, batch):
+    enc = torch.clamp(batch[:, 0:3], 0.0, 1.0) ** (1.0 / 2.2)
+    h, w = batch.shape[-2:]
+    lat = 0.5 * np.pi - np.pi * (np.arange(h) + 0.5) / h
+    latc = torch.tensor(np.sin(lat), dtype=torch.float32)[None, None, :, None].expand(batch.shape[0], 1, h, w)
+    return torch.cat([enc, batch[:, 3:5], latc], 1)
+
+
+# ------------------------------------------------------------------------------------------ main
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--minutes", type=float, default=15.0, help="training time budget (after the data)")
+    ap.add_argument("--steps", type=int, default=0, help="fixed number of steps (overrides --minutes)")
+    ap.add_argument("--samples", type=int, default=1600)
+    ap.add_argument("--data-minutes", type=float, default=4.0)
+    ap.add_argument("--batch", type=int, default=12)
+    ap.add_argument("--lr", type=float, default=1e-3)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--no-synth", action="store_true")
+    ap.add_argument("--cache", type=Path, default=None, help="NPZ to keep/reuse the built samples")
+    ap.add_argument("--out", type=Path, default=MODEL_PATH)
+    ap.add_argument("--card", type=Path, default=CARD_PATH)
+    ap.add_argument("--update-card", type=Path, default=None, metavar="BENCH_JSON",
+                    help="only rewrite the model card from itm.json + bench/results/lighting.json")
+    args = ap.parse_args(argv)
+    if args.update_card:
+        meta = json.loads(args.out.with_suffix(".json").read_text())
+        summ = json.loads(args.update_card.read_text())["summary"]
+        bench = {}
+        for m, s in summ.items():
+            h = s["heldout_real"]
+            t = s.get("seconds_per_1024x512")
+            bench[m] = (f"diffuse si-RMSE {h['diffuse_si_rmse']:.3f}, glossy {h['glossy_si_rmse']:.3f}, "
+                        f"shadow-share error {h['shadow_share_error']:.3f}, "
+                        f"{'n/a' if t is None else f'{t:.3f}'} s per 1024×512 frame (n = {h['n']})")
+        write_card(args.card, meta, bench)
+        return 0
+
+    import torch
+
+    torch.set_num_threads(1)
+    torch.manual_seed(args.seed)
+    t_start = time.time()
+    log_lines: list[str] = []
+
+    def log(msg):
+        line = f"[{time.time() - t_start:7.1f}s] {msg}"
+        print(line, flush=True)
+        log_lines.append(line)
+
+    if not HDR_DIR.is_dir():
+        print(f"no HDR maps at {HDR_DIR}", file=sys.stderr)
+        return 2
+    maps = load_maps(not args.no_synth, log)
+    if args.cache and args.cache.is_file():
+        data = np.load(args.cache, allow_pickle=False)["data"]
+        log(f"dataset: {len(data)} samples from {args.cache}")
+    else:
+        data = build_dataset(maps, args.samples, args.seed, args.data_minutes * 60.0, log)
+        if args.cache:
+            np.savez(args.cache, data=data.astype(np.float32))
+    data_t = torch.tensor(data)
+    n_val = max(len(data) // 20, 8)
+    val, train = data_t[:n_val], data_t[n_val:]
+
+    model = build_model(torch)
+    n_params = sum(p.numel() for p in model.parameters())
+    log(f"model: {n_params} parameters")
+    loss_fn = Loss(torch)
+    opt = torch.optim.Adam(model.parameters(), lr=args.lr)
+    rng = np.random.default_rng(args.seed + 1)
+    budget = args.minutes * 60.0
+    t_train = time.time()
+    step = 0
+    history = []
+    while True:
+        frac = step / args.steps if args.steps else (time.time() - t_train) / budget
+        if frac >= 1.0:
+            break
+        for g in opt.param_groups:
+            g["lr"] = args.lr * (0.05 + 0.95 * 0.5 * (1 + math.cos(math.pi * min(frac, 1.0))))
+        idx = rng.integers(0, len(train), args.batch)
+        b = train[idx]
+        shift = int(rng.integers(0, F.MODEL_W))
+        b = torch.roll(b, shift, dims=3)
+        if rng.random() < 0.5:
+            b = torch.flip(b, dims=(3,))
+        pred = compose(torch, b, model(to_inputs(torch, b)))
+        loss, parts = loss_fn(pred, b[:, 5:8])
+        opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 1.0)
+        opt.step()
+        if step % 100 == 0:
+            with torch.no_grad():
+                vp = compose(torch, val, model(to_inputs(torch, val)))
+                vl, vparts = loss_fn(vp, val[:, 5:8])
+            history.append({"step": step, "loss": loss.item(), "val": float(vl)})
+            log(f"step {step} lr {opt.param_groups[0]['lr']:.2e} loss {loss.item():.4f} val {float(vl):.4f} "
+                + " ".join(f"{k} {float(v):.3f}" for k, v in vparts.items()))
+        step += 1
+    log(f"trained {step} steps in {time.time() - t_train:.0f} s")
+
+    model.eval()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = args.out.with_suffix(".tmp.onnx")
+    dummy = torch.zeros(1, F.N_IN, F.MODEL_H, F.MODEL_W)
+    torch.onnx.export(model, dummy, str(tmp), input_names=["x"], output_names=["log_y"],
+                      opset_version=17, dynamo=False)
+    os.replace(tmp, args.out)
+    size = args.out.stat().st_size
+    log(f"exported {args.out} ({size / 1e6:.2f} MB)")
+
+    with torch.no_grad():
+        vp = compose(torch, val, model(to_inputs(torch, val)))
+        vl, vparts = loss_fn(vp, val[:, 5:8])
+    meta = {"schema_version": 1, "date": date.today().isoformat(),
+            "command": " ".join(["python", "tools/train_itm.py"] + (argv if argv is not None else sys.argv[1:])),
+            "seed": args.seed, "steps": step, "batch": args.batch, "samples": int(len(data)), "parameters": int(n_params),
+            "onnx_bytes": int(size), "holdout": HOLDOUT, "train_maps": [n for n, _ in maps],
+            "val_loss": float(vl), "val_parts": {k: float(v) for k, v in vparts.items()},
+            "machine": {"cpu": _cpu(), "cores": os.cpu_count(), "python": platform.python_version(),
+                        "torch": torch.__version__},
+            "wall_seconds": round(time.time() - t_start, 1), "history": history}
+    (args.out.with_suffix(".json")).write_text(json.dumps(meta, indent=2) + "\n")
+    write_card(args.card, meta)
+    log(f"wrote {args.card}")
+    return 0
+
+
+def _cpu() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def write_card(path: Path, meta: dict, bench: dict | None = None) -> None:
+    real = [n for n in meta["train_maps"] if not n.startswith("synth_")]
+    synth = [n for n in meta["train_maps"] if n.startswith("synth_")]
+    lines = [
+        "# ITM model card: resources/models/itm.onnx",
+        "",
+        "Learned inverse tone mapping for 360° equirect LDR frames (`lighting.itm`, method `learned`).",
+        "",
+        "## What it does",
+        "Input (1, 6, 64, 128): the frame's inverse-sRGB linear RGB (area-averaged to 128×64 with",
+        "solid-angle weights, encoded x^(1/2.2)), the soft saturation mask, the all-channels-white mask,",
+        "sin(latitude). Output (1, 3, 64, 128): log y ≥ 0, the radiance of each cell's saturated part",
+        "in units of the clip level. HDR = inverse sRGB + soft_mask · upsample(y − 1)",
+        "(`lighting/itm/features.py`); unsaturated pixels stay inverse sRGB.",
+        f"U-Net (wrap-around columns, global-context branch), {meta['parameters']:,} parameters, "
+        f"{meta['onnx_bytes'] / 1e6:.2f} MB ONNX (opset 17). Run with onnxruntime only.",
+        "",
+        "## Data",
+        f"- Real maps (../shared/assets/hdr, {len(real)}): {', '.join(real)}",
+        f"- Synthetic maps ({len(synth)}): `engine.synth.render_synthetic` env frames, "
+        f"seeds/lights {SYNTH_SEEDS}",
+        f"- **Held out, never read by the trainer**: {', '.join(meta['holdout'])}",
+        f"- {meta['samples']} samples: random rotation (any yaw, pitch/roll σ 4.6°), mirror, 25 % 2× "
+        "downscale, auto exposure (median luminance → key 0.08–0.45), camera curve (sRGB 40 %, "
+        "gamma 1.8–2.4 30 %, extended-Reinhard shoulder white 2–24 + sRGB 30 %), clip, 8 bit; yaw "
+        "rolls and mirrors again per batch.",
+        "",
+        "## Training",
+        f"- Command: `{meta['command']}` (seed {meta['seed']}, {meta['steps']} Adam steps, batch {meta['batch']}, "
+        f"cosine LR, 1 CPU thread, {meta['wall_seconds']:.0f} s wall, torch {meta['machine']['torch']})",
+        f"- Machine: {meta['machine']['cpu']}, {meta['machine']['cores']} cores",
+        "- Loss: multi-scale solid-angle log-L1 + si-RMSE of diffuse/glossy sphere renders + shadow-share "
+        "error (definitions in lighting/hdr_metrics.py)",
+        f"- Validation loss (5 % of samples, training maps): {meta['val_loss']:.4f} "
+        + ", ".join(f"{k} {v:.3f}" for k, v in meta["val_parts"].items()),
+        "",
+        "## Metrics",
+        "See bench/results/lighting.md (`python bench/lighting.py`): median diffuse/glossy si-RMSE,",
+        "shadow-share error and time per 1024×512 frame on the held-out maps, per method.",
+    ]
+    if bench:
+        lines += ["", "Medians on the held-out real maps (bench/results/lighting.md, 2-core machine):", ""]
+        lines += [f"- {k}: {v}" for k, v in bench.items()]
+    lines += ["", "## Limits",
+              "- Issue targets on held-out maps (median diffuse si-RMSE ≤ 0.20, shadow-share error "
+              "≤ 0.08) are not met by this model (see the medians above); it was trained for only "
+              f"{meta['steps']} steps on a shared 2-core machine.",
+              "- Trained on 10 real maps + a few synthetic rooms: light sources unlike these (e.g. "
+              "neon, fire, strong coloured lamps) get a generic expansion.",
+              "- The camera curve is assumed sRGB at run time; other curves only within the "
+              "augmentation range.", ""]
+    path.write_text("\n".join(lines))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
