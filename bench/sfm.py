@@ -64,6 +64,11 @@ def ensure_sequence(data: Path, name: str, frames: int, width: int, seed: int) -
     return out
 
 
+def _proj_so3(m):
+    u, _, vt = np.linalg.svd(m)
+    return u @ np.diag([1, 1, np.sign(np.linalg.det(u @ vt))]) @ vt
+
+
 def evaluate(gt, frame_ids, centres, rotations) -> dict:
     """Position (mm, % of path) and rotation (deg) errors after Sim(3) alignment."""
     g_c = gt.centres[frame_ids]
@@ -71,11 +76,14 @@ def evaluate(gt, frame_ids, centres, rotations) -> dict:
     aligned = s * centres @ r.T + t
     err = np.linalg.norm(aligned - g_c, axis=1)
     length = gt.path_length()
-    ra = r @ rotations                                    # estimated camera axes in GT world
-    m = np.einsum("nji,njk->ik", ra, gt.rotations[frame_ids])  # Σ raᵀ R_gt
-    u, _, vt = np.linalg.svd(m)
-    k = u @ np.diag([1, 1, np.sign(np.linalg.det(u @ vt))]) @ vt  # constant camera-frame fix
-    rerr = np.rad2deg(rotation_angle(np.swapaxes(ra @ k, 1, 2) @ gt.rotations[frame_ids]))
+    # rotations: align by the orientations themselves (positions cannot fix the roll about a
+    # straight path), with one constant camera-frame correction k for a peer's axis convention
+    rg = gt.rotations[frame_ids]
+    a, k = np.eye(3), np.eye(3)
+    for _ in range(10):
+        a = _proj_so3(np.einsum("nij,nkj->ik", rg, rotations @ k))       # Σ R_gt (R k)ᵀ
+        k = _proj_so3(np.einsum("nji,njk->ik", a @ rotations, rg))       # Σ (a R)ᵀ R_gt
+    rerr = np.rad2deg(rotation_angle(np.swapaxes(a @ rotations @ k, 1, 2) @ rg))
     return {"pos_mean_mm": float(err.mean() * 1e3), "pos_std_mm": float(err.std() * 1e3),
             "pos_mean_pct": float(100 * err.mean() / length) if length > 0 else None,
             "rot_mean_deg": float(rerr.mean()), "rot_max_deg": float(rerr.max()),

@@ -26,7 +26,7 @@ class TwoViewParams:
 
 @dataclass
 class KeyframeParams:
-    min_parallax_deg: float = 1.5
+    min_parallax_deg: float = 2.5
     """A new keyframe once the median rotation-compensated parallax to the last one exceeds this."""
     max_step: int = 10
     """…or after this many frames (the paper used a fixed step of 5)."""
@@ -42,7 +42,7 @@ class BundleParams:
     max_iterations: int = 30
     relative_tolerance: float = 1e-6
     """Stop once an accepted step lowers the cost by less than this fraction."""
-    incremental_iterations: int = 6
+    incremental_iterations: int = 4
     """LM iterations of the drift-stopping keyframe BAs while the path is built."""
     dense_step: int = 0
     """Second pass: jointly adjust points and every this-many-th frame (plus keyframes), then

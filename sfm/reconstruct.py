@@ -26,7 +26,7 @@ from .two_view import estimate_relative_pose, rotation_from_bearings
 
 MIN_TRIANGULATION_ANGLE_DEG = 1.0
 """Rays of a new point must diverge by at least this much between its keyframes."""
-BA_EVERY_KEYFRAMES = 8
+BA_EVERY_KEYFRAMES = 16
 """Global keyframe BA after this many new keyframes while the path is built."""
 MIN_RESECTION_POINTS = 12
 MIN_POSE_OBSERVATIONS = 6
@@ -239,8 +239,8 @@ class _Builder:
 
 def _refine_poses(rot, cen, points, fr, inv, brg, fixed_frames, bp):
     """Pose-only refinement of every frame not in ``fixed_frames`` against fixed points."""
-    res = bundle_adjust(rot, cen, points, fr, inv, brg, bp, fixed_cameras=fixed_frames,
-                        optimise_points=False)
+    res = bundle_adjust(rot, cen, points, fr, inv, brg, replace(bp, max_iterations=bp.pose_iterations),
+                        fixed_cameras=fixed_frames, optimise_points=False)
     enough = np.bincount(fr, minlength=len(rot)) >= MIN_POSE_OBSERVATIONS
     return (np.where(enough[:, None, None], res.rotations, rot),
             np.where(enough[:, None], res.centres, cen))
