@@ -16,7 +16,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from engine.geometry import Trajectory, angular_distance, matrix_to_quat, quat_to_matrix, slerp
+from engine.geometry import (Trajectory, angular_distance, matrix_to_quat, quat_to_matrix, rotation_angle,
+                             slerp)
 from engine.progress import Progress, report
 
 from .bundle import bundle_adjust, observation_errors, robust_bundle_adjust
@@ -29,6 +30,11 @@ MIN_TRIANGULATION_ANGLE_DEG = 1.0
 BA_EVERY_KEYFRAMES = 16
 """Global keyframe BA after this many new keyframes while the path is built."""
 MIN_RESECTION_POINTS = 12
+RESECTION_MIN_CONDITION = 1e-4
+"""Smallest/largest eigenvalue of the resection's normal matrix below which it is refused."""
+MAX_STEP_RATIO = 8.0
+"""A keyframe step (or a refined frame's move) this many times the typical step is implausible."""
+MAX_REFINE_ROTATION_DEG = 10.0
 MIN_POSE_OBSERVATIONS = 6
 """A frame with fewer point observations keeps its interpolated pose (reported unregistered)."""
 
@@ -130,8 +136,9 @@ def _resect_centre(rot_wc, bearings, points):
     c = None
     for _ in range(3):
         m = np.einsum("n,nij->ij", w, a)
-        if np.linalg.eigvalsh(m)[0] < 1e-9:
-            return None
+        ev = np.linalg.eigvalsh(m)
+        if ev[0] < RESECTION_MIN_CONDITION * max(ev[-1], 1e-300):
+            return None   # rays nearly parallel (points far away): no reliable centre
         c = np.linalg.solve(m, np.einsum("n,nij,nj->i", w, a, points))
         err = angular_distance(points - c, d)
         w = (err <= max(3 * np.median(err), np.deg2rad(0.2))).astype(float)
@@ -154,6 +161,7 @@ class _Builder:
         self.baseline = 1.0
         self.rotation_only_pairs = 0
         self.inlier_ratios = []
+        self.steps: list[float] = []
 
     def add(self, k: int):
         """Place keyframe k (k ≥ 1) relative to k−1, then triangulate what it newly sees."""
@@ -169,12 +177,16 @@ class _Builder:
             centre = self.cen[k - 1]
         elif known.sum() >= MIN_RESECTION_POINTS:
             centre = _resect_centre(rot_k, b2[known], self.points[common[known]])
-        if centre is None:
-            step = self.baseline if self.scale_pair is not None else 1.0
-            centre = self.cen[k - 1] + step * (self.rot[k - 1] @ res.t)
+        chained = self.cen[k - 1] + (self.baseline if self.scale_pair is not None else 1.0) * (
+            self.rot[k - 1] @ res.t)
+        if centre is None or not np.all(np.isfinite(centre)):
+            centre = chained
+        elif self.steps and np.linalg.norm(centre - self.cen[k - 1]) > MAX_STEP_RATIO * np.median(self.steps):
+            centre = chained   # an implausible jump: trust the chained direction and last baseline
         self.rot[k], self.cen[k] = rot_k, centre
         if not res.rotation_only:
             self.baseline = max(np.linalg.norm(self.cen[k] - self.cen[k - 1]), 1e-9)
+            self.steps.append(self.baseline)
             if self.scale_pair is None:
                 self.scale_pair = (k - 1, k)
         self.triangulate(k)
@@ -242,8 +254,14 @@ def _refine_poses(rot, cen, points, fr, inv, brg, fixed_frames, bp):
     res = bundle_adjust(rot, cen, points, fr, inv, brg, replace(bp, max_iterations=bp.pose_iterations),
                         fixed_cameras=fixed_frames, optimise_points=False)
     enough = np.bincount(fr, minlength=len(rot)) >= MIN_POSE_OBSERVATIONS
-    return (np.where(enough[:, None, None], res.rotations, rot),
-            np.where(enough[:, None], res.centres, cen))
+    # a refinement that moves a frame far from its interpolated pose found a wrong minimum
+    steps = np.linalg.norm(np.diff(cen, axis=0), axis=1)
+    typical = float(np.median(steps[steps > 0])) if np.any(steps > 0) else 0.0
+    moved = np.linalg.norm(res.centres - cen, axis=1)
+    turned = np.rad2deg(rotation_angle(np.swapaxes(rot, 1, 2) @ res.rotations))
+    plausible = (moved <= MAX_STEP_RATIO * max(typical, 1e-12)) & (turned <= MAX_REFINE_ROTATION_DEG)
+    ok = enough & plausible
+    return (np.where(ok[:, None, None], res.rotations, rot), np.where(ok[:, None], res.centres, cen))
 
 
 def _interpolate(keyframes, rot_kf, cen_kf, n_frames):
