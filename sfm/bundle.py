@@ -150,15 +150,18 @@ def bundle_adjust(rotations: np.ndarray, centres: np.ndarray, points: np.ndarray
         n = np.linalg.norm(p_cam, axis=1)
         ph = p_cam / n[:, None]
         den = 1.0 + np.sum(b * ph, axis=1)
-        et = np.swapaxes(bases, 1, 2)
-        et_ph = np.einsum("mki,mi->mk", et, ph)
-        dr_dph = 2.0 * (et / den[:, None, None] - et_ph[:, :, None] * b[:, None, :] / den[:, None, None] ** 2)
-        dph_dp = (np.eye(3)[None] - ph[:, :, None] * ph[:, None, :]) / n[:, None, None]
+        # ∂r/∂P in closed form (r = 2Eᵀp̂/(1 + bᵀp̂), p̂ = P/‖P‖): outer products, no batched matmul
+        et = np.swapaxes(bases, 1, 2)                                   # (m,2,3)
+        et_ph = np.einsum("mki,mi->mk", et, ph)                          # Eᵀp̂
+        b_ph = np.sum(b * ph, axis=1)
+        tang_b = b - b_ph[:, None] * ph                                  # (I − p̂p̂ᵀ) b
+        dr_dp = (et - et_ph[:, :, None] * ph[:, None, :]
+                 - (et_ph / den[:, None])[:, :, None] * tang_b[:, None, :]) * (2.0 / (den * n))[:, None, None]
         w = _huber_weights(np.linalg.norm(r, axis=1), k_huber)
-        dr_dp = dr_dph @ dph_dp                                    # (m,2,3)
         rt = np.swapaxes(rot[cam], 1, 2)
         jp = dr_dp @ rt                                            # ∂r/∂X
-        jc = np.concatenate([dr_dp[sel] @ _skew(p_cam[sel]), -jp[sel]], axis=2)  # ∂r/∂(δ, c)
+        # ∂r/∂δ = ∂r/∂P·[P]×, row by row a·[P]× = a × P
+        jc = np.concatenate([np.cross(dr_dp[sel], p_cam[sel][:, None, :]), -jp[sel]], axis=2)
         wr = w[:, None] * r
         jct = np.swapaxes(jc, 1, 2)
         u = _segment_sum(jct @ (w[sel, None, None] * jc), cs, n_free)

@@ -35,6 +35,8 @@ RESECTION_MIN_CONDITION = 1e-4
 MAX_STEP_RATIO = 8.0
 """A keyframe step (or a refined frame's move) this many times the typical step is implausible."""
 MAX_REFINE_ROTATION_DEG = 10.0
+POSE_OBSERVATIONS_CAP = 800
+"""A frame's pose is refined from at most this many of its observations (more add time, not accuracy)."""
 MIN_POSE_OBSERVATIONS = 6
 """A frame with fewer point observations keeps its interpolated pose (reported unregistered)."""
 
@@ -249,8 +251,20 @@ class _Builder:
         return res
 
 
+def _spread_subset(fr: np.ndarray, cap: int) -> np.ndarray:
+    """Indices keeping at most about ``cap`` observations per frame, evenly strided through each."""
+    order = np.argsort(fr, kind="stable")
+    counts = np.bincount(fr)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    rank = np.arange(len(fr)) - starts[fr[order]]
+    stride = np.maximum(1, -(-counts // cap))[fr[order]]
+    return np.sort(order[rank % stride == 0])
+
+
 def _refine_poses(rot, cen, points, fr, inv, brg, fixed_frames, bp):
     """Pose-only refinement of every frame not in ``fixed_frames`` against fixed points."""
+    keep = _spread_subset(fr, POSE_OBSERVATIONS_CAP)
+    fr, inv, brg = fr[keep], inv[keep], brg[keep]
     res = bundle_adjust(rot, cen, points, fr, inv, brg, replace(bp, max_iterations=bp.pose_iterations),
                         fixed_cameras=fixed_frames, optimise_points=False)
     enough = np.bincount(fr, minlength=len(rot)) >= MIN_POSE_OBSERVATIONS
