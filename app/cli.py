@@ -102,7 +102,14 @@ def cmd_demo(args) -> int:
         listener.close()
     print(f"demo project ready: {project.root}")
     print(f"  video: {project.video_path}")
-    print(f"  inspect it: panocomp info {project.video_path}")
+    if not args.no_process:
+        # until the editor exists, the demo runs the whole headless pipeline on its project
+        from argparse import Namespace
+
+        from .cli_lighting import cmd_process
+
+        cmd_process(Namespace(project=str(project.root), quiet=args.quiet))
+    print(f"  inspect it: panocomp info {project.video_path}; results in {project.root / 'cache'}")
     return 0
 
 
@@ -164,6 +171,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("dir", nargs="?", default=None,
                    help="project folder (default: ~/.cache/panocomp/demo)")
     s.add_argument("--force", action="store_true", help="regenerate even if it exists")
+    s.add_argument("--no-process", action="store_true",
+                   help="only build the project, do not run tracking and lighting on it")
     s.add_argument("--quiet", action="store_true")
     s.set_defaults(func=cmd_demo)
 

@@ -79,8 +79,9 @@ def evaluate(gt, frame_ids, centres, rotations) -> dict:
     # rotations: align by the orientations themselves (positions cannot fix the roll about a
     # straight path), with one constant camera-frame correction k for a peer's axis convention
     rg = gt.rotations[frame_ids]
-    a, k = np.eye(3), np.eye(3)
-    for _ in range(10):
+    a = r
+    k = _proj_so3(np.einsum("nji,njk->ik", a @ rotations, rg))
+    for _ in range(20):
         a = _proj_so3(np.einsum("nij,nkj->ik", rg, rotations @ k))       # Σ R_gt (R k)ᵀ
         k = _proj_so3(np.einsum("nji,njk->ik", a @ rotations, rg))       # Σ (a R)ᵀ R_gt
     rerr = np.rad2deg(rotation_angle(np.swapaxes(a @ rotations @ k, 1, 2) @ rg))
@@ -149,16 +150,23 @@ def run_colmap(seq: Path, out: Path, step: int) -> dict:
                                                   use_gpu=False, show_progress=False)
     recs = panorama.reconstruct(images, out, opts)
     wall = time.perf_counter() - t1
+    res = evaluate_colmap(seq, recs, len(ids))
+    res.update({"wall_s": wall, "extract_s": t1 - t0, "per_frame_s": wall / len(ids), "step": step})
+    (out / "timing.json").write_text(json.dumps({k: res[k] for k in ("wall_s", "extract_s", "per_frame_s", "step")}))
+    return res
+
+
+def evaluate_colmap(seq: Path, recs, n_images: int) -> dict:
+    """Errors of pycolmap's largest model against the ground truth (frame = image file name)."""
     if not recs:
-        return {"registered": 0, "frames": len(ids), "wall_s": wall, "error": "no reconstruction"}
+        return {"registered": 0, "frames": n_images, "error": "no reconstruction"}
     best = max(recs.values(), key=lambda r: r.num_reg_images())
     frame_ids, centres, rots = [], [], []
     for img in best.images.values():
         if not img.has_pose:
             continue
         cfw = img.cam_from_world()
-        r_cw = cfw.rotation.matrix()
-        r_wc = r_cw.T
+        r_wc = cfw.rotation.matrix().T
         frame_ids.append(int(Path(img.name).stem))
         centres.append(-r_wc @ cfw.translation)
         rots.append(r_wc)
@@ -166,9 +174,23 @@ def run_colmap(seq: Path, out: Path, step: int) -> dict:
     frame_ids = np.array(frame_ids)[order]
     gt = read_tum(seq / "groundtruth.tum")
     res = evaluate(gt, frame_ids, np.array(centres)[order], np.array(rots)[order])
-    res.update({"registered": int(len(frame_ids)), "frames": len(ids), "wall_s": wall,
-                "extract_s": t1 - t0, "per_frame_s": wall / len(ids), "step": step})
+    res.update({"registered": int(len(frame_ids)), "frames": n_images})
     return res
+
+
+def cmd_reeval_colmap(args):
+    """Re-measure saved pycolmap models (after a change of the evaluation only)."""
+    import pycolmap
+
+    path = RESULTS / f"sfm_colmap_{args.width}x{args.frames}.json"
+    payload = json.loads(path.read_text())
+    for name, row in payload["rows"].items():
+        seq = ensure_sequence(args.data, name, args.frames, args.width, args.seed)
+        sparse = seq / "colmap" / "sparse"
+        recs = {int(d.name): pycolmap.Reconstruction(str(d)) for d in sorted(sparse.iterdir()) if d.is_dir()}
+        new = evaluate_colmap(seq, recs, row["frames"])
+        row.update(new)
+    write_json(path.name, payload)
 
 
 def write_json(name: str, payload: dict) -> Path:
@@ -285,7 +307,7 @@ def cmd_report(args):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("command", choices=["run", "colmap", "sweep", "report"])
+    ap.add_argument("command", choices=["run", "colmap", "reeval-colmap", "sweep", "report"])
     ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--width", type=int, default=1920)
     ap.add_argument("--seed", type=int, default=1)
@@ -293,7 +315,8 @@ def main():
     ap.add_argument("--paths", nargs="+", default=PATHS)
     ap.add_argument("--data", type=Path, default=ROOT / "bench" / "data")
     args = ap.parse_args()
-    {"run": cmd_run, "colmap": cmd_colmap, "sweep": cmd_sweep, "report": cmd_report}[args.command](args)
+    {"run": cmd_run, "colmap": cmd_colmap, "reeval-colmap": cmd_reeval_colmap, "sweep": cmd_sweep,
+     "report": cmd_report}[args.command](args)
 
 
 if __name__ == "__main__":

@@ -103,11 +103,11 @@ def test_synth_command_writes_everything(tmp_path):
 
 @pytest.mark.gl
 def test_demo_builds_a_loadable_project(tmp_path):
-    r = panocomp("demo", tmp_path / "demo", "--quiet")
+    r = panocomp("demo", tmp_path / "demo", "--quiet", "--no-process")
     assert r.returncode == 0, r.stderr
     from engine.project import load_project
 
     project = load_project(tmp_path / "demo")
     assert project.video_path.is_file() and project.video_info["frame_count"] > 0
-    again = panocomp("demo", tmp_path / "demo", "--quiet")  # reused, not re-rendered
+    again = panocomp("demo", tmp_path / "demo", "--quiet", "--no-process")  # reused, not re-rendered
     assert again.returncode == 0 and "demo project ready" in again.stdout
