@@ -17,17 +17,18 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import sys
 import tempfile
 import time
-from datetime import date
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.append(str(ROOT / "bench"))  # after ROOT: bench/lighting.py must not shadow lighting/
+
+from common import machine  # noqa: E402
 
 from engine.io import read_hdr_image  # noqa: E402
 from engine.synth.tone import srgb_oetf  # noqa: E402
@@ -54,20 +55,6 @@ def make_ldr(hdr: np.ndarray, key: float = 0.18) -> np.ndarray:
         med = max(float(lum.mean()), 1e-6)
     x = np.clip(hdr * np.float32(key / med), 0.0, 1.0)
     return np.clip(np.round(255.0 * srgb_oetf(x)), 0, 255).astype(np.uint8)
-
-
-def machine() -> dict:
-    cpu = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
-            "platform": platform.platform(), "date": date.today().isoformat(),
-            "command": " ".join(["python", "bench/lighting.py"] + sys.argv[1:])}
 
 
 def synth_maps() -> list[tuple[str, np.ndarray]]:

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import platform
 import shutil
 import sys
 import time
@@ -25,6 +24,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.append(str(ROOT / "bench"))  # after ROOT: bench/lighting.py must not shadow lighting/
+
+from common import machine  # noqa: E402
 
 from engine.geometry import read_tum, rotation_angle, umeyama  # noqa: E402
 
@@ -32,22 +34,6 @@ SHARED_TUM = ROOT.parent / "shared" / "assets" / "trajectories" / "tum_fr1_xyz_g
 PATHS = ["line", "line_jitter", "circle", "circle_jitter", "tum", "tumble"]
 PAPER_MM = {"line": 5.4, "line_jitter": 4.0, "circle": 8.6, "circle_jitter": 18.9, "tum": 2.9}
 RESULTS = ROOT / "bench" / "results"
-
-
-def machine() -> dict:
-    cpu = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    import os
-
-    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
-            "platform": platform.platform(), "date": date.today().isoformat(),
-            "command": " ".join([Path(sys.executable).name] + sys.argv)}
 
 
 def ensure_sequence(data: Path, name: str, frames: int, width: int, seed: int) -> Path:

@@ -25,16 +25,7 @@ HDR_DIR = next((p for p in (ROOT.parent / "shared/assets/hdr", Path("/work/share
                 if p.is_dir()), None)
 
 
-def _gl_reason():
-    try:
-        from engine.synth.renderer import gl_unavailable_reason
-    except Exception as exc:  # pragma: no cover
-        return str(exc)
-    return gl_unavailable_reason()
-
-
-_GL_REASON = _gl_reason()
-gl = pytest.mark.skipif(_GL_REASON is not None, reason=f"no headless OpenGL 3.3 context: {_GL_REASON}")
+from gl_skip import GL_REASON as _GL_REASON, gl  # noqa: E402,F401
 
 
 def deg(a, b):
