@@ -179,9 +179,15 @@ def cmd_reeval_colmap(args):
     write_json(path.name, payload)
 
 
-def write_json(name: str, payload: dict) -> Path:
+def write_json(name: str, payload: dict, merge: bool = False) -> Path:
+    """Write a result file; ``merge`` keeps rows of earlier runs for paths not run this time."""
     RESULTS.mkdir(parents=True, exist_ok=True)
     path = RESULTS / name
+    if merge and path.is_file():
+        old = json.loads(path.read_text())
+        payload["rows"] = {**old.get("rows", {}), **payload["rows"]}
+        payload.setdefault("earlier_runs", old.get("earlier_runs", []))
+        payload["earlier_runs"].append(old.get("machine"))
     path.write_text(json.dumps(payload, indent=2))
     print(f"wrote {path}")
     return path
@@ -194,7 +200,7 @@ def cmd_run(args):
         print(f"panocomp on {seq.name} …", flush=True)
         rows[name] = run_ours(seq, seq / "ours")
         print(json.dumps(rows[name], indent=1), flush=True)
-    write_json(f"sfm_ours_{args.width}x{args.frames}.json", {"machine": machine(), "rows": rows})
+    write_json(f"sfm_ours_{args.width}x{args.frames}.json", {"machine": machine(), "rows": rows}, merge=True)
 
 
 def cmd_colmap(args):
@@ -204,7 +210,7 @@ def cmd_colmap(args):
         print(f"pycolmap on {seq.name} (every {args.step}th frame) …", flush=True)
         rows[name] = run_colmap(seq, seq / "colmap", args.step)
         print(json.dumps(rows[name], indent=1), flush=True)
-    write_json(f"sfm_colmap_{args.width}x{args.frames}.json", {"machine": machine(), "rows": rows})
+    write_json(f"sfm_colmap_{args.width}x{args.frames}.json", {"machine": machine(), "rows": rows}, merge=True)
 
 
 SWEEP = [  # (working_width, features, parallax_deg, dense_step)
@@ -285,7 +291,12 @@ def cmd_report(args):
                    f"{p['per_frame_s']:.2f} | {ratio:.1f}× |" if p.get("pos_mean_mm") is not None
                    else "– | – | – | – |")
                 + f" {PAPER_MM.get(name, '–')} |")
-        lines.append("")
+        lines += ["", "Errors after Sim(3) alignment of camera centres; rotations after an orientation fit "
+                  "with one constant camera-frame correction (pycolmap's camera axes differ by 180°). "
+                  "pycolmap runs on every 3rd frame (100 of 300), native EQUIRECTANGULAR camera, CPU. "
+                  "\"×decode\" is our tracking + SfM wall time over decoding the same video at the working "
+                  "size, measured in the same run; \"time ratio\" compares seconds per frame. The 2-core "
+                  "machine was shared with other jobs during these runs: read times as upper bounds.", ""]
     out = RESULTS / "sfm.md"
     out.write_text("\n".join(lines) + "\n")
     print(out.read_text())
