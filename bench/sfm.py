@@ -17,7 +17,6 @@ import json
 import shutil
 import sys
 import time
-from datetime import date
 from pathlib import Path
 
 import numpy as np

@@ -38,12 +38,6 @@ class TwoViewResult:
 
 # --- models --------------------------------------------------------------------------------------
 
-def _skew(v: np.ndarray) -> np.ndarray:
-    x, y, z = np.moveaxis(v, -1, 0)
-    o = np.zeros_like(x)
-    return np.stack([o, -z, y, z, o, -x, -y, x, o], axis=-1).reshape(v.shape[:-1] + (3, 3))
-
-
 def _project_essential(e: np.ndarray) -> np.ndarray:
     """Nearest essential matrix: singular values (1, 1, 0)."""
     u, _, vt = np.linalg.svd(e)

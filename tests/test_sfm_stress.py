@@ -1,6 +1,5 @@
 """Stress cases of issue 3: float32 input, heavy noise, poles, long sequences — finite, sensible results."""
 import numpy as np
-import pytest
 
 from engine.geometry import rotation_angle, rotation_from_rotvec, umeyama
 from sfm.reconstruct import reconstruct

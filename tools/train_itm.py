@@ -216,8 +216,9 @@ def build_model(torch):
 
 
 class Loss:
-    def __init__(self, torch):
+    def __init__(self, torch, share_weight: float = 2.0):
         self.t = torch
+        self.share_weight = share_weight
         h, w = F.MODEL_H, F.MODEL_W
         self.sa = torch.tensor(solid_angle_weights(h, w), dtype=torch.float32).expand(h, w).contiguous()
         kd, kg = _kernels(64, 16, tuple(float(v) for v in DEFAULT_VIEWS), 64.0)
@@ -275,7 +276,7 @@ class Loss:
             total = total + wgt * err.mean()
         sh = t.abs(self.share(pred) - self.share(gt))
         parts["share"] = sh.mean()
-        total = total + 2.0 * sh.mean()
+        total = total + self.share_weight * sh.mean()
         return total, parts
 
 
@@ -305,6 +306,9 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-synth", action="store_true")
     ap.add_argument("--cache", type=Path, default=None, help="NPZ to keep/reuse the built samples")
+    ap.add_argument("--share-weight", type=float, default=2.0, help="weight of the shadow-share loss term")
+    ap.add_argument("--init", type=Path, default=None, metavar="ONNX",
+                    help="warm start: initial weights from an ONNX model exported by this script")
     ap.add_argument("--out", type=Path, default=MODEL_PATH)
     ap.add_argument("--card", type=Path, default=CARD_PATH)
     ap.add_argument("--update-card", type=Path, default=None, metavar="BENCH_JSON",
@@ -353,7 +357,25 @@ def main(argv=None) -> int:
     model = build_model(torch)
     n_params = sum(p.numel() for p in model.parameters())
     log(f"model: {n_params} parameters")
-    loss_fn = Loss(torch)
+    init_steps = 0
+    if args.init:
+        import onnx
+        from onnx import numpy_helper
+
+        inits = {i.name: numpy_helper.to_array(i) for i in onnx.load(str(args.init)).graph.initializer}
+        sd = model.state_dict()
+        missing = [k for k in sd if k not in inits or tuple(inits[k].shape) != tuple(sd[k].shape)]
+        if missing:
+            print(f"--init {args.init}: weights do not match the model ({missing[:3]}...)", file=sys.stderr)
+            return 2
+        model.load_state_dict({k: torch.tensor(inits[k].copy()) for k in sd})
+        try:
+            init_steps = int(json.loads(args.init.with_suffix(".json").read_text()).get("total_steps",
+                             json.loads(args.init.with_suffix(".json").read_text())["steps"]))
+        except Exception:
+            init_steps = 0
+        log(f"warm start from {args.init} ({init_steps} earlier steps)")
+    loss_fn = Loss(torch, args.share_weight)
     opt = torch.optim.Adam(model.parameters(), lr=args.lr)
     rng = np.random.default_rng(args.seed + 1)
     budget = args.minutes * 60.0
@@ -403,7 +425,8 @@ def main(argv=None) -> int:
         vl, vparts = loss_fn(vp, val[:, 5:8])
     meta = {"schema_version": 1, "date": date.today().isoformat(),
             "command": " ".join(["python", "tools/train_itm.py"] + (argv if argv is not None else sys.argv[1:])),
-            "seed": args.seed, "steps": step, "batch": args.batch, "samples": int(len(data)), "parameters": int(n_params),
+            "seed": args.seed, "steps": step, "batch": args.batch, "share_weight": args.share_weight,
+            "init": str(args.init) if args.init else None, "total_steps": init_steps + step, "samples": int(len(data)), "parameters": int(n_params),
             "onnx_bytes": int(size), "holdout": HOLDOUT, "train_maps": [n for n, _ in maps],
             "val_loss": float(vl), "val_parts": {k: float(v) for k, v in vparts.items()},
             "machine": {"cpu": _cpu(), "cores": os.cpu_count(), "python": platform.python_version(),
@@ -453,11 +476,13 @@ def write_card(path: Path, meta: dict, bench: dict | None = None) -> None:
         "rolls and mirrors again per batch.",
         "",
         "## Training",
-        f"- Command: `{meta['command']}` (seed {meta['seed']}, {meta['steps']} Adam steps, batch {meta['batch']}, "
+        f"- Command: `{meta['command']}` (seed {meta['seed']}, {meta['steps']} Adam steps"
+        + (f" after a warm start from {meta['init']} ({meta['total_steps']} steps in all)" if meta.get("init") else "")
+        + f", batch {meta['batch']}, "
         f"cosine LR, 1 CPU thread, {meta['wall_seconds']:.0f} s wall, torch {meta['machine']['torch']})",
         f"- Machine: {meta['machine']['cpu']}, {meta['machine']['cores']} cores",
         "- Loss: multi-scale solid-angle log-L1 + si-RMSE of diffuse/glossy sphere renders + shadow-share "
-        "error (definitions in lighting/hdr_metrics.py)",
+        f"error × {meta.get('share_weight', 2.0):g} (definitions in lighting/hdr_metrics.py)",
         f"- Validation loss (5 % of samples, training maps): {meta['val_loss']:.4f} "
         + ", ".join(f"{k} {v:.3f}" for k, v in meta["val_parts"].items()),
         "",
@@ -471,7 +496,7 @@ def write_card(path: Path, meta: dict, bench: dict | None = None) -> None:
     lines += ["", "## Limits",
               "- Issue targets on held-out maps (median diffuse si-RMSE ≤ 0.20, shadow-share error "
               "≤ 0.08) are not met by this model (see the medians above); it was trained for only "
-              f"{meta['steps']} steps on a shared 2-core machine.",
+              f"{meta.get('total_steps') or meta['steps']} steps on a shared 2-core machine.",
               "- Trained on 10 real maps + a few synthetic rooms: light sources unlike these (e.g. "
               "neon, fire, strong coloured lamps) get a generic expansion.",
               "- The camera curve is assumed sRGB at run time; other curves only within the "
