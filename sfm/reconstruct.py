@@ -223,7 +223,7 @@ class _Builder:
         np.add.at(mean_dir, inv2, vn)
         mean_dir /= np.maximum(np.linalg.norm(mean_dir, axis=1, keepdims=True), 1e-300)
         ang = angular_distance(vn, mean_dir[inv2])
-        np.maximum.at(spread, inv2, ang)
+        np.maximum.at(spread, inv2, np.where(ok[inv2], ang, 0.0))   # unsolved points: no spread
         good = ok & ~bad & (2 * spread >= np.deg2rad(MIN_TRIANGULATION_ANGLE_DEG))
         self.points[tracks[good]] = pts[good]
         self.has_point[tracks[good]] = True
@@ -370,7 +370,8 @@ def reconstruct(frame: np.ndarray, track: np.ndarray, bearings: np.ndarray, n_fr
                 rot[j] = builder.rot[k] @ r
                 registered[j] = True
         cen[:] = 0.0
-        warnings.append("static or purely rotating camera: rotation only, no 3-D points")
+        warnings.append("a single frame: nothing to reconstruct (identity pose)" if n_frames == 1 else
+                        "static or purely rotating camera: rotation only, no 3-D points")
     timings["all_frames_s"] = time.perf_counter() - t3
 
     pts_mask = builder.has_point & np.all(np.isfinite(builder.points), axis=1)
