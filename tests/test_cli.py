@@ -111,3 +111,30 @@ def test_demo_builds_a_loadable_project(tmp_path):
     assert project.video_path.is_file() and project.video_info["frame_count"] > 0
     again = panocomp("demo", tmp_path / "demo", "--quiet", "--no-process")  # reused, not re-rendered
     assert again.returncode == 0 and "demo project ready" in again.stdout
+
+
+def test_track_degenerate_videos(tmp_path):
+    """Black video: one-line error; a static camera: a clear 'rotation only' result, no NaN."""
+    import cv2
+
+    from engine.video import VideoWriter
+
+    black = tmp_path / "black.mp4"
+    with VideoWriter(black, 256, 128, 30) as w:
+        for _ in range(5):
+            w.write(np.zeros((128, 256, 3), np.uint8))
+    r = panocomp("track", black, "--out", tmp_path / "t_black", "--quiet")
+    assert r.returncode == 2 and "black.mp4" in r.stderr and "blank" in r.stderr
+    img = cv2.GaussianBlur((np.random.default_rng(0).random((128, 256, 3)) * 255).astype(np.uint8), (5, 5), 1)
+    static = tmp_path / "static.mp4"
+    with VideoWriter(static, 256, 128, 30) as w:
+        for _ in range(12):
+            w.write(img)
+    r = panocomp("track", static, "--out", tmp_path / "t_static", "--quiet")
+    assert r.returncode == 0 and "rotation only" in r.stdout, r.stderr
+    from engine.geometry import read_tum
+
+    traj = read_tum(tmp_path / "t_static" / "trajectory.tum")
+    assert len(traj) == 12 and np.all(traj.centres == 0)
+    report = json.loads((tmp_path / "t_static" / "report.json").read_text())
+    assert report["scale"].startswith("none")
