@@ -288,7 +288,8 @@ def cmd_report(args):
                 f"{r['decode_floor_s']:.1f} | {r['ratio_to_decode']:.1f} | "
                 + (f"{p['pos_mean_mm']:.3f} ± {p['pos_std_mm']:.3f} | {p['registered']}/{p['frames']} | "
                    f"{p['per_frame_s']:.2f} | {ratio:.1f}× |" if p.get("pos_mean_mm") is not None
-                   else "– | – | – | – |")
+                   else (f"failed: {p['error']} | {p['registered']}/{p['frames']} | {p['per_frame_s']:.2f} | – |"
+                         if p.get("error") else "– | – | – | – |"))
                 + f" {PAPER_MM.get(name, '–')} |")
         lines += ["", "Errors after Sim(3) alignment of camera centres; rotations after an orientation fit "
                   "with one constant camera-frame correction (pycolmap's camera axes differ by 180°). "
