@@ -297,6 +297,18 @@ def cmd_report(args):
                   "\"×decode\" is our tracking + SfM wall time over decoding the same video at the working "
                   "size, measured in the same run; \"time ratio\" compares seconds per frame. The 2-core "
                   "machine was shared with other jobs during these runs: read times as upper bounds.", ""]
+    for sweep_file in sorted(RESULTS.glob("sfm_sweep_*.json")):
+        sweep = json.loads(sweep_file.read_text())
+        m = sweep["machine"]
+        lines += [f"## {sweep_file.stem} (plot: {sweep_file.stem.replace('sweep', 'pareto')}.png)", "",
+                  f"Machine: {m['cpu']}, {m['cores']} cores; date {m['date']}; command `{m['command']}`.", "",
+                  "| sequence | working width | features | keyframe parallax ° | dense step | mm | s/frame | ×decode |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for r in sweep["rows"]:
+            lines.append(f"| {r['sequence']} | {r['working_width']} | {r['features']} | {r['parallax']} | "
+                         f"{r['dense_step']} | {r['pos_mean_mm']:.3f} | {r['wall_s'] / r['frames']:.3f} | "
+                         f"{r['ratio_to_decode']:.1f} |")
+        lines.append("")
     out = RESULTS / "sfm.md"
     out.write_text("\n".join(lines) + "\n")
     print(out.read_text())
