@@ -43,22 +43,6 @@ def tangent_bases(b: np.ndarray) -> np.ndarray:
     return np.stack([e1, e2], axis=2)
 
 
-def _skew(v):
-    x, y, z = v[:, 0], v[:, 1], v[:, 2]
-    o = np.zeros_like(x)
-    return np.stack([o, -z, y, z, o, -x, -y, x, o], axis=1).reshape(-1, 3, 3)
-
-
-def _right_jacobian(phi: np.ndarray) -> np.ndarray:
-    theta = np.linalg.norm(phi, axis=1)
-    k = _skew(phi)
-    small = theta < 1e-6
-    th = np.where(small, 1.0, theta)
-    a = np.where(small, 0.5 - theta**2 / 24, (1 - np.cos(th)) / th**2)
-    b = np.where(small, 1.0 / 6 - theta**2 / 120, (th - np.sin(th)) / th**3)
-    return np.eye(3)[None] - a[:, None, None] * k + b[:, None, None] * (k @ k)
-
-
 def observation_residuals(rotations, centres, points, cam, pt, bearings, bases):
     """(M,2) stereographic residuals and the camera-frame points (M,3)."""
     p_cam = np.einsum("mji,mj->mi", rotations[cam], points[pt] - centres[cam])
