@@ -76,11 +76,14 @@ def evaluate(gt, frame_ids, centres, rotations) -> dict:
             "frame_fix_deg": float(np.rad2deg(rotation_angle(k))), "path_m": float(length)}
 
 
-def decode_floor(video: Path, size) -> float:
-    from sfm.pipeline import decode_for_tracking
+def decode_floor(video: Path, size=None) -> float:
+    """Seconds to merely decode every frame to an RGB array (at ``size``, default the video's)."""
+    from engine.video import VideoReader
 
     t = time.perf_counter()
-    decode_for_tracking(video, size)
+    with VideoReader(video, size=size) as reader:
+        for _ in reader.frames():
+            pass
     return time.perf_counter() - t
 
 
@@ -108,10 +111,11 @@ def run_ours(seq: Path, out: Path, working_width=None, features=None, parallax=N
     size = working_size(info.width, info.height, opts.working_width)
     res.update({"registered": int(rec.registered.sum()), "frames": len(frames), "wall_s": wall,
                 "stages_s": rec.report["timings_s"], "decode_floor_s": decode_floor(video, size),
-                "decode_full_s": decode_floor(video, (info.width, info.height)),
+                "decode_full_s": decode_floor(video),
                 "reproj_median_px": rec.report["reprojection_error_px"]["median"],
                 "working_size": list(size)})
-    res["ratio_to_decode"] = wall / res["decode_floor_s"]
+    # the floor: merely decoding the same video, at its own size (what the target is stated against)
+    res["ratio_to_decode"] = wall / res["decode_full_s"]
     return res
 
 
@@ -285,7 +289,7 @@ def cmd_report(args):
             lines.append(
                 f"| {name} | {r['pos_mean_mm']:.3f} ± {r['pos_std_mm']:.3f} | {r['pos_mean_pct']:.4f} | "
                 f"{r['rot_mean_deg']:.4f} | {r['registered']}/{r['frames']} | {r['wall_s']:.1f} | "
-                f"{r['decode_floor_s']:.1f} | {r['ratio_to_decode']:.1f} | "
+                f"{r['decode_full_s']:.1f} | {r['ratio_to_decode']:.1f} | "
                 + (f"{p['pos_mean_mm']:.3f} ± {p['pos_std_mm']:.3f} | {p['registered']}/{p['frames']} | "
                    f"{p['per_frame_s']:.2f} | {ratio:.1f}× |" if p.get("pos_mean_mm") is not None
                    else (f"failed: {p['error']} | {p['registered']}/{p['frames']} | {p['per_frame_s']:.2f} | – |"
@@ -294,8 +298,8 @@ def cmd_report(args):
         lines += ["", "Errors after Sim(3) alignment of camera centres; rotations after an orientation fit "
                   "with one constant camera-frame correction (pycolmap's camera axes differ by 180°). "
                   "pycolmap runs on every 3rd frame (100 of 300), native EQUIRECTANGULAR camera, CPU. "
-                  "\"×decode\" is our tracking + SfM wall time over decoding the same video at the working "
-                  "size, measured in the same run; \"time ratio\" compares seconds per frame. The 2-core "
+                  "\"×decode\" is our decode + tracking + SfM wall time over merely decoding the same video "
+                  "(every frame to an RGB array at its own size), measured in the same run; \"time ratio\" compares seconds per frame. The 2-core "
                   "machine was shared with other jobs during these runs: read times as upper bounds.", ""]
     for sweep_file in sorted(RESULTS.glob("sfm_sweep_*.json")):
         sweep = json.loads(sweep_file.read_text())

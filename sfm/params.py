@@ -40,8 +40,9 @@ class BundleParams:
     huber_deg: float = 0.1
     """Huber threshold on the tangential error (degrees, as an angle on the sphere)."""
     max_iterations: int = 30
-    relative_tolerance: float = 1e-6
-    """Stop once an accepted step lowers the cost by less than this fraction."""
+    relative_tolerance: float = 1e-4
+    """Stop once an accepted step lowers the cost by less than this fraction (1e-6 took twice the
+    iterations for < 1 µm on the benchmark, bench/results/sfm.md)."""
     incremental_iterations: int = 4
     """LM iterations of the drift-stopping keyframe BAs while the path is built."""
     dense_step: int = 0

@@ -1,8 +1,9 @@
 """The ``track`` stage: video → tracks → camera path, points and a report, written atomically.
 
 The CLI (`panocomp track`) and the editor's project pipeline both call :func:`track_video`.
-The video is decoded once at the working resolution; grey frames are kept for the tracker and a
-quarter-size colour copy for point colours.
+The video is decoded once at the working resolution, in a background thread that the tracker
+follows (:mod:`sfm.decoding`); grey frames are kept for the tracker and a quarter-size colour copy
+for point colours.
 """
 from __future__ import annotations
 
@@ -20,13 +21,13 @@ from engine.geometry import write_tum
 from engine.io import write_ply
 from engine.progress import Progress, report
 
+from .decoding import COLOUR_DOWNSAMPLE, DecodingFrames
 from .ground_plane import fit_ground_plane
 from .params import SfmParams
 from .reconstruct import Reconstruction, reconstruct
 from .tracking import Tracks, TrackingParams, track_frames
 
 DEFAULT_WORKING_WIDTH = 1024
-COLOUR_DOWNSAMPLE = 4
 
 
 @dataclass
@@ -75,31 +76,6 @@ def build_mask(width: int, height: int, nadir_deg: float, mask_path: str | None)
         m = np.broadcast_to(~cap[:, None], (height, width))
         mask = m.copy() if mask is None else (mask & m)
     return mask
-
-
-def decode_for_tracking(video, size, start=0, stop=None, progress: Progress | None = None):
-    """Grey frames (N,H,W) for the tracker and small colour frames for point colours, one pass."""
-    import cv2
-
-    from engine.video import VideoReader
-
-    with VideoReader(video, size=size) as reader:
-        total = reader.frame_count
-        stop = total if stop is None else min(stop, total)
-        if stop - start < 1:
-            raise InputError(f"no frames to track in range [{start}, {stop})", video)
-        n = stop - start
-        grey = np.empty((n, reader.height, reader.width), np.uint8)
-        small = np.empty((n, reader.height // COLOUR_DOWNSAMPLE, reader.width // COLOUR_DOWNSAMPLE, 3),
-                         np.uint8)
-        fps = reader.fps
-        for i, frame in reader.frames(start, stop):
-            j = i - start
-            grey[j] = cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY)
-            small[j] = cv2.resize(frame, small.shape[2:0:-1], interpolation=cv2.INTER_AREA)
-            if j % 25 == 0:
-                report(progress, j, n, "decoding")
-    return grey, small, fps
 
 
 def point_colours(tracks: Tracks, point_tracks: np.ndarray, small: np.ndarray) -> np.ndarray:
@@ -151,17 +127,16 @@ def track_video(video: str | os.PathLike, out_dir: str | os.PathLike, options: T
     info = probe_video(video)
     check_projection(info, force=opts.force)
     size = working_size(info.width, info.height, opts.working_width)
-    grey, small, fps = decode_for_tracking(video, size, opts.start, opts.stop,
-                                           progress.sub("decode") if progress else None)
-    timings["decode_s"] = time.perf_counter() - t0
-    if float(grey.std()) < 1.0:
-        raise InputError("the video is blank (constant colour): nothing to track", video)
     mask = build_mask(size[0], size[1], opts.nadir_mask_deg, opts.mask_path)
-
-    t1 = time.perf_counter()
-    tracks = track_frames(grey, opts.tracking, mask, progress.sub("tracking") if progress else None)
-    timings["tracking_s"] = time.perf_counter() - t1
-    del grey
+    # decoding runs in a background thread, overlapped with the forward tracking pass
+    with DecodingFrames(video, size, opts.start, opts.stop, progress) as frames:
+        t1 = time.perf_counter()
+        tracks = track_frames(frames, opts.tracking, mask, progress.sub("tracking") if progress else None)
+        frames.wait()
+        timings["tracking_s"] = time.perf_counter() - t1   # includes what decoding did not hide
+        if frames.is_blank():
+            raise InputError("the video is blank (constant colour): nothing to track", video)
+        small, fps = frames.small, frames.fps
 
     t2 = time.perf_counter()
     n = len(small)

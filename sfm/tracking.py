@@ -414,7 +414,14 @@ class Tracks:
 # --------------------------------------------------------------------------------------------
 
 def _grey_frames(frames) -> tuple[Sequence[np.ndarray] | np.ndarray, int, int, int]:
-    """(N, H, W) uint8 frames (a view when already grey), and N, H, W. RGB is converted once."""
+    """(N, H, W) uint8 frames (a view when already grey), and N, H, W. RGB is converted once.
+
+    A frame source that is not an array but has an (N, H, W) ``shape``, a uint8 ``dtype`` and
+    ``frames[i]`` (e.g. :class:`sfm.decoding.DecodingFrames`, still being decoded) is used as is:
+    the forward pass only asks for frames it has reached."""
+    if not isinstance(frames, np.ndarray) and len(getattr(frames, "shape", ())) == 3 \
+            and getattr(frames, "dtype", None) == np.uint8:
+        return frames, *frames.shape
     if isinstance(frames, np.ndarray):
         arr = frames
         if arr.dtype != np.uint8:
@@ -1217,7 +1224,8 @@ def track_frames(frames, params: TrackingParams | None = None, mask=None,
                  progress: Progress | None = None) -> Tracks:
     """Track features through an equirectangular video held in memory.
 
-    ``frames``: (N, H, W) grey or (N, H, W, 3) RGB uint8 (array or sequence of frames). The whole
+    ``frames``: (N, H, W) grey or (N, H, W, 3) RGB uint8 (array, sequence of frames, or a frame
+    source as :func:`_grey_frames` describes). The whole
     video is kept in memory as grey frames (750 × 1024×512 = 390 MB). ``mask``: optional (H, W)
     bool/uint8, True/non-zero = usable; no feature is detected outside it and a track that enters
     the unusable area ends. ``progress`` is updated once per frame and per pass (cancel raises

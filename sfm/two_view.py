@@ -97,6 +97,9 @@ def decompose_essential(e: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
     return [(u @ w @ vt, t), (u @ w @ vt, -t), (u @ w.T @ vt, t), (u @ w.T @ vt, -t)]
 
 
+ROTATION_RANSAC_CAP = 128
+
+
 # --- RANSAC --------------------------------------------------------------------------------------
 
 def _ransac_iterations(ratio: float, sample: int, confidence: float, cap: int) -> int:
@@ -105,14 +108,17 @@ def _ransac_iterations(ratio: float, sample: int, confidence: float, cap: int) -
     return int(min(cap, np.ceil(np.log(1.0 - confidence) / denom))) if denom < 0 else 1
 
 
-def _ransac(fit, inliers_of, n: int, sample: int, params: TwoViewParams, rng, batch: int = 64):
+def _ransac(fit, inliers_of, n: int, sample: int, params: TwoViewParams, rng, batch: int = 64,
+            cap: int | None = None):
     """Batched RANSAC: ``fit(idx (K,s)) -> models``, ``inliers_of(models) -> (K,N) bool``."""
     best_inl = np.zeros(n, bool)
     best_count = -1
-    done, needed = 0, params.ransac_iterations
+    cap = params.ransac_iterations if cap is None else min(cap, params.ransac_iterations)
+    done, needed = 0, cap
     while done < needed:
         k = min(batch, needed - done)
-        idx = np.argsort(rng.random((k, n)), axis=1)[:, :sample] if n < 4096 else \
+        # distinct indices per sample: the first `sample` of a random partition (O(n), not a sort)
+        idx = np.argpartition(rng.random((k, n)), sample, axis=1)[:, :sample] if n < 4096 else \
             rng.integers(0, n, (k, sample))
         inl = inliers_of(fit(idx))
         counts = inl.sum(1)
@@ -120,8 +126,7 @@ def _ransac(fit, inliers_of, n: int, sample: int, params: TwoViewParams, rng, ba
         if counts[j] > best_count:
             best_count, best_inl = int(counts[j]), inl[j]
             needed = max(min(needed, _ransac_iterations(best_count / n, sample,
-                                                        params.ransac_confidence,
-                                                        params.ransac_iterations)), 32)
+                                                        params.ransac_confidence, cap)), 32)
         done += k
     return best_inl
 
@@ -187,7 +192,11 @@ def estimate_relative_pose(b1: np.ndarray, b2: np.ndarray, params: TwoViewParams
     def rot_inliers(models):
         return ok & (np.einsum("ni,kij,nj->kn", b1, models, b2) > cos_thr)
 
-    inl_r = _ransac(lambda idx: rotation_from_bearings(b1[idx], b2[idx]), rot_inliers, n, 3, params, rng)
+    # The rotation model only wins when it explains ≥ 95 % of what the essential matrix does, i.e.
+    # at a high inlier ratio, where a 3-point RANSAC finishes in a few dozen samples: capping it
+    # saves the full budget on every ordinary (translating) pair.
+    inl_r = _ransac(lambda idx: rotation_from_bearings(b1[idx], b2[idx]), rot_inliers, n, 3, params, rng,
+                    cap=ROTATION_RANSAC_CAP)
     r_rot, inl_r = _refine_rotation(b1, b2, inl_r & ok, thr)
     inl_r &= ok
     rot_residual = angular_distance(b1, b2 @ r_rot.T)
