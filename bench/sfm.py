@@ -216,10 +216,10 @@ def cmd_colmap(args):
     write_json(f"sfm_colmap_{args.width}x{args.frames}.json", {"machine": machine(), "rows": rows}, merge=True)
 
 
-SWEEP = [  # (working_width, features, parallax_deg, dense_step)
-    (512, 800, 1.5, 0), (768, 1000, 1.5, 0), (1024, 1500, 1.5, 0), (1024, 1000, 1.5, 0),
-    (1024, 2500, 1.5, 0), (1024, 1500, 3.0, 0), (1024, 1500, 0.8, 0), (1024, 1500, 1.5, 3),
-    (1536, 1500, 1.5, 0), (1920, 1500, 1.5, 0),
+SWEEP = [  # (working_width, features at 1024 px wide, keyframe parallax °, dense step)
+    (512, 800, 2.5, 0), (640, 1000, 2.5, 0), (768, 1000, 2.5, 0), (768, 1500, 2.5, 0),
+    (1024, 1000, 2.5, 0), (1024, 1500, 2.5, 0), (1024, 1500, 1.5, 0), (1024, 1500, 4.0, 0),
+    (768, 1000, 2.5, 3),
 ]
 
 

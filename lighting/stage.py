@@ -21,8 +21,8 @@
 
 ``run_light(project)`` alone needs the track entry (else: "run `panocomp process PROJECT` first").
 
-Project settings read (``project.json`` → ``settings``): ``working_width``, ``camera_height_m``,
-``probe_segments``, and in ``settings`` extras: ``nadir_mask_deg`` (probes, default 20),
+Project settings read (``project.json`` → ``settings``, engine.project.Settings): ``working_width``,
+``camera_height_m``, ``probe_segments``, ``nadir_mask_deg`` (probes, default 20),
 ``track_nadir_mask_deg`` (tracking, default 0), ``mask`` (user mask image, camera frame, white =
 usable; relative to the project folder), ``ground_selection`` (indices into points.ply),
 ``lights`` (a list of user-placed lights: ``{"direction": [x, y, z], "intensity": …,
@@ -64,18 +64,21 @@ class StageResult:
 # parameters and keys
 
 
-def _extra(project, name, default=None):
-    return project.settings.extra.get(name, default)
-
-
 def _mask_path(project) -> Path | None:
-    m = _extra(project, "mask")
+    m = project.settings.mask
     if not m:
         return None
     p = project.resolve(str(m))
     if not p.is_file():
         raise InputError("mask image not found (settings.mask)", p)
     return p
+
+
+def _probe_nadir_deg(project) -> float:
+    from .probes import DEFAULT_NADIR_MASK_DEG
+
+    v = project.settings.nadir_mask_deg
+    return float(DEFAULT_NADIR_MASK_DEG if v is None else v)
 
 
 def track_options(project):
@@ -86,7 +89,7 @@ def track_options(project):
     mask = _mask_path(project)
     return TrackOptions(working_width=s.working_width or DEFAULT_WORKING_WIDTH,
                         camera_height=s.camera_height_m,
-                        nadir_mask_deg=float(_extra(project, "track_nadir_mask_deg", 0.0)),
+                        nadir_mask_deg=float(s.track_nadir_mask_deg),
                         mask_path=None if mask is None else str(mask), force=True)
 
 
@@ -125,18 +128,18 @@ def track_key(project, progress: Progress | None = None) -> str:
 
 def light_params(project) -> dict:
     from .prefilter import DEFAULT_BASE_WIDTH, DEFAULT_LEVELS
-    from .probes import DEFAULT_NADIR_MASK_DEG, DEFAULT_PROBE_WIDTH
+    from .probes import DEFAULT_PROBE_WIDTH
 
     s = project.settings
     return {"version": LIGHT_VERSION, "probe_segments": s.probe_segments,
             "camera_height_m": s.camera_height_m,
-            "nadir_mask_deg": float(_extra(project, "nadir_mask_deg", DEFAULT_NADIR_MASK_DEG)),
+            "nadir_mask_deg": _probe_nadir_deg(project),
             "mask": _mask_path(project) is not None,
-            "ground_selection": _extra(project, "ground_selection"),
-            "lights": _extra(project, "lights"),
-            "max_lights": int(_extra(project, "max_lights", 1)),
-            "probe_width": int(_extra(project, "probe_width", DEFAULT_PROBE_WIDTH)),
-            "itm_method": str(_extra(project, "itm_method", "auto")),
+            "ground_selection": s.ground_selection,
+            "lights": s.lights,
+            "max_lights": s.max_lights,
+            "probe_width": s.probe_width or DEFAULT_PROBE_WIDTH,
+            "itm_method": s.itm_method,
             "itm_available": _itm_available(),
             "ggx": [DEFAULT_LEVELS, DEFAULT_BASE_WIDTH]}
 
@@ -231,7 +234,7 @@ def level_and_ground(traj: Trajectory, points: np.ndarray, cams: dict, project,
 
     warnings: list[str] = []
     camera_up = mean_camera_up(traj.rotations)
-    selection = _extra(project, "ground_selection")
+    selection = project.settings.ground_selection
     ground = None
     doc: dict = {"schema_version": SCHEMA_VERSION}
     if cams.get("scale") == "none":
@@ -293,12 +296,13 @@ def _up_from_lines(video, traj: Trajectory, frames: int = 6, width: int = 1024):
 def _user_lights(project):
     from .key_light import Light
 
-    raw = _extra(project, "lights")
+    raw = project.settings.lights
     if raw is None:
         return None
-    if not isinstance(raw, list):
-        raise InputError("settings.lights must be a list of lights", project.json_path)
-    return [Light.from_dict(d, f"settings.lights[{i}]") for i, d in enumerate(raw)]
+    try:
+        return [Light.from_dict(d, f"settings.lights[{i}]") for i, d in enumerate(raw)]
+    except InputError as exc:
+        raise InputError(exc.message, project.json_path) from None
 
 
 def _refine_intensity(lights, probes_dir: Path, probes_doc: dict) -> None:
@@ -337,7 +341,7 @@ def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress 
     from engine.video import probe_video
 
     from .key_light import estimate_key_light_video
-    from .probes import DEFAULT_NADIR_MASK_DEG, DEFAULT_SPACING_M, build_probes
+    from .probes import DEFAULT_PROBE_WIDTH, DEFAULT_SPACING_M, build_probes
     from .stabilise import levelling_rotation, viewport_sampling_rotation
 
     t0 = time.perf_counter()
@@ -378,10 +382,10 @@ def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress 
         user_mask = m > 127
     probes_dir = out / "probes"
     probes_doc = build_probes(video, traj, probes_dir, n_segments=project.settings.probe_segments,
-                              nadir_mask_deg=float(_extra(project, "nadir_mask_deg", DEFAULT_NADIR_MASK_DEG)),
+                              nadir_mask_deg=_probe_nadir_deg(project),
                               progress=progress.sub("probes") if progress else None, up=up, spacing=spacing,
-                              probe_width=int(_extra(project, "probe_width", 1024)), user_mask=user_mask,
-                              itm_method=str(_extra(project, "itm_method", "auto")))
+                              probe_width=project.settings.probe_width or DEFAULT_PROBE_WIDTH, user_mask=user_mask,
+                              itm_method=project.settings.itm_method)
     timings["probes_s"] = time.perf_counter() - t
     if any(m == "inverse_srgb_fallback" for m in probes_doc["itm"]):
         warnings.append("inverse tone mapping unavailable (lighting.itm.api): probes use the "
@@ -393,7 +397,7 @@ def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress 
     if user is not None:
         lights, source = user, "user"
     else:
-        lights = estimate_key_light_video(video, s_rot, centres, max_lights=int(_extra(project, "max_lights", 1)),
+        lights = estimate_key_light_video(video, s_rot, centres, max_lights=project.settings.max_lights,
                                           progress=progress.sub("key light") if progress else None)
         _refine_intensity(lights, probes_dir, probes_doc)
         source = "estimated" if lights else "none"

@@ -19,7 +19,7 @@ from engine.atomic import atomic_write_text
 from engine.errors import InputError
 from engine.geometry import write_tum
 from engine.io import write_ply
-from engine.progress import Progress, report
+from engine.progress import Progress
 
 from .decoding import COLOUR_DOWNSAMPLE, DecodingFrames
 from .ground_plane import fit_ground_plane

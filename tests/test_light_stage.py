@@ -145,18 +145,18 @@ def test_light_stage_is_cached_and_rekeyed_by_settings(processed):
 def test_user_light_skips_estimation_and_bad_ground_selection(processed):
     project, _, _, _ = processed
     p = load_project(project.root)
-    p.settings.extra["lights"] = [{"direction": [0, 1, 1], "intensity": 10.0}]
+    p.settings.lights = [{"direction": [0, 1, 1], "intensity": 10.0}]
     save_project(p)
     res = stage.run_light(load_project(project.root))
     lights = json.loads((res.path / "lights.json").read_text())
     assert lights["source"] == "user"
     np.testing.assert_allclose(lights["lights"][0]["direction"], np.array([0, 1, 1]) / np.sqrt(2))
-    p.settings.extra.pop("lights")
-    p.settings.extra["ground_selection"] = [3, 4]
+    p.settings.lights = None
+    p.settings.ground_selection = [3, 4]
     save_project(p)
     with pytest.raises(InputError, match="at least 3"):
         stage.run_light(load_project(project.root))
-    p.settings.extra.pop("ground_selection")
+    p.settings.ground_selection = None
     save_project(p)
 
 

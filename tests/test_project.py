@@ -118,6 +118,21 @@ def test_unknown_keys_preserved(tmp_path):
     assert back["objects"][0]["keyframes"][0]["easing"] == "ease-in"
 
 
+def test_lighting_settings_round_trip(tmp_path):
+    d = valid_dict()
+    d["settings"].update({"mask": "masks/operator.png", "track_nadir_mask_deg": 15, "nadir_mask_deg": 25.0,
+                          "ground_selection": [4, 8, 15], "lights": [{"direction": [0, 1, 1], "kind": "sun"}],
+                          "max_lights": 3, "probe_width": 512, "itm_method": "classical"})
+    write(tmp_path, d)
+    p = load_project(tmp_path)
+    s = p.settings
+    assert (s.mask, s.track_nadir_mask_deg, s.nadir_mask_deg, s.ground_selection, s.max_lights,
+            s.probe_width, s.itm_method) == ("masks/operator.png", 15.0, 25.0, [4, 8, 15], 3, 512, "classical")
+    assert s.lights == [{"direction": [0, 1, 1], "kind": "sun"}] and s.extra == {}
+    save_project(p)
+    assert load_project(tmp_path).settings == s
+
+
 def test_defaults_for_optional_fields(tmp_path):
     write(tmp_path, {"schema_version": 1, "video": "v.mp4",
                      "objects": [{"id": "a", "asset": "a.glb"}]})
@@ -223,6 +238,18 @@ CASES = [
     ("settings.export", [], "settings.export: expected an object"),
     ("settings.export", {"crf": float("nan")}, "settings.export.crf: must be finite"),
     ("settings.future", float("inf"), "settings.future: must be finite"),
+    ("settings.mask", 3, "settings.mask: expected a string, got 3"),
+    ("settings.track_nadir_mask_deg", 95, "settings.track_nadir_mask_deg: must be in [0, 90) degrees"),
+    ("settings.nadir_mask_deg", -1, "settings.nadir_mask_deg: must be in [0, 90) degrees"),
+    ("settings.ground_selection", "floor", "settings.ground_selection: expected a list of point indices"),
+    ("settings.ground_selection", [1, -2], "settings.ground_selection[1]: must be at least 0"),
+    ("settings.lights", {"direction": [0, 1, 0]}, "settings.lights: expected a list of lights"),
+    ("settings.lights", [{"intensity": 3}], "settings.lights[0].direction: missing"),
+    ("settings.lights", [{"direction": [0, 1]}], "settings.lights[0].direction: expected 3 numbers, got 2"),
+    ("settings.max_lights", 0, "settings.max_lights: must be at least 1"),
+    ("settings.max_lights", 50, "settings.max_lights: at most 8"),
+    ("settings.probe_width", 16, "settings.probe_width: must be at least 64"),
+    ("settings.itm_method", "magic", "settings.itm_method: unknown method 'magic'; valid: auto"),
     ("created", "yesterday", "created: not an ISO 8601 timestamp"),
     ("modified", 12, "modified: expected a string"),
 ]

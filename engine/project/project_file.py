@@ -326,6 +326,11 @@ class SceneObject:
         )
 
 
+ITM_METHODS = ("auto", "learned", "classical", "gamma")
+"""HDR recovery of the probe frames (lighting.itm): auto = the benchmark's winner."""
+MAX_LIGHTS = 8
+
+
 @dataclass
 class Settings:
     """Per-project choices; ``None`` means "let the stage decide" (from the video, by default)."""
@@ -333,15 +338,34 @@ class Settings:
     working_width: int | None = None      # equirect width the stages work at, pixels
     camera_height_m: float | None = None  # camera above the floor: fixes the metric scale
     probe_segments: int | None = None     # light-probe segments along the trajectory
+    mask: str | None = None               # mask image (white = usable), camera frame, as stored
+    track_nadir_mask_deg: float = 0.0     # tracking ignores features this close to the nadir
+    nadir_mask_deg: float | None = None   # probes: the operator/tripod cap that is filled (20°)
+    ground_selection: list[int] | None = None  # indices into points.ply: the floor, user-picked
+    lights: list[dict[str, Any]] | None = None  # user-placed lights (levelled world): none estimated
+    max_lights: int = 1                   # how many dominant lights to estimate
+    probe_width: int | None = None        # probe equirect width (1024)
+    itm_method: str = "auto"              # one of ITM_METHODS
     export: dict[str, Any] = field(default_factory=dict)  # codec, bitrate, … (free-form)
     extra: dict[str, Any] = field(default_factory=dict)
 
-    _KNOWN = frozenset({"working_width", "camera_height_m", "probe_segments", "export"})
+    _KNOWN = frozenset({"working_width", "camera_height_m", "probe_segments", "mask",
+                        "track_nadir_mask_deg", "nadir_mask_deg", "ground_selection", "lights",
+                        "max_lights", "probe_width", "itm_method", "export"})
 
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {"working_width": self.working_width,
                              "camera_height_m": self.camera_height_m,
                              "probe_segments": self.probe_segments,
+                             "mask": self.mask,
+                             "track_nadir_mask_deg": self.track_nadir_mask_deg,
+                             "nadir_mask_deg": self.nadir_mask_deg,
+                             "ground_selection": None if self.ground_selection is None
+                             else list(self.ground_selection),
+                             "lights": None if self.lights is None else _sorted_json(self.lights),
+                             "max_lights": self.max_lights,
+                             "probe_width": self.probe_width,
+                             "itm_method": self.itm_method,
                              "export": _sorted_json(self.export)}
         d.update(_sorted_json({k: v for k, v in self.extra.items() if k not in d}))
         return d
@@ -355,15 +379,53 @@ class Settings:
             v = d.get(name)
             return None if v is None else check(v, path, _join(where, name))
 
+        def angle(v, p, w):
+            a = _number(v, p, w)
+            if not 0.0 <= a < 90.0:
+                _fail(p, w, f"must be in [0, 90) degrees, got {a!r}")
+            return a
+
+        def indices(v, p, w):
+            if not isinstance(v, list):
+                _fail(p, w, f"expected a list of point indices, got {_describe(v)}")
+            return [_integer(x, p, f"{w}[{i}]", 0) for i, x in enumerate(v)]
+
+        def lights(v, p, w):
+            if not isinstance(v, list):
+                _fail(p, w, f"expected a list of lights, got {_describe(v)}")
+            out = [_json_value(_mapping(x, p, f"{w}[{i}]"), p, f"{w}[{i}]") for i, x in enumerate(v)]
+            for i, x in enumerate(out):
+                if "direction" not in x:
+                    _fail(p, f"{w}[{i}].direction", "missing (a light needs a direction [x, y, z])")
+                _vector(x["direction"], 3, p, f"{w}[{i}].direction")
+            return out
+
+        def method(v, p, w):
+            m = _string(v, p, w)
+            if m not in ITM_METHODS:
+                _fail(p, w, f"unknown method {m!r}; valid: {', '.join(ITM_METHODS)}")
+            return m
+
         height = opt("camera_height_m", _number)
         if height is not None and height <= 0:
             _fail(path, _join(where, "camera_height_m"), f"must be > 0 metres, got {height!r}")
+        max_lights = opt("max_lights", lambda v, p, w: _integer(v, p, w, 1))
+        if max_lights is not None and max_lights > MAX_LIGHTS:
+            _fail(path, _join(where, "max_lights"), f"at most {MAX_LIGHTS}, got {max_lights}")
         export = d.get("export", {})
         _mapping(export, path, _join(where, "export"))
         return cls(
             working_width=opt("working_width", lambda v, p, w: _integer(v, p, w, 1)),
             camera_height_m=height,
             probe_segments=opt("probe_segments", lambda v, p, w: _integer(v, p, w, 1)),
+            mask=opt("mask", _string),
+            track_nadir_mask_deg=opt("track_nadir_mask_deg", angle) or 0.0,
+            nadir_mask_deg=opt("nadir_mask_deg", angle),
+            ground_selection=opt("ground_selection", indices),
+            lights=opt("lights", lights),
+            max_lights=1 if max_lights is None else max_lights,
+            probe_width=opt("probe_width", lambda v, p, w: _integer(v, p, w, 64)),
+            itm_method=opt("itm_method", method) or "auto",
             export=_json_value(export, path, _join(where, "export")),
             extra=_extra(d, cls._KNOWN, path, where),
         )
