@@ -87,7 +87,21 @@ def decode_floor(video: Path, size=None) -> float:
     return time.perf_counter() - t
 
 
-def run_ours(seq: Path, out: Path, working_width=None, features=None, parallax=None, dense=None) -> dict:
+_FLOORS: dict = {}
+
+
+def _floor(video: Path, size=None) -> float:
+    """decode_floor, measured once per video and size in this process."""
+    key = (str(video), size)
+    if key not in _FLOORS:
+        _FLOORS[key] = decode_floor(video, size)
+    return _FLOORS[key]
+
+
+def run_ours(seq: Path, out: Path, working_width=None, features=None, parallax=None, dense=None,
+             reuse: bool = False) -> dict:
+    """Track ``seq``'s video into ``out`` and score it; ``reuse``: score a finished earlier run
+    in ``out`` (its report's own wall time) instead of running again."""
     from sfm.pipeline import TrackOptions, track_video, working_size
     from engine.video import probe_video
 
@@ -102,17 +116,28 @@ def run_ours(seq: Path, out: Path, working_width=None, features=None, parallax=N
         opts.sfm.bundle.dense_step = dense
     video = seq / "video.mp4"
     info = probe_video(video)
-    t = time.perf_counter()
-    rec = track_video(video, out, opts)
-    wall = time.perf_counter() - t
+    if reuse and (out / "report.json").is_file():
+        report = json.loads((out / "report.json").read_text())
+        traj = read_tum(out / "trajectory.tum")
+        cams = json.loads((out / "cameras.json").read_text())
+        wall = report["timings_s"]["total_s"]
+        registered = cams["frames"] - len(cams["unregistered_frames"])
+        centres, rotations = traj.centres, traj.rotations
+    else:
+        t = time.perf_counter()
+        rec = track_video(video, out, opts)
+        wall = time.perf_counter() - t
+        report = rec.report
+        registered = int(rec.registered.sum())
+        centres, rotations = rec.trajectory.centres, rec.trajectory.rotations
     gt = read_tum(seq / "groundtruth.tum")
-    frames = np.arange(len(rec.trajectory))
-    res = evaluate(gt, frames, rec.trajectory.centres, rec.trajectory.rotations)
+    frames = np.arange(len(centres))
+    res = evaluate(gt, frames, centres, rotations)
     size = working_size(info.width, info.height, opts.working_width)
-    res.update({"registered": int(rec.registered.sum()), "frames": len(frames), "wall_s": wall,
-                "stages_s": rec.report["timings_s"], "decode_floor_s": decode_floor(video, size),
-                "decode_full_s": decode_floor(video),
-                "reproj_median_px": rec.report["reprojection_error_px"]["median"],
+    res.update({"registered": registered, "frames": len(frames), "wall_s": wall,
+                "stages_s": report["timings_s"], "decode_floor_s": _floor(video, size),
+                "decode_full_s": _floor(video),
+                "reproj_median_px": report["reprojection_error_px"]["median"],
                 "working_size": list(size)})
     # the floor: merely decoding the same video, at its own size (what the target is stated against)
     res["ratio_to_decode"] = wall / res["decode_full_s"]
@@ -217,24 +242,24 @@ def cmd_colmap(args):
 
 
 SWEEP = [  # (working_width, features at 1024 px wide, keyframe parallax °, dense step)
-    (512, 800, 2.5, 0), (640, 1000, 2.5, 0), (768, 1000, 2.5, 0), (768, 1500, 2.5, 0),
-    (1024, 1000, 2.5, 0), (1024, 1500, 2.5, 0), (1024, 1500, 1.5, 0), (1024, 1500, 4.0, 0),
-    (768, 1000, 2.5, 3),
+    (512, 800, 2.5, 0), (640, 1000, 2.5, 0), (768, 1000, 2.5, 0), (1024, 1000, 2.5, 0),
+    (1024, 1500, 2.5, 0), (1024, 1500, 1.5, 0), (768, 1000, 2.5, 3),
 ]
 
 
 def cmd_sweep(args):
     rows = []
+    name_out = f"sfm_sweep_{args.width}x{args.frames}.json"
     for name in args.paths:
         seq = ensure_sequence(args.data, name, args.frames, args.width, args.seed)
         for ww, feat, par, dense in SWEEP:
             label = f"w{ww}_f{feat}_p{par}_d{dense}"
             print(f"sweep {name} {label} …", flush=True)
-            r = run_ours(seq, seq / f"sweep_{label}", ww, feat, par, dense)
+            r = run_ours(seq, seq / f"sweep_{label}", ww, feat, par, dense, reuse=args.reuse)
             r.update({"sequence": name, "working_width": ww, "features": feat, "parallax": par,
                       "dense_step": dense})
             rows.append(r)
-    write_json(f"sfm_sweep_{args.width}x{args.frames}.json", {"machine": machine(), "rows": rows})
+            write_json(name_out, {"machine": machine(), "rows": rows})   # kept as it grows
     plot_sweep(rows, RESULTS / f"sfm_pareto_{args.width}x{args.frames}.png")
 
 
@@ -326,6 +351,8 @@ def main():
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--step", type=int, default=3, help="pycolmap: every n-th frame")
     ap.add_argument("--paths", nargs="+", default=PATHS)
+    ap.add_argument("--reuse", action="store_true",
+                    help="sweep: score runs already finished in the sequence folders instead of repeating them")
     ap.add_argument("--data", type=Path, default=ROOT / "bench" / "data")
     args = ap.parse_args()
     {"run": cmd_run, "colmap": cmd_colmap, "reeval-colmap": cmd_reeval_colmap, "sweep": cmd_sweep,

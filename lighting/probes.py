@@ -2,8 +2,9 @@
 
 The path is cut into ``n_segments`` pieces of equal arc length (default from the path length:
 one per ``spacing`` metres, one probe when the camera barely moves). Each segment gets one probe
-from its best frame — sharp (variance of the Laplacian), few clipped pixels, few occluded pixels,
-near the segment's middle. A probe is built once:
+from its best frame — sharp (variance of the Laplacian), few clipped pixels, few occluded pixels
+(transient occluders: pixels that disagree with the temporal median of the stabilised
+neighbouring frames), near the segment's middle. A probe is built once:
 
 1. the frame is stabilised into the levelled world frame (lighting.stabilise);
 2. the operator/tripod region — a cap of ``nadir_mask_deg`` around the *camera's* nadir (the
@@ -25,6 +26,7 @@ from __future__ import annotations
 import json
 import os
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -44,6 +46,9 @@ MAX_DEFAULT_SEGMENTS = 8
 DEFAULT_NADIR_MASK_DEG = 20.0
 DEFAULT_PROBE_WIDTH = 1024
 QUALITY_WIDTH = 256
+OCCLUSION_WIDTH = 128          # stabilised grey frames the occlusion measure compares
+OCCLUSION_WINDOW_S = 0.5       # neighbours within this many seconds form the temporal median
+OCCLUSION_THRESHOLD = 0.12     # grey difference (0–1) from that median that counts as occluded
 CLIP_HIGH, CLIP_LOW = 250, 2
 #: Turns the nadir (0, −1, 0) to the image centre (forward, −z): R_x(−90°).
 NADIR_TO_CENTRE = rotation_from_rotvec([-np.pi / 2, 0.0, 0.0])
@@ -122,9 +127,11 @@ def segment_bounds(trajectory: Trajectory, n_segments: int) -> list[tuple[int, i
 
 
 def frame_quality(video: str | os.PathLike, width: int = QUALITY_WIDTH, step: int | None = None,
-                  mask: np.ndarray | None = None, progress: Progress | None = None) -> dict[str, np.ndarray]:
-    """Per-frame ``sharpness`` (variance of the Laplacian, |latitude| < 60°) and ``clipped``
-    (fraction of usable pixels with a channel ≥ 250 or all ≤ 2), one decoding pass at ``width``.
+                  mask: np.ndarray | None = None, rotations: np.ndarray | None = None,
+                  progress: Progress | None = None) -> dict[str, np.ndarray]:
+    """Per-frame ``sharpness`` (variance of the Laplacian, |latitude| < 60°), ``clipped``
+    (fraction of usable pixels with a channel ≥ 250 or all ≤ 2) and, given the frames' camera-to-
+    world ``rotations``, ``occluded`` (:func:`occluded_fractions`); one decoding pass at ``width``.
 
     ``step`` > 1 measures every step-th frame (the others get their nearest measured value).
     ``mask`` (camera frame, True = usable) excludes the operator/tripod.
@@ -134,7 +141,9 @@ def frame_quality(video: str | os.PathLike, width: int = QUALITY_WIDTH, step: in
     from engine.video import VideoReader
 
     with VideoReader(video) as probe:
-        w0, h0, n = probe.width, probe.height, probe.frame_count
+        w0, h0, n, fps = probe.width, probe.height, probe.frame_count, probe.fps
+    if rotations is not None and len(rotations) != n:
+        raise InputError(f"{len(rotations)} camera rotations for {n} frames", video)
     size = None
     if w0 > width:
         size = (width, max(2, int(round(width * h0 / w0))))
@@ -142,11 +151,14 @@ def frame_quality(video: str | os.PathLike, width: int = QUALITY_WIDTH, step: in
         step = max(1, n // 400)
     sharp = np.full(n, np.nan)
     clip = np.full(n, np.nan)
+    small_size = (OCCLUSION_WIDTH, OCCLUSION_WIDTH // 2)
+    stabilised, usable = [], []
     with VideoReader(video, size=size) as reader:
         h, w = reader.height, reader.width
         lat = 90.0 - 180.0 * (np.arange(h) + 0.5) / h
         band = np.abs(lat) < 60.0
         use = np.ones((h, w), bool) if mask is None else _resize_mask(mask, w, h)
+        use_small = _resize_mask(use, *small_size).astype(np.float32)
         denom = max(int(use.sum()), 1)
         for i, frame in reader.frames(step=step):
             grey = cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY)
@@ -156,6 +168,10 @@ def frame_quality(video: str | os.PathLike, width: int = QUALITY_WIDTH, step: in
             hi = frame.max(axis=-1) >= CLIP_HIGH
             lo = frame.max(axis=-1) <= CLIP_LOW
             clip[i] = float(((hi | lo) & use).sum()) / denom
+            if rotations is not None:
+                g = cv2.resize(grey, small_size, interpolation=cv2.INTER_AREA).astype(np.float32) / 255.0
+                stabilised.append(stabilise_frame(g, rotations[i]))
+                usable.append(stabilise_frame(use_small, rotations[i]) > 0.99)
             if i % 25 == 0:
                 report(progress, i, n, "frame quality")
     measured = np.flatnonzero(np.isfinite(sharp))
@@ -164,7 +180,47 @@ def frame_quality(video: str | os.PathLike, width: int = QUALITY_WIDTH, step: in
     nearest = measured[np.clip(np.searchsorted(measured, np.arange(n)), 0, len(measured) - 1)]
     fill = ~np.isfinite(sharp)
     sharp[fill], clip[fill] = sharp[nearest[fill]], clip[nearest[fill]]
-    return {"sharpness": sharp, "clipped": clip}
+    out = {"sharpness": sharp, "clipped": clip}
+    if rotations is not None:
+        half = max(1, int(round(OCCLUSION_WINDOW_S * fps / step)))
+        occ = np.zeros(n)
+        occ[measured] = occluded_fractions(np.stack(stabilised), np.stack(usable), half)
+        occ[fill] = occ[nearest[fill]]
+        out["occluded"] = occ
+    return out
+
+
+def occluded_fractions(stabilised: np.ndarray, usable: np.ndarray, half_window: int) -> np.ndarray:
+    """Share of each stabilised frame that disagrees with the temporal median around it.
+
+    A person walking past or a hand in front of the lens covers part of the environment in a
+    few frames only; after stabilisation the static surroundings stay put, so the per-pixel
+    median of the neighbouring frames shows them and a frame's transient occluders stand out
+    (grey difference > ``OCCLUSION_THRESHOLD`` after matching the frame's exposure to the
+    median's). ``stabilised`` (M, h, w) grey in [0, 1], ``usable`` (M, h, w) bool, frames in
+    time order; ``half_window`` neighbours on each side. Fewer than 3 frames: no evidence, 0.
+    """
+    m = len(stabilised)
+    out = np.zeros(m)
+    if m < 3:
+        return out
+    stack = np.where(usable, stabilised, np.nan).astype(np.float32)
+    for k in range(m):
+        a, b = max(0, k - half_window), min(m, k + half_window + 1)
+        if b - a < 3:
+            continue
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)   # all-NaN pixels (masked everywhere)
+            med = np.nanmedian(stack[a:b], axis=0)
+        cur = stack[k]
+        both = np.isfinite(cur) & np.isfinite(med)
+        if both.sum() < 16:
+            continue
+        ref = float(np.median(med[both]))
+        gain = float(np.median(cur[both])) / ref if ref > 1e-3 else 1.0
+        gain = gain if np.isfinite(gain) and gain > 0.05 else 1.0
+        out[k] = float(np.mean(np.abs(cur[both] / gain - med[both]) > OCCLUSION_THRESHOLD))
+    return out
 
 
 def _resize_mask(mask: np.ndarray, w: int, h: int) -> np.ndarray:
@@ -191,7 +247,9 @@ def choose_probe_frames(trajectory: Trajectory, n_segments: int | None = None, s
     """One frame per path segment: the sharpest with the fewest clipped/occluded pixels, near the
     segment's middle. Without quality numbers the middle frame of each segment is chosen.
 
-    Score = sharpness / (segment median) − 4·clipped − 4·occluded − 0.3·|offset from middle| / half length.
+    Score = min(sharpness / segment median, 2) − 4·clipped − 10·occluded − 0.3·|offset from middle| /
+    half length. Occlusion weighs most: an occluder's hard edges raise the sharpness, and a
+    passer-by in a probe is reflected by every glossy object.
     """
     n = len(trajectory)
     k = default_segments(trajectory, spacing) if n_segments is None else int(n_segments)
@@ -212,7 +270,7 @@ def choose_probe_frames(trajectory: Trajectory, n_segments: int | None = None, s
         s_norm = sharp[idx] / med if med > 0 else np.ones(len(idx))
         mid = 0.5 * (a + b - 1)
         half = max(0.5 * (b - a), 1.0)
-        score = np.minimum(s_norm, 2.0) - 4.0 * clip[idx] - 4.0 * occ[idx] - 0.3 * np.abs(idx - mid) / half
+        score = np.minimum(s_norm, 2.0) - 4.0 * clip[idx] - 10.0 * occ[idx] - 0.3 * np.abs(idx - mid) / half
         j = int(np.argmax(score))
         out.append(ProbeChoice(seg, a, b, int(idx[j]), float(score[j])))
     return out
@@ -307,9 +365,10 @@ def build_probes(video: str | os.PathLike, trajectory: Trajectory, out_dir: str 
                                   else user_mask, pw, ph)
     if quality is None:
         quality = frame_quality(video, mask=~nadir_mask(QUALITY_WIDTH, QUALITY_WIDTH // 2, nadir_mask_deg),
+                                rotations=ltraj.rotations,
                                 progress=progress.sub("probe frames") if progress else None)
     choices = choose_probe_frames(ltraj, n_segments, quality["sharpness"], quality["clipped"],
-                                  spacing=spacing)
+                                  quality.get("occluded"), spacing=spacing)
     probes = []
     itm_used = set()
     with VideoReader(video, size=size) as reader:
@@ -340,6 +399,7 @@ def build_probes(video: str | os.PathLike, trajectory: Trajectory, out_dir: str 
                 "size": [int(hdr.shape[1]), int(hdr.shape[0])],
                 "sharpness": float(quality["sharpness"][ch.frame]),
                 "clipped_fraction": float(quality["clipped"][ch.frame]),
+                "occluded_fraction": float(quality["occluded"][ch.frame]) if "occluded" in quality else None,
                 "masked_fraction": float(hole.mean()),
                 "itm": method,
             })
@@ -406,5 +466,5 @@ def nearest_probe(probes, position) -> dict:
 
 
 __all__ = ["recover_hdr_or_fallback", "default_segments", "segment_bounds", "frame_quality",
-           "choose_probe_frames", "ProbeChoice", "nadir_mask", "fill_hole", "build_probes",
+           "occluded_fractions", "choose_probe_frames", "ProbeChoice", "nadir_mask", "fill_hole", "build_probes",
            "load_probes", "nearest_probe", "NADIR_TO_CENTRE"]

@@ -243,6 +243,36 @@ def test_build_probes_outputs_world_aligned_hdr(rotating_video, tmp_path):
     assert nearest_probe(tmp_path / "p", [3.0, 1.5, 0])["index"] == 2
 
 
+def test_occluded_frames_are_measured_and_avoided(tmp_path):
+    """A dark shape passing the rotating camera in frames 9–12: those frames score as occluded
+    (the static world is found through stabilisation) and the probe avoids them."""
+    from engine.video import VideoWriter
+    from lighting.probes import frame_quality
+
+    world = (np.clip(smooth_map(256, 128, 7) * 0.45, 0, 1) * 255).astype(np.uint8)
+    rng = np.random.default_rng(2)
+    n = 22
+    rots = np.stack([rotation_from_rotvec(rng.normal(size=3) * 0.3) for _ in range(n)])
+    with VideoWriter(tmp_path / "occ.mp4", 256, 128, 10.0, crf=12) as vw:
+        for i, r in enumerate(rots):
+            frame = rotate_equirect(world, r)
+            if 9 <= i <= 12:
+                frame[30:90, 60 + 4 * i:140 + 4 * i] = 12    # about a fifth of the view
+            vw.write(frame)
+    q = frame_quality(tmp_path / "occ.mp4", rotations=rots)
+    occ = q["occluded"]
+    assert occ.shape == (n,) and np.all(np.isfinite(occ))
+    assert np.all(occ[9:13] > 0.08), occ
+    assert np.all(np.delete(occ, range(9, 13)) < 0.03), occ
+    traj = Trajectory(np.arange(n) / 10.0, rots, np.c_[np.linspace(0, 0.5, n), np.zeros(n), np.zeros(n)])
+    plain = choose_probe_frames(traj, 1, q["sharpness"], q["clipped"])[0].frame
+    aware = choose_probe_frames(traj, 1, q["sharpness"], q["clipped"], occ)[0].frame
+    assert 9 <= plain <= 12 or aware == plain     # the middle frame is occluded …
+    assert not 9 <= aware <= 12                    # … and is not chosen once occlusion counts
+    with pytest.raises(InputError, match="rotations"):
+        frame_quality(tmp_path / "occ.mp4", rotations=rots[:5])
+
+
 def test_itm_fallback_when_module_missing(monkeypatch):
     ldr = np.full((8, 16, 3), 128, np.uint8)
     ldr[0, 0] = 255
