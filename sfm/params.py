@@ -52,6 +52,12 @@ class BundleParams:
     pose_iterations: int = 8
     """Gauss–Newton steps of the second pass (per-frame pose refinement)."""
     min_observations: int = 2
+    split_rounds: int = 3
+    """Rounds of cutting drifting tracks into consistent pieces and solving again (0 = never)."""
+    split_factor: float = 2.5
+    """A track is cut where its error exceeds this multiple of the median error …"""
+    split_floor_deg: float = 0.15
+    """… and at least this (degrees; noise alone never reaches it at working resolution)."""
     max_point_error_deg: float = 1.0
     """Observations with a final error above this are dropped before the last solve."""
 

@@ -27,7 +27,7 @@ from .params import SfmParams
 from .reconstruct import Reconstruction, reconstruct
 from .tracking import Tracks, TrackingParams, track_frames
 
-DEFAULT_WORKING_WIDTH = 1024
+DEFAULT_WORKING_WIDTH = 768
 
 
 @dataclass

@@ -7,7 +7,9 @@
    resected from those points (its rotation from the chain), so the path is consistent before BA.
 3. Bundle adjustment over keyframes (first pass), repeated as the path grows to stop drift.
 4. Second pass: every frame initialised by slerp/lerp between keyframes, then refined against the
-   fixed structure, and a final joint adjustment over all frames.
+   fixed structure (optionally a joint adjustment over every few frames).
+5. Tracks that drift (a feature sliding on its object) are cut into consistent pieces and the
+   keyframe BA and second pass run again from the poses found, until little changes.
 """
 from __future__ import annotations
 
@@ -38,6 +40,10 @@ MAX_REFINE_ROTATION_DEG = 10.0
 POSE_OBSERVATIONS_CAP = 800
 """A frame's pose is refined from at most this many of its observations (more add time, not accuracy)."""
 MIN_POSE_OBSERVATIONS = 6
+SPLIT_MIN_RUN = 3
+"""Fewer consecutive frames of a track above the split threshold are outliers, not a new piece."""
+SPLIT_MIN_FRACTION = 0.01
+"""Track splitting stops once a round would change fewer than this share of the observations."""
 """A frame with fewer point observations keeps its interpolated pose (reported unregistered)."""
 
 
@@ -46,7 +52,7 @@ class Reconstruction:
     trajectory: Trajectory
     points: np.ndarray
     point_tracks: np.ndarray
-    """Track id of each point."""
+    """Track id of each point (a track cut into consistent pieces gives several points)."""
     keyframes: np.ndarray
     registered: np.ndarray
     """(N,) bool: frames whose pose was estimated (others are interpolated)."""
@@ -291,43 +297,9 @@ def _interpolate(keyframes, rot_kf, cen_kf, n_frames):
     return rot, cen
 
 
-def reconstruct(frame: np.ndarray, track: np.ndarray, bearings: np.ndarray, n_frames: int,
-                fps: float = 30.0, params: SfmParams | None = None,
-                progress: Progress | None = None) -> Reconstruction:
-    """Camera path and points from observations (frame index, track id, unit bearing) of a video."""
-    params = params or SfmParams()
-    timings = {}
-    t0 = time.perf_counter()
-    if n_frames < 1:
-        raise ValueError("reconstruct needs at least one frame")
-    frame = np.asarray(frame, np.int64)
-    track = np.asarray(track, np.int64)
-    bearings = np.asarray(bearings, np.float64)
-    n_tracks = int(track.max()) + 1 if len(track) else 0
-    obs = _Observations(frame, track, bearings, n_frames)
-    warnings = []
-    keyframes, breaks = select_keyframes(obs, n_frames, params, progress)
-    if breaks:
-        warnings.append(f"tracking broke at frames {breaks[:10]}{' …' if len(breaks) > 10 else ''}: "
-                        "poses after a break are not connected to the ones before")
-    timings["keyframes_s"] = time.perf_counter() - t0
-
-    t1 = time.perf_counter()
-    builder = _Builder(obs, n_tracks, keyframes, params)
-    for k in range(1, len(keyframes)):
-        builder.add(k)
-        if k % BA_EVERY_KEYFRAMES == 0:
-            builder.bundle(k)
-        report(progress, k, len(keyframes), "keyframe poses")
-    timings["initial_poses_s"] = time.perf_counter() - t1
-    t2 = time.perf_counter()
-    builder.triangulate(len(keyframes) - 1)
-    ba1 = builder.bundle(len(keyframes) - 1, final=True)
-    timings["keyframe_ba_s"] = time.perf_counter() - t2
-    rotation_only = builder.scale_pair is None
-
-    # second pass: every frame
-    t3 = time.perf_counter()
+def _all_frames(obs, builder, keyframes, n_frames, params, rotation_only, warnings):
+    """Every frame's pose: slerp/lerp between keyframes, then refined against the points
+    (optionally with a joint pass over every ``dense_step``-th frame). Updates the builder's points."""
     rot, cen = _interpolate(keyframes, builder.rot, builder.cen, n_frames)
     registered = np.zeros(n_frames, bool)
     registered[keyframes] = True
@@ -372,7 +344,122 @@ def reconstruct(frame: np.ndarray, track: np.ndarray, bearings: np.ndarray, n_fr
         cen[:] = 0.0
         warnings.append("a single frame: nothing to reconstruct (identity pose)" if n_frames == 1 else
                         "static or purely rotating camera: rotation only, no 3-D points")
+
+    return rot, cen, registered, errors, outlier_fraction
+
+
+def split_drifting_tracks(obs, builder, rot, cen, bp):
+    """New track ids (per observation of ``obs``), their count, and how many observations changed.
+
+    A feature that slides on its object (a T-junction between bars at different depths, a
+    template that drifts, a highlight) is no single 3-D point: its observations agree with the
+    point in one stretch of frames and drift away elsewhere. Observations whose error exceeds
+    ``split_factor`` × the median error (at least ``split_floor_deg``) are cut out of their track
+    as runs of their own, which the next solve triangulates as separate points; a run of fewer
+    than ``SPLIT_MIN_RUN`` such frames is an outlier and is dropped instead, so the good parts
+    on either side stay one track.
+    """
+    frame, track = obs.frame, obs.track
+    pid = np.full(len(builder.has_point), -1)
+    pid[builder.has_point] = np.arange(int(builder.has_point.sum()))
+    with_point = pid[track] >= 0
+    err = np.zeros(len(track))
+    pts = builder.points[builder.has_point]
+    err[with_point] = observation_errors(rot, cen, pts, frame[with_point], pid[track[with_point]],
+                                         obs.bearing[with_point])
+    inl = err[with_point]
+    inl = inl[inl <= np.deg2rad(bp.max_point_error_deg)]
+    if len(inl) == 0:
+        return track, len(builder.has_point), 0
+    tau = max(bp.split_factor * float(np.median(inl)), np.deg2rad(bp.split_floor_deg))
+    order = np.lexsort((frame, track))
+    t = track[order]
+    bad = with_point[order] & (err[order] > tau)
+    run_start = np.r_[True, (t[1:] != t[:-1]) | (bad[1:] != bad[:-1])]
+    run = np.cumsum(run_start) - 1
+    dropped = bad & (np.bincount(run)[run] < SPLIT_MIN_RUN)
+    # segments of what remains: a new one where the track or its good/bad state changes
+    rest = np.flatnonzero(~dropped)
+    tr_, bad_ = t[rest], bad[rest]
+    seg_start = np.r_[True, (tr_[1:] != tr_[:-1]) | (bad_[1:] != bad_[:-1])] if len(rest) else np.zeros(0, bool)
+    new_sorted = np.empty(len(t), np.int64)
+    new_sorted[rest] = np.cumsum(seg_start) - 1
+    n_seg = int(seg_start.sum())
+    new_sorted[dropped] = n_seg + np.arange(int(dropped.sum()))   # outliers: single observations
+    new = np.empty_like(track)
+    new[order] = new_sorted
+    return new, n_seg + int(dropped.sum()), int(np.sum(bad))
+
+
+def _original_ids(old_track: np.ndarray, new_track: np.ndarray, n_new: int) -> np.ndarray:
+    """For every new track id, the old track id it was cut from."""
+    out = np.zeros(n_new, np.int64)
+    out[new_track] = old_track
+    return out
+
+
+def reconstruct(frame: np.ndarray, track: np.ndarray, bearings: np.ndarray, n_frames: int,
+                fps: float = 30.0, params: SfmParams | None = None,
+                progress: Progress | None = None) -> Reconstruction:
+    """Camera path and points from observations (frame index, track id, unit bearing) of a video."""
+    params = params or SfmParams()
+    timings = {}
+    t0 = time.perf_counter()
+    if n_frames < 1:
+        raise ValueError("reconstruct needs at least one frame")
+    frame = np.asarray(frame, np.int64)
+    track = np.asarray(track, np.int64)
+    bearings = np.asarray(bearings, np.float64)
+    n_tracks = int(track.max()) + 1 if len(track) else 0
+    obs = _Observations(frame, track, bearings, n_frames)
+    warnings = []
+    keyframes, breaks = select_keyframes(obs, n_frames, params, progress)
+    if breaks:
+        warnings.append(f"tracking broke at frames {breaks[:10]}{' …' if len(breaks) > 10 else ''}: "
+                        "poses after a break are not connected to the ones before")
+    timings["keyframes_s"] = time.perf_counter() - t0
+
+    t1 = time.perf_counter()
+    builder = _Builder(obs, n_tracks, keyframes, params)
+    for k in range(1, len(keyframes)):
+        builder.add(k)
+        if k % BA_EVERY_KEYFRAMES == 0:
+            builder.bundle(k)
+        report(progress, k, len(keyframes), "keyframe poses")
+    timings["initial_poses_s"] = time.perf_counter() - t1
+    t2 = time.perf_counter()
+    builder.triangulate(len(keyframes) - 1)
+    ba1 = builder.bundle(len(keyframes) - 1, final=True)
+    timings["keyframe_ba_s"] = time.perf_counter() - t2
+    rotation_only = builder.scale_pair is None
+
+    # second pass: every frame
+    t3 = time.perf_counter()
+    rot, cen, registered, errors, outlier_fraction = _all_frames(obs, builder, keyframes, n_frames, params,
+                                                                 rotation_only, warnings)
     timings["all_frames_s"] = time.perf_counter() - t3
+
+    # third: split tracks that drift into consistent pieces, and solve again from these poses
+    t4 = time.perf_counter()
+    track_of = np.arange(n_tracks)          # original track id of every (split) track
+    splits = []
+    for _ in range(params.bundle.split_rounds if not rotation_only else 0):
+        report(progress, len(keyframes), len(keyframes), f"splitting drifting tracks ({len(splits) + 1})")
+        new_track, n_new, changed = split_drifting_tracks(obs, builder, rot, cen, params.bundle)
+        if changed < SPLIT_MIN_FRACTION * len(obs.frame):
+            break
+        splits.append({"observations_changed": int(changed), "tracks": int(n_new)})
+        track_of = track_of[_original_ids(obs.track, new_track, n_new)]
+        obs = _Observations(obs.frame, new_track, obs.bearing, n_frames)
+        previous = builder
+        builder = _Builder(obs, n_new, keyframes, params)
+        builder.rot, builder.cen, builder.scale_pair = previous.rot, previous.cen, previous.scale_pair
+        builder.rotation_only_pairs, builder.inlier_ratios = previous.rotation_only_pairs, previous.inlier_ratios
+        builder.triangulate(len(keyframes) - 1)
+        ba1 = builder.bundle(len(keyframes) - 1, final=True) or ba1
+        rot, cen, registered, errors, outlier_fraction = _all_frames(obs, builder, keyframes, n_frames, params,
+                                                                     rotation_only, [])
+    timings["track_splitting_s"] = time.perf_counter() - t4
 
     pts_mask = builder.has_point & np.all(np.isfinite(builder.points), axis=1)
     traj = Trajectory(np.arange(n_frames) / fps, rot, cen)
@@ -391,9 +478,10 @@ def reconstruct(frame: np.ndarray, track: np.ndarray, bearings: np.ndarray, n_fr
             "p90": float(np.percentile(errors, 90)) if len(errors) else None,
         },
         "keyframe_ba": None if ba1 is None else {"iterations": ba1.iterations, "message": ba1.message},
+        "track_splitting": splits,
         "scale": "none (rotation only)" if rotation_only else "unit = first keyframe baseline",
         "timings_s": {k: round(v, 4) for k, v in timings.items()},
         "warnings": warnings,
     }
-    return Reconstruction(traj, builder.points[pts_mask], np.flatnonzero(pts_mask), keyframes, registered,
+    return Reconstruction(traj, builder.points[pts_mask], track_of[np.flatnonzero(pts_mask)], keyframes, registered,
                           errors, "none" if rotation_only else "first_baseline", rotation_only, rep)
