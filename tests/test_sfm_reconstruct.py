@@ -6,7 +6,9 @@ from engine.geometry import rotation_angle, rotation_from_rotvec, umeyama
 from sfm.reconstruct import reconstruct
 
 
-def synthetic_tracks(kind, n=60, n_pts=1500, noise_px=0.3, width=1920, seed=0):
+def synthetic_tracks(kind, n=60, n_pts=1500, noise_px=0.3, width=1920, seed=0, sliding=0.0):
+    """Bearing tracks of random room points; ``sliding``: that share of the features slides over
+    its object (4 mm per frame, in a random direction) after its first 10 frames."""
     rng = np.random.default_rng(seed)
     f = np.arange(n)
     a = np.pi * f / n
@@ -28,7 +30,11 @@ def synthetic_tracks(kind, n=60, n_pts=1500, noise_px=0.3, width=1920, seed=0):
     life = rng.integers(15, 80, n_pts)
     vis = (start[None] <= f[:, None]) & (f[:, None] < (start + life)[None])
     fr, tr = np.nonzero(vis)
-    pc = np.einsum("mji,mj->mi", rot[fr], x[tr] - cen[fr])
+    slides = rng.random(n_pts) < sliding
+    age = fr - np.maximum(start, 0)[tr]
+    drift = rng.normal(size=(n_pts, 3)) * 0.004
+    pos = x[tr] + np.where((slides[tr] & (age > 10))[:, None], drift[tr] * (age - 10)[:, None], 0.0)
+    pc = np.einsum("mji,mj->mi", rot[fr], pos - cen[fr])
     b = pc / np.linalg.norm(pc, axis=1, keepdims=True)
     b = b + rng.normal(0, noise_px * np.pi / width, b.shape)
     return fr, tr, b / np.linalg.norm(b, axis=1, keepdims=True), rot, cen
@@ -74,3 +80,28 @@ def test_reconstruct_cut_and_empty():
     assert empty.rotation_only and np.all(np.isfinite(empty.trajectory.rotations))
     single = reconstruct(np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3)), 1)
     assert len(single.trajectory) == 1
+
+
+
+def test_drifting_tracks_are_cut_into_consistent_pieces():
+    """Features that slide over their objects (T-junctions, highlights) are cut into consistent
+    pieces, which makes the path and the fit better; clean tracks are left alone."""
+    from sfm.params import SfmParams
+
+    def path_error(rec, cen):
+        est = rec.trajectory.centres
+        s, r, t = umeyama(est, cen)
+        return np.linalg.norm(s * est @ r.T + t - cen, axis=1).mean()
+
+    fr, tr, b, rot, cen = synthetic_tracks("circle", noise_px=0.2, seed=3)
+    assert reconstruct(fr, tr, b, len(rot)).report["track_splitting"] == []   # nothing to cut
+    fr, tr, b, rot, cen = synthetic_tracks("circle", noise_px=0.2, seed=3, sliding=0.2)
+    no_split = SfmParams()
+    no_split.bundle.split_rounds = 0
+    plain = reconstruct(fr, tr, b, len(rot), params=no_split)
+    split = reconstruct(fr, tr, b, len(rot))
+    assert split.report["track_splitting"], "drifting tracks must be cut"
+    assert split.registered.all() and np.all(np.isfinite(split.trajectory.centres))
+    assert path_error(split, cen) < 0.85 * path_error(plain, cen)
+    assert split.report["reprojection_error_deg"]["p90"] < 0.7 * plain.report["reprojection_error_deg"]["p90"]
+    assert set(split.point_tracks.tolist()) <= set(tr.tolist())   # points still name their tracks
