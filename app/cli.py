@@ -15,6 +15,7 @@ import traceback
 from pathlib import Path
 
 from engine.errors import Cancelled, PanocompError
+from sfm.params import DEFAULT_WORKING_WIDTH
 
 PATH_CHOICES = "line | line_jitter | circle | circle_jitter | tumble | tum:FILE"
 
@@ -152,8 +153,9 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("track", help="structure from motion: camera path and sparse points")
     s.add_argument("video")
     s.add_argument("--out", required=True, help="output folder")
-    s.add_argument("--working-width", type=int, default=1024,
-                   help="decode and track at this width (0 = full size; default 1024)")
+    s.add_argument("--working-width", type=int, default=DEFAULT_WORKING_WIDTH,
+                   help=f"decode and track at this width (0 = full size; default {DEFAULT_WORKING_WIDTH}, "
+                        "chosen on the benchmark's speed/error Pareto front)")
     s.add_argument("--camera-height", type=_positive_float, default=None,
                    help="camera height above the ground in metres (gives metric scale)")
     s.add_argument("--nadir-mask", type=float, default=0.0, metavar="DEG",

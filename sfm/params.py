@@ -6,6 +6,11 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 
+DEFAULT_WORKING_WIDTH = 768
+"""Equirect width the track stage decodes and tracks at: on the benchmark's Pareto front
+(bench/results/sfm.md), as accurate as 1024 px at half the time."""
+
+
 @dataclass
 class TwoViewParams:
     ransac_threshold_deg: float = 0.3

@@ -23,11 +23,9 @@ from engine.progress import Progress
 
 from .decoding import COLOUR_DOWNSAMPLE, DecodingFrames
 from .ground_plane import fit_ground_plane
-from .params import SfmParams
+from .params import DEFAULT_WORKING_WIDTH, SfmParams
 from .reconstruct import Reconstruction, reconstruct
 from .tracking import Tracks, TrackingParams, track_frames
-
-DEFAULT_WORKING_WIDTH = 768
 
 
 @dataclass

@@ -469,6 +469,9 @@ def reconstruct(frame: np.ndarray, track: np.ndarray, bearings: np.ndarray, n_fr
         "registered_frames": int(registered.sum()),
         "points": int(pts_mask.sum()),
         "observations_used": int(len(errors)),
+        "observations_tracked": int(len(frame)),
+        "observations_note": "the reprojection error is over the observations used: those of tracks "
+                             "(or pieces of tracks) with a point, within max_point_error_deg",
         "outlier_fraction": outlier_fraction,
         "rotation_only_pairs": builder.rotation_only_pairs,
         "inlier_ratio_mean": float(np.mean(builder.inlier_ratios)) if builder.inlier_ratios else 0.0,

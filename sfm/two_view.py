@@ -98,6 +98,7 @@ def decompose_essential(e: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
 
 
 ROTATION_RANSAC_CAP = 128
+"""Samples of the rotation-only RANSAC at most (see estimate_relative_pose)."""
 
 
 # --- RANSAC --------------------------------------------------------------------------------------
@@ -118,7 +119,7 @@ def _ransac(fit, inliers_of, n: int, sample: int, params: TwoViewParams, rng, ba
     while done < needed:
         k = min(batch, needed - done)
         # distinct indices per sample: the first `sample` of a random partition (O(n), not a sort)
-        idx = np.argpartition(rng.random((k, n)), sample, axis=1)[:, :sample] if n < 4096 else \
+        idx = np.argpartition(rng.random((k, n)), sample - 1, axis=1)[:, :sample] if n < 4096 else \
             rng.integers(0, n, (k, sample))
         inl = inliers_of(fit(idx))
         counts = inl.sum(1)

@@ -46,7 +46,8 @@ def test_pole_and_antipodal_bearings():
 
 
 def test_long_sequence():
-    """1000 frames of short tracks: the dense joint pass keeps scale drift down (5.5 mm without)."""
+    """1000 frames of short tracks (median 46 frames) with the dense joint pass: no drift beyond 3 mm
+    (2.6 mm; 2.9 mm without the dense pass)."""
     from sfm.params import SfmParams
 
     fr, tr, b, rot, cen = synthetic_tracks("circle", n=1000, n_pts=2500, seed=3)
