@@ -40,6 +40,8 @@ MAX_REFINE_ROTATION_DEG = 10.0
 POSE_OBSERVATIONS_CAP = 800
 """A frame's pose is refined from at most this many of its observations (more add time, not accuracy)."""
 MIN_POSE_OBSERVATIONS = 6
+SPLIT_POSE_OBSERVATIONS = 300
+"""Per-frame observations of the pose refinements whose only use is deciding the next split."""
 SPLIT_MIN_RUN = 3
 """Fewer consecutive frames of a track above the split threshold are outliers, not a new piece."""
 SPLIT_MIN_FRACTION = 0.01
@@ -267,9 +269,9 @@ def _spread_subset(fr: np.ndarray, cap: int) -> np.ndarray:
     return np.sort(order[rank % stride == 0])
 
 
-def _refine_poses(rot, cen, points, fr, inv, brg, fixed_frames, bp):
+def _refine_poses(rot, cen, points, fr, inv, brg, fixed_frames, bp, cap=POSE_OBSERVATIONS_CAP):
     """Pose-only refinement of every frame not in ``fixed_frames`` against fixed points."""
-    keep = _spread_subset(fr, POSE_OBSERVATIONS_CAP)
+    keep = _spread_subset(fr, cap)
     fr, inv, brg = fr[keep], inv[keep], brg[keep]
     res = bundle_adjust(rot, cen, points, fr, inv, brg, replace(bp, max_iterations=bp.pose_iterations),
                         fixed_cameras=fixed_frames, optimise_points=False)
@@ -297,9 +299,10 @@ def _interpolate(keyframes, rot_kf, cen_kf, n_frames):
     return rot, cen
 
 
-def _all_frames(obs, builder, keyframes, n_frames, params, rotation_only, warnings):
+def _all_frames(obs, builder, keyframes, n_frames, params, rotation_only, warnings, cap=POSE_OBSERVATIONS_CAP):
     """Every frame's pose: slerp/lerp between keyframes, then refined against the points
-    (optionally with a joint pass over every ``dense_step``-th frame). Updates the builder's points."""
+    (optionally with a joint pass over every ``dense_step``-th frame), from at most ``cap``
+    observations per frame. Updates the builder's points."""
     rot, cen = _interpolate(keyframes, builder.rot, builder.cen, n_frames)
     registered = np.zeros(n_frames, bool)
     registered[keyframes] = True
@@ -314,7 +317,7 @@ def _all_frames(obs, builder, keyframes, n_frames, params, rotation_only, warnin
         brg = obs.bearing[sel]
         bp = params.bundle
         pts = builder.points[uniq]
-        rot, cen = _refine_poses(rot, cen, pts, fr, inv, brg, keyframes, bp)
+        rot, cen = _refine_poses(rot, cen, pts, fr, inv, brg, keyframes, bp, cap)
         if bp.dense_step > 0:
             dense = np.union1d(keyframes, np.arange(0, n_frames, bp.dense_step))
             in_dense = np.isin(fr, dense)
@@ -324,7 +327,7 @@ def _all_frames(obs, builder, keyframes, n_frames, params, rotation_only, warnin
                                         scale_pair=(int(np.searchsorted(dense, keyframes[builder.scale_pair[0]])),
                                                     int(np.searchsorted(dense, keyframes[builder.scale_pair[1]]))))
             rot[dense], cen[dense], pts = full.rotations, full.centres, full.points
-            rot, cen = _refine_poses(rot, cen, pts, fr, inv, brg, dense, bp)
+            rot, cen = _refine_poses(rot, cen, pts, fr, inv, brg, dense, bp, cap)
         builder.points[uniq] = pts
         counts = np.bincount(fr, minlength=n_frames)
         registered |= counts >= MIN_POSE_OBSERVATIONS
@@ -433,17 +436,19 @@ def reconstruct(frame: np.ndarray, track: np.ndarray, bearings: np.ndarray, n_fr
     timings["keyframe_ba_s"] = time.perf_counter() - t2
     rotation_only = builder.scale_pair is None
 
-    # second pass: every frame
+    # second pass: every frame (from fewer observations while track splitting may follow)
     t3 = time.perf_counter()
+    splitting = params.bundle.split_rounds > 0 and not rotation_only
+    quick = SPLIT_POSE_OBSERVATIONS if splitting else POSE_OBSERVATIONS_CAP
     rot, cen, registered, errors, outlier_fraction = _all_frames(obs, builder, keyframes, n_frames, params,
-                                                                 rotation_only, warnings)
+                                                                 rotation_only, warnings, quick)
     timings["all_frames_s"] = time.perf_counter() - t3
 
     # third: split tracks that drift into consistent pieces, and solve again from these poses
     t4 = time.perf_counter()
     track_of = np.arange(n_tracks)          # original track id of every (split) track
     splits = []
-    for _ in range(params.bundle.split_rounds if not rotation_only else 0):
+    for _ in range(params.bundle.split_rounds if splitting else 0):
         report(progress, len(keyframes), len(keyframes), f"splitting drifting tracks ({len(splits) + 1})")
         new_track, n_new, changed = split_drifting_tracks(obs, builder, rot, cen, params.bundle)
         if changed < SPLIT_MIN_FRACTION * len(obs.frame):
@@ -457,6 +462,9 @@ def reconstruct(frame: np.ndarray, track: np.ndarray, bearings: np.ndarray, n_fr
         builder.rotation_only_pairs, builder.inlier_ratios = previous.rotation_only_pairs, previous.inlier_ratios
         builder.triangulate(len(keyframes) - 1)
         ba1 = builder.bundle(len(keyframes) - 1, final=True) or ba1
+        rot, cen, registered, errors, outlier_fraction = _all_frames(obs, builder, keyframes, n_frames, params,
+                                                                     rotation_only, [], quick)
+    if splitting:   # the final poses from the full observation budget
         rot, cen, registered, errors, outlier_fraction = _all_frames(obs, builder, keyframes, n_frames, params,
                                                                      rotation_only, [])
     timings["track_splitting_s"] = time.perf_counter() - t4
