@@ -83,8 +83,8 @@ def cmd_track(args) -> int:
     finally:
         listener.close()
     rep = rec.report
-    err = rep["reprojection_error_px"]
-    med = "n/a" if err["median"] is None else f"{err['median']:.3f} px"
+    err = rep["reprojection_error_video_px"]
+    med = "n/a" if err["median"] is None else f"{err['median']:.3f} px of the {rep['video']['width']}-px video"
     print(f"tracked {rep['registered_frames']}/{rep['frames']} frames, {rep['keyframes']} keyframes, "
           f"{rep['points']} points; median reprojection error {med}; scale: {rep['scale']}")
     for w in rep["warnings"]:

@@ -91,7 +91,7 @@ _FLOORS: dict = {}
 
 
 def _floor(video: Path, size=None) -> float:
-    """decode_floor, measured once per video and size in this process."""
+    """decode_floor, measured once per video and size in this process (informational)."""
     key = (str(video), size)
     if key not in _FLOORS:
         _FLOORS[key] = decode_floor(video, size)
@@ -136,7 +136,7 @@ def run_ours(seq: Path, out: Path, working_width=None, features=None, parallax=N
     size = working_size(info.width, info.height, opts.working_width)
     res.update({"registered": registered, "frames": len(frames), "wall_s": wall,
                 "stages_s": report["timings_s"], "decode_floor_s": _floor(video, size),
-                "decode_full_s": _floor(video),
+                "decode_full_s": decode_floor(video),   # every run: side by side with its own time
                 "reproj_median_px": report["reprojection_error_px"]["median"],
                 "working_size": list(size)})
     # the floor: merely decoding the same video, at its own size (what the target is stated against)
@@ -242,8 +242,8 @@ def cmd_colmap(args):
 
 
 SWEEP = [  # (working_width, features at 1024 px wide, keyframe parallax °, dense step)
-    (512, 800, 2.5, 0), (640, 1000, 2.5, 0), (768, 1000, 2.5, 0), (1024, 1000, 2.5, 0),
-    (1024, 1500, 2.5, 0), (1024, 1500, 1.5, 0), (768, 1000, 2.5, 3),
+    (512, 800, 2.5, 0), (640, 1000, 2.5, 0), (768, 1000, 2.5, 0), (768, 1500, 2.5, 0),
+    (1024, 1500, 2.5, 0), (768, 1000, 1.5, 0), (768, 1000, 2.5, 3),
 ]
 
 

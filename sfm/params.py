@@ -6,9 +6,10 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 
-DEFAULT_WORKING_WIDTH = 768
-"""Equirect width the track stage decodes and tracks at: on the benchmark's Pareto front
-(bench/results/sfm.md), as accurate as 1024 px at half the time."""
+DEFAULT_WORKING_WIDTH = 512
+"""Equirect width the track stage decodes and tracks at: the fastest point of the benchmark's
+Pareto front (bench/results/sfm.md) that keeps every row ≤ 1 mm, within 6× of decoding;
+768 halves the error at about twice the time."""
 
 
 @dataclass

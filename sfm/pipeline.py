@@ -156,6 +156,9 @@ def track_video(video: str | os.PathLike, out_dir: str | os.PathLike, options: T
     rep["tracking"] = tracks.stats()
     err = rep["reprojection_error_deg"]
     rep["reprojection_error_px"] = {k: (None if v is None else v * deg_to_px) for k, v in err.items()}
+    rep["reprojection_error_px_note"] = "pixels of the working resolution (working_size)"
+    rep["reprojection_error_video_px"] = {k: (None if v is None else v * info.width / 360.0)
+                                          for k, v in err.items()}
     rep["scale"] = {"metric": "metres (from --camera-height)",
                     "first_baseline": "unknown: unit = first keyframe baseline",
                     "none": "none: rotation only"}[rec.scale_kind]

@@ -90,9 +90,9 @@ class TrackingParams:
     """Every threshold of the tracker. Pixel values are in working-resolution pixels."""
 
     # --- detection (Shi–Tomasi) ---
-    max_features: int = 1000
+    max_features: int = 800
     """Target number of live features at ``reference_width`` × ``reference_width/2``; scaled with the
-    image area when ``scale_features_with_area`` (4000 at 2048×1024, 562 at the default 768×384)."""
+    image area when ``scale_features_with_area`` (3200 at 2048×1024, 200 at the default 512×256)."""
     reference_width: int = 1024
     scale_features_with_area: bool = True
     quality_level: float = 0.01

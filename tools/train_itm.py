@@ -10,7 +10,10 @@ bounds the time; ``--steps`` fixes the number of steps instead, which is bit-rep
 Data (built here, nothing downloaded):
 - the HDR maps in ../shared/assets/hdr except the fixed hold-out list ``HOLDOUT`` (never read);
 - ``engine.synth.render_synthetic`` renders of a few small synthetic rooms (sun and lamp; seeds
-  ``SYNTH_SEEDS``, disjoint from the benchmark's), their env/frame_*.exr ground-truth HDR maps.
+  ``SYNTH_SEEDS``, disjoint from the benchmark's), their env/frame_*.exr ground-truth HDR maps;
+- ``--procedural`` maps of tools/procedural_env.py (skies with a sun 0.3–10× the sky, clouds,
+  horizons; rooms with windows and lamps), for variety in how strong the key light is.
+Samples are drawn 45 % from the real maps, 15 % from the renders, 40 % from the procedural maps.
 Each sample: random rotation (``engine.geometry.rotate_equirect``: any yaw, small pitch/roll), mirror,
 optional 2× downscale, auto exposure (median luminance → key ∈ [0.08, 0.45]), a camera curve (sRGB,
 pure gamma 1.8–2.4, or the extended-Reinhard shoulder of engine/synth/tone.py with white 2–24 then
@@ -140,9 +143,30 @@ def make_sample(hdr: np.ndarray, rng) -> np.ndarray:
     return np.concatenate([lin_low, m_low[..., None], w_low[..., None], gt_low], -1).transpose(2, 0, 1)
 
 
+SOURCE_SHARES = {"real": 0.45, "synth": 0.15, "procedural": 0.40}
+"""Share of the samples drawn from each kind of map (renormalised over the kinds present)."""
+
+
+def _source(name: str) -> str:
+    return "synth" if name.startswith("synth_") else "procedural" if name.startswith("proc_") else "real"
+
+
+def add_procedural(maps, count: int, seed: int, log) -> None:
+    """``count`` maps of tools/procedural_env.py (outdoor sun/sky/clouds, indoor windows/lamps)."""
+    from procedural_env import procedural_map
+
+    rng = np.random.default_rng(seed + 7919)
+    for i in range(count):
+        kind, img = procedural_map(rng, 1024)
+        maps.append((f"proc_{kind}_{i:03d}", img))
+    log(f"procedural maps: {count}")
+
+
 def build_dataset(maps, n: int, seed: int, max_seconds: float, log) -> np.ndarray:
     rng = np.random.default_rng(seed)
-    order = rng.permutation(np.resize(np.arange(len(maps)), n))
+    kinds = np.array([_source(name) for name, _ in maps])
+    weight = np.array([SOURCE_SHARES[k] / np.sum(kinds == k) for k in kinds])
+    order = rng.choice(len(maps), size=n, p=weight / weight.sum())
     out = []
     t0 = time.time()
     for i, k in enumerate(order):
@@ -305,6 +329,8 @@ def main(argv=None) -> int:
     ap.add_argument("--lr", type=float, default=1e-3)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-synth", action="store_true")
+    ap.add_argument("--procedural", type=int, default=60,
+                    help="procedural HDR maps to add (tools/procedural_env.py); 0 = none")
     ap.add_argument("--cache", type=Path, default=None, help="NPZ to keep/reuse the built samples")
     ap.add_argument("--share-weight", type=float, default=2.0, help="weight of the shadow-share loss term")
     ap.add_argument("--init", type=Path, default=None, metavar="ONNX",
@@ -343,6 +369,8 @@ def main(argv=None) -> int:
         print(f"no HDR maps at {HDR_DIR}", file=sys.stderr)
         return 2
     maps = load_maps(not args.no_synth, log)
+    if args.procedural:
+        add_procedural(maps, args.procedural, args.seed, log)
     if args.cache and args.cache.is_file():
         data = np.load(args.cache, allow_pickle=False)["data"]
         log(f"dataset: {len(data)} samples from {args.cache}")
@@ -449,8 +477,9 @@ def _cpu() -> str:
 
 
 def write_card(path: Path, meta: dict, bench: dict | None = None) -> None:
-    real = [n for n in meta["train_maps"] if not n.startswith("synth_")]
-    synth = [n for n in meta["train_maps"] if n.startswith("synth_")]
+    real = [n for n in meta["train_maps"] if _source(n) == "real"]
+    synth = [n for n in meta["train_maps"] if _source(n) == "synth"]
+    proc = [n for n in meta["train_maps"] if _source(n) == "procedural"]
     lines = [
         "# ITM model card: resources/models/itm.onnx",
         "",
@@ -469,6 +498,9 @@ def write_card(path: Path, meta: dict, bench: dict | None = None) -> None:
         f"- Real maps (../shared/assets/hdr, {len(real)}): {', '.join(real)}",
         f"- Synthetic maps ({len(synth)}): `engine.synth.render_synthetic` env frames, "
         f"seeds/lights {SYNTH_SEEDS}",
+        f"- Procedural maps ({len(proc)}: {sum('outdoor' in n for n in proc)} outdoor, "
+        f"{sum('indoor' in n for n in proc)} indoor): tools/procedural_env.py",
+        "- Sample shares: " + ", ".join(f"{k} {v:.0%}" for k, v in SOURCE_SHARES.items()),
         f"- **Held out, never read by the trainer**: {', '.join(meta['holdout'])}",
         f"- {meta['samples']} samples: random rotation (any yaw, pitch/roll σ 4.6°), mirror, 25 % 2× "
         "downscale, auto exposure (median luminance → key 0.08–0.45), camera curve (sRGB 40 %, "
