@@ -206,13 +206,14 @@ def test_no_track_continues_across_a_cut():
     n_cut = 12
     rots = rotations(1, 1.5, 2 * n_cut)
     frames = np.concatenate([render(world(1), rots[:n_cut]), render(world(7), rots[n_cut:])])
-    tracks = track_frames(frames, TrackingParams())
+    params = TrackingParams(max_features=1500)   # not the default: the counts below assume it
+    tracks = track_frames(frames, params)
     check_invariants(tracks)
     first, last = tracks.first_frames(), tracks.last_frames()
     assert np.sum(first < n_cut) > 200 and np.sum(last >= n_cut) > 200
     assert not np.any((first < n_cut) & (last >= n_cut))
     # and tracking resumes at once after the cut
-    target = TrackingParams().features_for(W, H)
+    target = params.features_for(W, H)
     assert tracks.features_per_frame()[n_cut:].min() >= 0.9 * target
 
 
@@ -336,7 +337,8 @@ def test_mask_excludes_detections_and_ends_tracks():
     mask = np.ones((H, W), bool)
     mask[:, W // 2 - 20:W // 2 + 20] = False        # e.g. the operator, in front
     mask[int(0.85 * H):, :] = False                 # and the nadir cap (tracked in the pole copy)
-    tracks = track_frames(frames[:20], TrackingParams(), mask=mask)
+    params = TrackingParams(max_features=1500)   # the counts below assume it, not the default
+    tracks = track_frames(frames[:20], params, mask=mask)
     check_invariants(tracks)
     cols = np.floor(tracks.u).astype(int)
     rows = np.clip(np.floor(tracks.v).astype(int), 0, H - 1)
@@ -347,7 +349,7 @@ def test_mask_excludes_detections_and_ends_tracks():
     ends = np.flatnonzero(last < 19)
     assert ends.size > 10
     # uint8 masks work the same
-    again = track_frames(frames[:20], TrackingParams(), mask=mask.astype(np.uint8) * 255)
+    again = track_frames(frames[:20], params, mask=mask.astype(np.uint8) * 255)
     assert np.array_equal(again.u, tracks.u) and np.array_equal(again.frame, tracks.frame)
 
 
