@@ -3,6 +3,7 @@
     python bench/sfm.py run   [--frames 300 --width 1920 --data bench/data]   # table of every path
     python bench/sfm.py colmap [--step 3]                                      # the peer, same videos
     python bench/sfm.py sweep  [--frames 150]                                  # time vs error, Pareto PNG
+    python bench/sfm.py real                                                   # the real handheld clip
     python bench/sfm.py report                                                 # markdown from the JSONs
 
 Run by hand (it takes tens of minutes on 2 cores). Results go to bench/results/ with the machine,
@@ -264,20 +265,29 @@ def cmd_sweep(args):
 
 
 def plot_sweep(rows, path: Path):
+    """Error against time as a multiple of merely decoding, per sequence, with each one's Pareto
+    front, the issue's targets (≤ 1 mm, ≤ 6× decode) and the default configuration ringed."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 4.5))
+    from sfm.params import DEFAULT_WORKING_WIDTH
+    from sfm.tracking import TrackingParams
+
+    default = (DEFAULT_WORKING_WIDTH, TrackingParams().max_features)
+    fig, ax = plt.subplots(figsize=(8, 5))
     for name in sorted({r["sequence"] for r in rows}):
         rr = [r for r in rows if r["sequence"] == name]
-        x = [r["wall_s"] / r["frames"] for r in rr]
+        x = [r["ratio_to_decode"] for r in rr]
         y = [r["pos_mean_mm"] for r in rr]
-        ax.scatter(x, y, label=name)
+        sc = ax.scatter(x, y, label=name, s=18)
         for r, xi, yi in zip(rr, x, y):
             ax.annotate(f"{r['working_width']}/{r['features']}/{r['parallax']}/{r['dense_step']}",
-                        (xi, yi), fontsize=6)
+                        (xi, yi), fontsize=5, alpha=0.8)
+            if ((r["working_width"], r["features"]) == default and r["dense_step"] == 0
+                    and r["parallax"] == 2.5):
+                ax.scatter([xi], [yi], s=90, facecolors="none", edgecolors=sc.get_facecolor()[0], lw=1.5)
         pts = sorted(zip(x, y))
         front, best = [], np.inf
         for xi, yi in pts:
@@ -285,14 +295,53 @@ def plot_sweep(rows, path: Path):
                 front.append((xi, yi))
                 best = yi
         ax.plot(*zip(*front), "--", lw=1)
-    ax.set_xlabel("tracking + SfM time per frame (s)")
+    ax.axvline(6.0, color="grey", lw=1, ls=":")
+    ax.axhline(1.0, color="grey", lw=1, ls=":")
+    ax.text(6.05, 0.02, "6× decode", fontsize=7, color="grey", transform=ax.get_xaxis_transform())
+    ax.set_xlabel("decode + tracking + SfM wall time ÷ merely decoding the video (same run)")
     ax.set_ylabel("mean position error after Sim(3) (mm)")
     ax.set_yscale("log")
-    ax.set_title("panocomp SfM: working width / features / keyframe parallax / dense step")
-    ax.legend()
+    ax.set_title("panocomp SfM sweep: width / features@1024 / keyframe parallax° / dense step "
+                 "(ringed: default)", fontsize=9)
+    ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     print(f"wrote {path}")
+
+
+REAL_CLIP = ROOT.parent / "shared" / "assets" / "video" / "alcatraz_walk_ricoh_640x322.mp4"
+
+
+def cmd_real(args):
+    """The real handheld clip (no ground truth): frames registered, reprojection error in the
+    video's pixels, and how smooth the path is (largest step and median change of step, each
+    over the median step), at the default settings and at ``--working-width`` values given."""
+    from sfm.pipeline import TrackOptions, track_video
+
+    if not REAL_CLIP.is_file():
+        raise SystemExit(f"{REAL_CLIP} is missing")
+    rows = {}
+    for ww in args.real_widths:
+        opts = TrackOptions(working_width=ww)
+        out = args.data / "real" / f"w{ww}"
+        t = time.perf_counter()
+        rec = track_video(REAL_CLIP, out, opts)
+        wall = time.perf_counter() - t
+        c = rec.trajectory.centres
+        step = np.linalg.norm(np.diff(c, axis=0), axis=1)
+        accel = np.linalg.norm(np.diff(c, 2, axis=0), axis=1)
+        e = rec.report["reprojection_error_video_px"]
+        rows[f"w{ww}"] = {"working_size": rec.report["working_size"], "frames": len(c),
+                          "registered": int(rec.registered.sum()), "wall_s": wall,
+                          "reproj_median_px": e["median"], "reproj_p90_px": e["p90"],
+                          "max_step_over_median": float(step.max() / np.median(step)),
+                          "median_accel_over_median_step": float(np.median(accel) / np.median(step)),
+                          "observations_used": rec.report["observations_used"],
+                          "observations_tracked": rec.report["observations_tracked"],
+                          "track_splitting_rounds": len(rec.report["track_splitting"]),
+                          "decode_full_s": decode_floor(REAL_CLIP)}
+        print(json.dumps(rows[f"w{ww}"], indent=1), flush=True)
+    write_json("sfm_real_alcatraz.json", {"machine": machine(), "video": REAL_CLIP.name, "rows": rows})
 
 
 def cmd_report(args):
@@ -328,6 +377,7 @@ def cmd_report(args):
                   "machine was shared with other jobs during these runs: read times as upper bounds.", ""]
     for sweep_file in sorted(RESULTS.glob("sfm_sweep_*.json")):
         sweep = json.loads(sweep_file.read_text())
+        plot_sweep(sweep["rows"], RESULTS / f"{sweep_file.stem.replace('sweep', 'pareto')}.png")
         m = sweep["machine"]
         lines += [f"## {sweep_file.stem} (plot: {sweep_file.stem.replace('sweep', 'pareto')}.png)", "",
                   f"Machine: {m['cpu']}, {m['cores']} cores; date {m['date']}; command `{m['command']}`.", "",
@@ -338,6 +388,22 @@ def cmd_report(args):
                          f"{r['dense_step']} | {r['pos_mean_mm']:.3f} | {r['wall_s'] / r['frames']:.3f} | "
                          f"{r['ratio_to_decode']:.1f} |")
         lines.append("")
+    real_file = RESULTS / "sfm_real_alcatraz.json"
+    if real_file.is_file():
+        real = json.loads(real_file.read_text())
+        m = real["machine"]
+        lines += [f"## Real handheld clip: {real['video']} (no ground truth)", "",
+                  f"Machine: {m['cpu']}, {m['cores']} cores; date {m['date']}; command `{m['command']}`.", "",
+                  "| run | working size | registered | median reproj. px (video) | p90 px | largest step ÷ median "
+                  "| median Δstep ÷ median step | observations used / tracked | time s | ×decode |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        for name, r in real["rows"].items():
+            lines.append(f"| {name} | {r['working_size'][0]}×{r['working_size'][1]} | {r['registered']}/{r['frames']} | "
+                         f"{r['reproj_median_px']:.3f} | {r['reproj_p90_px']:.3f} | {r['max_step_over_median']:.2f} | "
+                         f"{r['median_accel_over_median_step']:.3f} | {r['observations_used']} / "
+                         f"{r['observations_tracked']} | {r['wall_s']:.1f} | {r['wall_s'] / r['decode_full_s']:.1f} |")
+        lines += ["", "Reprojection errors are over the observations used (tracks, or consistent pieces of "
+                  "drifting tracks, with a point; within 1°), in pixels of the 640-px video.", ""]
     out = RESULTS / "sfm.md"
     out.write_text("\n".join(lines) + "\n")
     print(out.read_text())
@@ -345,7 +411,7 @@ def cmd_report(args):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("command", choices=["run", "colmap", "reeval-colmap", "sweep", "report"])
+    ap.add_argument("command", choices=["run", "colmap", "reeval-colmap", "sweep", "real", "report"])
     ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--width", type=int, default=1920)
     ap.add_argument("--seed", type=int, default=1)
@@ -354,9 +420,11 @@ def main():
     ap.add_argument("--reuse", action="store_true",
                     help="sweep: score runs already finished in the sequence folders instead of repeating them")
     ap.add_argument("--data", type=Path, default=ROOT / "bench" / "data")
+    ap.add_argument("--real-widths", type=int, nargs="+", default=[512, 640],
+                    help="real: working widths to track the real clip at")
     args = ap.parse_args()
     {"run": cmd_run, "colmap": cmd_colmap, "reeval-colmap": cmd_reeval_colmap, "sweep": cmd_sweep,
-     "report": cmd_report}[args.command](args)
+     "real": cmd_real, "report": cmd_report}[args.command](args)
 
 
 if __name__ == "__main__":

@@ -13,7 +13,8 @@ Data (built here, nothing downloaded):
   ``SYNTH_SEEDS``, disjoint from the benchmark's), their env/frame_*.exr ground-truth HDR maps;
 - ``--procedural`` maps of tools/procedural_env.py (skies with a sun 0.3–10× the sky, clouds,
   horizons; rooms with windows and lamps), for variety in how strong the key light is.
-Samples are drawn 45 % from the real maps, 15 % from the renders, 40 % from the procedural maps.
+Samples are drawn 45 % from the real maps, 15 % from the renders, 40 % from the procedural maps
+(renormalised over the kinds present).
 Each sample: random rotation (``engine.geometry.rotate_equirect``: any yaw, small pitch/roll), mirror,
 optional 2× downscale, auto exposure (median luminance → key ∈ [0.08, 0.45]), a camera curve (sRGB,
 pure gamma 1.8–2.4, or the extended-Reinhard shoulder of engine/synth/tone.py with white 2–24 then
@@ -329,8 +330,8 @@ def main(argv=None) -> int:
     ap.add_argument("--lr", type=float, default=1e-3)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-synth", action="store_true")
-    ap.add_argument("--procedural", type=int, default=60,
-                    help="procedural HDR maps to add (tools/procedural_env.py); 0 = none")
+    ap.add_argument("--procedural", type=int, default=0,
+                    help="procedural HDR maps to add (tools/procedural_env.py); 0 = none (the shipped model)")
     ap.add_argument("--cache", type=Path, default=None, help="NPZ to keep/reuse the built samples")
     ap.add_argument("--share-weight", type=float, default=2.0, help="weight of the shadow-share loss term")
     ap.add_argument("--init", type=Path, default=None, metavar="ONNX",
