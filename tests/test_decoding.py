@@ -9,24 +9,15 @@ import pytest
 
 from engine.errors import Cancelled, InputError
 from engine.progress import Progress
-from engine.video import VideoReader, VideoWriter
+from engine.video import VideoReader
 from sfm.decoding import DecodingFrames
-from test_video import pattern
+from test_video import mp4  # noqa: F401  (the 40-frame 128×64 clip fixture)
 
 
-@pytest.fixture(scope="module")
-def clip(tmp_path_factory):
-    path = tmp_path_factory.mktemp("dec") / "clip.mp4"
-    with VideoWriter(path, 128, 64, 30, preset="fast") as w:
-        for i in range(24):
-            w.write(pattern(i))
-    return path
-
-
-def test_frames_match_sequential_decoding(clip):
-    with VideoReader(clip, size=(64, 32)) as r:
+def test_frames_match_sequential_decoding(mp4):
+    with VideoReader(mp4, size=(64, 32)) as r:
         want = [cv2.cvtColor(f, cv2.COLOR_RGB2GRAY) for _, f in r.frames(3, 20)]
-    with DecodingFrames(clip, (64, 32), start=3, stop=20) as frames:
+    with DecodingFrames(mp4, (64, 32), start=3, stop=20) as frames:
         assert frames.shape == (17, 32, 64) and frames.dtype == np.uint8
         got = [frames[i].copy() for i in range(len(frames))]   # waits frame by frame
         frames.wait()
@@ -36,14 +27,14 @@ def test_frames_match_sequential_decoding(clip):
     assert not any(t.name == "panocomp-decode" for t in threading.enumerate())
 
 
-def test_decode_error_is_raised_in_the_consumer(clip, monkeypatch):
+def test_decode_error_is_raised_in_the_consumer(mp4, monkeypatch):
     def broken(self, start=0, stop=None, step=1):
         for i in range(start, start + 5):
             yield i, np.zeros((32, 64, 3), np.uint8)
-        raise InputError("frame 5 cannot be decoded (the video is damaged)", clip)
+        raise InputError("frame 5 cannot be decoded (the video is damaged)", mp4)
 
     monkeypatch.setattr(VideoReader, "frames", broken)
-    with DecodingFrames(clip, (64, 32)) as frames:
+    with DecodingFrames(mp4, (64, 32)) as frames:
         assert frames[4].shape == (32, 64)
         with pytest.raises(InputError, match="damaged"):
             frames[10]
@@ -51,7 +42,7 @@ def test_decode_error_is_raised_in_the_consumer(clip, monkeypatch):
             frames.wait()
 
 
-def test_cancel_stops_the_decoder(clip, monkeypatch):
+def test_cancel_stops_the_decoder(mp4, monkeypatch):
     gate = threading.Event()
 
     def slow(self, start=0, stop=None, step=1):
@@ -61,7 +52,7 @@ def test_cancel_stops_the_decoder(clip, monkeypatch):
 
     monkeypatch.setattr(VideoReader, "frames", slow)
     progress = Progress()
-    frames = DecodingFrames(clip, (64, 32), progress=progress)
+    frames = DecodingFrames(mp4, (64, 32), progress=progress)
     progress.cancel()
     with pytest.raises(Cancelled):
         frames[20]          # waiting for a frame notices the cancel
@@ -70,6 +61,6 @@ def test_cancel_stops_the_decoder(clip, monkeypatch):
     assert not frames._thread.is_alive()
 
 
-def test_empty_range_is_an_input_error(clip):
+def test_empty_range_is_an_input_error(mp4):
     with pytest.raises(InputError, match="no frames"):
-        DecodingFrames(clip, (64, 32), start=30)
+        DecodingFrames(mp4, (64, 32), start=40)
