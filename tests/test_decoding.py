@@ -11,7 +11,6 @@ from engine.errors import Cancelled, InputError
 from engine.progress import Progress
 from engine.video import VideoReader
 from sfm.decoding import DecodingFrames
-from test_video import mp4  # noqa: F401  (the 40-frame 128×64 clip fixture)
 
 
 def test_frames_match_sequential_decoding(mp4):

@@ -91,15 +91,6 @@ def sequential(path: Path, **kw) -> list[np.ndarray]:
         return [f for _, f in r.frames()]
 
 
-@pytest.fixture(scope="module")
-def mp4(tmp_path_factory) -> Path:
-    path = tmp_path_factory.mktemp("v") / "clip.mp4"
-    with VideoWriter(path, 128, 64, 30, preset="fast") as w:
-        for i in range(40):
-            w.write(pattern(i))
-    return path
-
-
 FORMATS = [("mp4", "libx264", None), ("mov", "libx264", None), ("mkv", "libx264", None),
            ("webm", "libvpx-vp9", None)]
 
