@@ -13,8 +13,8 @@ Data (built here, nothing downloaded):
   ``SYNTH_SEEDS``, disjoint from the benchmark's), their env/frame_*.exr ground-truth HDR maps;
 - ``--procedural`` maps of tools/procedural_env.py (skies with a sun 0.3–10× the sky, clouds,
   horizons; rooms with windows and lamps), for variety in how strong the key light is.
-Samples are drawn 45 % from the real maps, 15 % from the renders, 40 % from the procedural maps
-(renormalised over the kinds present).
+With procedural maps, samples are drawn ``--procedural-share`` (40 %) from them and the rest 3:1
+from the real maps and the renders; without, every map equally often.
 Each sample: random rotation (``engine.geometry.rotate_equirect``: any yaw, small pitch/roll), mirror,
 optional 2× downscale, auto exposure (median luminance → key ∈ [0.08, 0.45]), a camera curve (sRGB,
 pure gamma 1.8–2.4, or the extended-Reinhard shoulder of engine/synth/tone.py with white 2–24 then
@@ -145,11 +145,17 @@ def make_sample(hdr: np.ndarray, rng) -> np.ndarray:
 
 
 SOURCE_SHARES = {"real": 0.45, "synth": 0.15, "procedural": 0.40}
-"""Share of the samples drawn from each kind of map (renormalised over the kinds present)."""
+"""Default share of the samples drawn from each kind of map (renormalised over the kinds present)."""
 
 
 def _source(name: str) -> str:
     return "synth" if name.startswith("synth_") else "procedural" if name.startswith("proc_") else "real"
+
+
+def _shares(procedural: float) -> dict[str, float]:
+    """Sample shares per kind of map: ``procedural``, the rest 3:1 real maps : renders."""
+    rest = 1.0 - procedural
+    return {"real": 0.75 * rest, "synth": 0.25 * rest, "procedural": procedural}
 
 
 def add_procedural(maps, count: int, seed: int, log) -> None:
@@ -163,11 +169,15 @@ def add_procedural(maps, count: int, seed: int, log) -> None:
     log(f"procedural maps: {count}")
 
 
-def build_dataset(maps, n: int, seed: int, max_seconds: float, log) -> np.ndarray:
+def build_dataset(maps, n: int, seed: int, max_seconds: float, log, shares=None) -> np.ndarray:
     rng = np.random.default_rng(seed)
     kinds = np.array([_source(name) for name, _ in maps])
-    weight = np.array([SOURCE_SHARES[k] / np.sum(kinds == k) for k in kinds])
-    order = rng.choice(len(maps), size=n, p=weight / weight.sum())
+    if not np.any(kinds == "procedural"):   # every map equally often (how the shipped model was trained)
+        order = rng.permutation(np.resize(np.arange(len(maps)), n))
+    else:
+        shares = shares or SOURCE_SHARES
+        weight = np.array([shares[k] / np.sum(kinds == k) for k in kinds])
+        order = rng.choice(len(maps), size=n, p=weight / weight.sum())
     out = []
     t0 = time.time()
     for i, k in enumerate(order):
@@ -330,6 +340,8 @@ def main(argv=None) -> int:
     ap.add_argument("--lr", type=float, default=1e-3)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-synth", action="store_true")
+    ap.add_argument("--procedural-share", type=float, default=SOURCE_SHARES["procedural"],
+                    help="share of the samples drawn from the procedural maps (the rest 3:1 real:renders)")
     ap.add_argument("--procedural", type=int, default=0,
                     help="procedural HDR maps to add (tools/procedural_env.py); 0 = none (the shipped model)")
     ap.add_argument("--cache", type=Path, default=None, help="NPZ to keep/reuse the built samples")
@@ -376,7 +388,8 @@ def main(argv=None) -> int:
         data = np.load(args.cache, allow_pickle=False)["data"]
         log(f"dataset: {len(data)} samples from {args.cache}")
     else:
-        data = build_dataset(maps, args.samples, args.seed, args.data_minutes * 60.0, log)
+        data = build_dataset(maps, args.samples, args.seed, args.data_minutes * 60.0, log,
+                             _shares(args.procedural_share))
         if args.cache:
             np.savez(args.cache, data=data.astype(np.float32))
     data_t = torch.tensor(data)
@@ -457,6 +470,7 @@ def main(argv=None) -> int:
             "seed": args.seed, "steps": step, "batch": args.batch, "share_weight": args.share_weight,
             "init": str(args.init) if args.init else None, "total_steps": init_steps + step, "samples": int(len(data)), "parameters": int(n_params),
             "onnx_bytes": int(size), "holdout": HOLDOUT, "train_maps": [n for n, _ in maps],
+            "shares": _shares(args.procedural_share),
             "val_loss": float(vl), "val_parts": {k: float(v) for k, v in vparts.items()},
             "machine": {"cpu": _cpu(), "cores": os.cpu_count(), "python": platform.python_version(),
                         "torch": torch.__version__},
@@ -501,7 +515,8 @@ def write_card(path: Path, meta: dict, bench: dict | None = None) -> None:
         f"seeds/lights {SYNTH_SEEDS}",
         f"- Procedural maps ({len(proc)}: {sum('outdoor' in n for n in proc)} outdoor, "
         f"{sum('indoor' in n for n in proc)} indoor): tools/procedural_env.py",
-        "- Sample shares: " + ", ".join(f"{k} {v:.0%}" for k, v in SOURCE_SHARES.items()),
+        "- Sample shares: " + (", ".join(f"{k} {v:.0%}" for k, v in meta.get("shares", SOURCE_SHARES).items())
+                               if proc else "every map equally often"),
         f"- **Held out, never read by the trainer**: {', '.join(meta['holdout'])}",
         f"- {meta['samples']} samples: random rotation (any yaw, pitch/roll σ 4.6°), mirror, 25 % 2× "
         "downscale, auto exposure (median luminance → key 0.08–0.45), camera curve (sRGB 40 %, "
