@@ -22,7 +22,7 @@ def make_demo_project(project_dir: str | os.PathLike | None = None, force: bool 
 
     An existing, loadable demo project is reused unless ``force``.
     """
-    from .project import create_project, load_project
+    from .project import create_project, load_project, save_project
     from .synth import render_synthetic
     from .video import probe_video
 
@@ -35,4 +35,8 @@ def make_demo_project(project_dir: str | os.PathLike | None = None, force: bool 
     result = render_synthetic(footage, progress=progress.sub("rendering demo") if progress else None,
                               **DEMO_SETTINGS)
     info = probe_video(result.video)
-    return create_project(root, result.video, video_info=info.to_dict(), force=True)
+    project = create_project(root, result.video, video_info=info.to_dict(), force=True)
+    # like a user who measured the rig: metric scale, and probes spaced in metres
+    project.settings.camera_height_m = float(result.scene["camera_height"])
+    save_project(project)
+    return project
