@@ -122,15 +122,20 @@ def _print_stage(res) -> None:
     print(f"{res.stage}: {state} → {res.path}")
 
 
-def cmd_light(args) -> int:
-    from lighting.stage import run_light
-
+def _run_on_project(args, stage):
+    """``stage(project, progress)`` on the project named in ``args``, with the CLI's progress bar."""
     project = _load_project(args.project)
     progress, listener = _progress(args)
     try:
-        res = run_light(project, progress)
+        return stage(project, progress)
     finally:
         listener.close()
+
+
+def cmd_light(args) -> int:
+    from lighting.stage import run_light
+
+    res = _run_on_project(args, run_light)
     _print_stage(res)
     _print_light_summary(res)
     return 0
@@ -156,12 +161,7 @@ def _print_light_summary(res) -> None:
 def cmd_process(args) -> int:
     from lighting.stage import run_process
 
-    project = _load_project(args.project)
-    progress, listener = _progress(args)
-    try:
-        results = run_process(project, progress)
-    finally:
-        listener.close()
+    results = _run_on_project(args, run_process)
     for res in results:
         _print_stage(res)
     _print_light_summary(results[-1])

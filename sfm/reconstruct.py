@@ -173,6 +173,13 @@ class _Builder:
         self.inlier_ratios = []
         self.steps: list[float] = []
 
+    def with_tracks(self, obs, n_tracks: int) -> "_Builder":
+        """The same keyframe poses and gauge over new (split) tracks, which have no points yet."""
+        other = _Builder(obs, n_tracks, self.kf, self.params)
+        other.rot, other.cen, other.scale_pair = self.rot, self.cen, self.scale_pair
+        other.rotation_only_pairs, other.inlier_ratios = self.rotation_only_pairs, self.inlier_ratios
+        return other
+
     def add(self, k: int):
         """Place keyframe k (k ≥ 1) relative to k−1, then triangulate what it newly sees."""
         a, b = self.kf[k - 1], self.kf[k]
@@ -456,10 +463,7 @@ def reconstruct(frame: np.ndarray, track: np.ndarray, bearings: np.ndarray, n_fr
         splits.append({"observations_changed": int(changed), "tracks": int(n_new)})
         track_of = track_of[_original_ids(obs.track, new_track, n_new)]
         obs = _Observations(obs.frame, new_track, obs.bearing, n_frames)
-        previous = builder
-        builder = _Builder(obs, n_new, keyframes, params)
-        builder.rot, builder.cen, builder.scale_pair = previous.rot, previous.cen, previous.scale_pair
-        builder.rotation_only_pairs, builder.inlier_ratios = previous.rotation_only_pairs, previous.inlier_ratios
+        builder = builder.with_tracks(obs, n_new)
         builder.triangulate(len(keyframes) - 1)
         ba1 = builder.bundle(len(keyframes) - 1, final=True) or ba1
         rot, cen, registered, errors, outlier_fraction = _all_frames(obs, builder, keyframes, n_frames, params,

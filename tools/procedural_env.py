@@ -83,7 +83,7 @@ def outdoor(rng, width: int = 1024) -> np.ndarray:
         0.6 + 0.4 * np.clip(d @ sun, 0, 1))[..., None]
     img = np.where((d[..., 1] > 0)[..., None], sky, 0.0)
     up = d[..., 1] > 0
-    e_sky = float(np.sum((img[..., :] @ np.array([0.2126, 0.7152, 0.0722]))[up] * d[..., 1][up]
+    e_sky = float(np.sum((img @ np.array([0.2126, 0.7152, 0.0722]))[up] * d[..., 1][up]
                          * pixel_sr[up]))
     # the sun: irradiance (at normal incidence) a multiple of the sky's, dimmed by a cloud over it
     ratio = math.exp(rng.uniform(math.log(0.3), math.log(10.0)))

@@ -144,8 +144,8 @@ def make_sample(hdr: np.ndarray, rng) -> np.ndarray:
     return np.concatenate([lin_low, m_low[..., None], w_low[..., None], gt_low], -1).transpose(2, 0, 1)
 
 
-SOURCE_SHARES = {"real": 0.45, "synth": 0.15, "procedural": 0.40}
-"""Default share of the samples drawn from each kind of map (renormalised over the kinds present)."""
+DEFAULT_PROCEDURAL_SHARE = 0.4
+"""Share of the samples drawn from the procedural maps when there are any."""
 
 
 def _source(name: str) -> str:
@@ -169,13 +169,14 @@ def add_procedural(maps, count: int, seed: int, log) -> None:
     log(f"procedural maps: {count}")
 
 
-def build_dataset(maps, n: int, seed: int, max_seconds: float, log, shares=None) -> np.ndarray:
+def build_dataset(maps, n: int, seed: int, max_seconds: float, log,
+                  procedural_share: float = DEFAULT_PROCEDURAL_SHARE) -> np.ndarray:
     rng = np.random.default_rng(seed)
     kinds = np.array([_source(name) for name, _ in maps])
     if not np.any(kinds == "procedural"):   # every map equally often (how the shipped model was trained)
         order = rng.permutation(np.resize(np.arange(len(maps)), n))
     else:
-        shares = shares or SOURCE_SHARES
+        shares = _shares(procedural_share)
         weight = np.array([shares[k] / np.sum(kinds == k) for k in kinds])
         order = rng.choice(len(maps), size=n, p=weight / weight.sum())
     out = []
@@ -340,7 +341,7 @@ def main(argv=None) -> int:
     ap.add_argument("--lr", type=float, default=1e-3)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-synth", action="store_true")
-    ap.add_argument("--procedural-share", type=float, default=SOURCE_SHARES["procedural"],
+    ap.add_argument("--procedural-share", type=float, default=DEFAULT_PROCEDURAL_SHARE,
                     help="share of the samples drawn from the procedural maps (the rest 3:1 real:renders)")
     ap.add_argument("--procedural", type=int, default=0,
                     help="procedural HDR maps to add (tools/procedural_env.py); 0 = none (the shipped model)")
@@ -389,7 +390,7 @@ def main(argv=None) -> int:
         log(f"dataset: {len(data)} samples from {args.cache}")
     else:
         data = build_dataset(maps, args.samples, args.seed, args.data_minutes * 60.0, log,
-                             _shares(args.procedural_share))
+                             args.procedural_share)
         if args.cache:
             np.savez(args.cache, data=data.astype(np.float32))
     data_t = torch.tensor(data)
@@ -515,7 +516,7 @@ def write_card(path: Path, meta: dict, bench: dict | None = None) -> None:
         f"seeds/lights {SYNTH_SEEDS}",
         f"- Procedural maps ({len(proc)}: {sum('outdoor' in n for n in proc)} outdoor, "
         f"{sum('indoor' in n for n in proc)} indoor): tools/procedural_env.py",
-        "- Sample shares: " + (", ".join(f"{k} {v:.0%}" for k, v in meta.get("shares", SOURCE_SHARES).items())
+        "- Sample shares: " + (", ".join(f"{k} {v:.0%}" for k, v in meta["shares"].items())
                                if proc else "every map equally often"),
         f"- **Held out, never read by the trainer**: {', '.join(meta['holdout'])}",
         f"- {meta['samples']} samples: random rotation (any yaw, pitch/roll σ 4.6°), mirror, 25 % 2× "
