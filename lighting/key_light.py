@@ -9,7 +9,9 @@ One image (:func:`estimate_key_light`, LDR uint8 or linear HDR float):
    up when the image's ``rotation`` is given, the image's own up otherwise, ``margin_deg`` below
    the horizon included for low suns);
 3. candidate pixels: HDR ``Y > B + 0.1 (peak − B)`` with ``peak > min_contrast · B``; LDR: clipped
-   codes (≥ 250). Connected components, wrapped across the seam and across both poles;
+   codes (≥ 250). Connected components, wrapped across the seam and across both poles. An LDR blob
+   must hold a white pixel (every channel ≥ 240): the sun and lamps clip white, while a sunlit
+   coloured surface clips in one or two channels and is no light;
 4. components ranked by energy ``Σ (Y − B) dω``; the key light is the largest, further lights are
    kept while their energy is ≥ ``min_relative_energy`` of the first (``max_lights``);
 5. per light: direction = energy-weighted mean bearing of its core (``Y − B ≥ ½ (peak − B)``),
@@ -39,6 +41,7 @@ LUMA = np.array([0.2126, 0.7152, 0.0722])
 WORK_WIDTH = 1024
 MIN_CONTRAST = 30.0          # HDR: peak / background for "there is a dominant light"
 LDR_CLIP_CODE = 250
+LDR_WHITE_CODE = 240         # all channels: a light's core (codec chroma smear keeps it below 250)
 LDR_MAX_BLOB_SR = 2 * np.pi * (1 - np.cos(np.deg2rad(25.0)))   # clipped blobs wider than 25° are skipped
 CANDIDATE_FRACTION = 0.1     # HDR candidate threshold: B + 0.1·(peak − B)
 CORE_FRACTION = 0.5
@@ -285,12 +288,12 @@ def estimate_key_light(image, max_lights: int = 1, rotation=None, margin_deg: fl
     """
     lin, is_ldr = linear_from_image(image)
     h0, w0 = lin.shape[:2]
-    clipped = None
+    clipped = white = None
     if is_ldr:
-        clipped = (np.asarray(image)[..., :3].max(axis=-1) >= LDR_CLIP_CODE).astype(np.float32)
+        codes = np.asarray(image)[..., :3]
+        clipped = _area_resize((codes.max(axis=-1) >= LDR_CLIP_CODE).astype(np.float32), work_width)
+        white = _area_resize((codes.min(axis=-1) >= LDR_WHITE_CODE).astype(np.float32), work_width) > 0
     small = _area_resize(lin, work_width)
-    if clipped is not None:
-        clipped = _area_resize(clipped, work_width)
     h, w = small.shape[:2]
     y = small @ LUMA.astype(np.float32)
     dirs = pixel_grid_bearings(w, h)
@@ -317,8 +320,9 @@ def estimate_key_light(image, max_lights: int = 1, rotation=None, margin_deg: fl
     excess = np.maximum(y - bg, 0.0) * omega
     flat = labels.ravel()
     energy = np.bincount(flat, weights=excess.ravel(), minlength=n + 1)[1:]
-    if is_ldr:  # clipped: every pixel is "1"; rank by clipped solid angle
+    if is_ldr:  # clipped: every pixel is "1"; rank by clipped solid angle; no white pixel, no light
         energy = np.bincount(flat, weights=(omega * (clipped >= 0.5)).ravel(), minlength=n + 1)[1:]
+        energy[np.bincount(flat, weights=white.ravel(), minlength=n + 1)[1:] == 0] = 0.0
     order = np.argsort(-energy)
     lights: list[Light] = []
     first = None

@@ -99,6 +99,22 @@ def test_unresolved_sun_and_ldr_clipping():
     assert lt2.saturated and deg(lt2.direction, sd) < 1.0 and lt2.kind == "sun"
 
 
+def test_ldr_sunlit_coloured_surface_is_no_light():
+    """A sunlit wall clips in its strong channels only; a light clips white (synthetic seeds 3, 9)."""
+    img, _ = sky_map()
+    wall = lonlat_to_bearing(0.8, 0.15)
+    d = pixel_grid_bearings(512, 256)
+    patch = (d @ wall) > np.cos(np.deg2rad(2.0))
+    img[patch] = [3.0, 1.6, 0.5]                        # orange: red clips, blue does not
+    ldr = to_ldr(img, exposure=0.5)
+    assert (ldr[patch].max(-1) >= 250).all() and ldr[patch].min() < 200
+    assert estimate_key_light(ldr) == []
+    sd = lonlat_to_bearing(-0.5, 0.6)
+    img[(d @ sd) > np.cos(np.deg2rad(0.8))] = 500.0     # a real light as well
+    (lt,) = estimate_key_light(to_ldr(img, exposure=0.5), max_lights=3)
+    assert deg(lt.direction, sd) < 1.0 and lt.saturated
+
+
 def test_world_frame_and_upper_hemisphere():
     """With the image's rotation the upper hemisphere is the world's and the direction is world."""
     sd_world = lonlat_to_bearing(0.4, 0.7)
