@@ -58,6 +58,37 @@ def test_methods_give_finite_nonnegative_hdr():
         assert np.all(np.isfinite(out)) and out.min() >= 0
 
 
+@pytest.mark.parametrize("size", [(128, 256), (125, 250)])
+def test_expand_keeps_each_cells_energy(size):
+    """The learned model predicts each cell's saturated energy; the full-resolution map must carry it."""
+    from lighting.hdr_metrics import solid_angle_weights
+    from lighting.itm import features as F
+
+    h, w = size
+    ldr = _ldr(_scene(w))[:h]
+    lin, mask = F.linearise(ldr), F.soft_mask(ldr)
+    _, m_low, _ = F.lowres_stack(ldr, lin)
+    rng = np.random.default_rng(1)
+    y = (1.0 + rng.uniform(0.0, 50.0, (F.MODEL_H, F.MODEL_W, 3)) * (m_low[..., None] > 0)).astype(np.float32)
+    out = F.expand(lin, mask, y)
+    assert np.all(np.isfinite(out)) and out.min() >= 0
+    unsat = mask == 0
+    assert np.array_equal(out[unsat], lin[unsat])
+    sa = np.broadcast_to(solid_angle_weights(h, w), (h, w))[..., None]
+    got = float(((out - lin) * sa).sum())
+    want = float(((m_low[..., None] * (y - 1.0)) * solid_angle_weights(F.MODEL_H, F.MODEL_W)[..., None]).sum())
+    assert got == pytest.approx(want, rel=0.03)
+    # a barely saturated cell's large y stays in that cell, not on its neighbours' saturated pixels
+    big = np.full((512, 1024, 3), 100, np.uint8)
+    big[200:208, 400:408] = 255                      # cell (25, 50) fully saturated
+    big[200:208, 408] = 255                          # cell (25, 51): one column of 8
+    lin, mask = F.linearise(big), F.soft_mask(big)
+    y = np.ones((F.MODEL_H, F.MODEL_W, 3), np.float32)
+    y[25, 50], y[25, 51] = 3.0, 1.0 + 2.0 * 8        # the same extra energy in both cells
+    out = F.expand(lin, mask, y) - lin
+    assert out[200:208, 400:408].sum() == pytest.approx(out[200:208, 408].sum(), rel=0.02)
+
+
 @pytest.mark.skipif(not model_available(), reason=f"learned model not trained yet ({MODEL_PATH})")
 def test_learned_model_runs_on_256x128():
     ldr = _ldr(_scene())

@@ -8,9 +8,12 @@ sees at run time exactly what it saw in training).
   clips in one channel only).
 - ``model_inputs``: the learned model's (1, 6, 64, 128) input: solid-angle-weighted area averages of
   linear RGB (encoded with a 1/2.2 power), of the soft and white masks, and sin(latitude).
-- ``expand``: full-resolution HDR = linear + soft_mask · upsample(y − 1) where ``y ≥ 1`` is the
-  predicted radiance of the saturated part of each low-resolution cell (in units of the clip level).
-  Unsaturated pixels keep their inverse-sRGB value exactly.
+- ``expand``: full-resolution HDR = linear + the extra energy of each low-resolution cell,
+  ``m_low · (y − 1)`` (``y ≥ 1`` is the predicted radiance of the cell's saturated part in units of the
+  clip level), spread smoothly over the cell's saturated pixels ∝ soft_mask. The spread keeps each
+  cell's energy; a plain upsample of y does not (a barely saturated cell has a large y, and bilinear
+  interpolation smears it onto its neighbours' saturated pixels). Unsaturated pixels keep their
+  inverse-sRGB value.
 """
 from __future__ import annotations
 
@@ -75,13 +78,41 @@ def inputs_from_low(lin_low: np.ndarray, m_low: np.ndarray, white_low: np.ndarra
     return np.ascontiguousarray(x, dtype=np.float32)
 
 
+SPREAD_ITERATIONS = 4        # smooth-and-renormalise rounds of ``expand``
+
+
+def _cell_index(h: int, w: int, ch: int, cw: int) -> np.ndarray:
+    rows = np.minimum((np.arange(h) * ch) // h, ch - 1)
+    cols = np.minimum((np.arange(w) * cw) // w, cw - 1)
+    return (rows[:, None] * cw + cols[None, :]).ravel()
+
+
 def expand(lin: np.ndarray, mask: np.ndarray, y_low: np.ndarray) -> np.ndarray:
-    """lin + mask · upsample(y_low − 1), finite and ≥ 0."""
+    """lin + the cells' extra energy m_low · (y − 1), spread smoothly over their saturated pixels; ≥ 0."""
     import cv2
 
     h, w = lin.shape[:2]
-    extra = np.clip(np.nan_to_num(y_low - 1.0, nan=0.0, posinf=0.0, neginf=0.0), 0.0,
-                    float(np.exp(MAX_LOG_GAIN)))
-    up = cv2.resize(extra.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR)
-    out = lin + mask[..., None] * np.maximum(up, 0.0)
-    return np.ascontiguousarray(out, dtype=np.float32)
+    ch, cw = y_low.shape[:2]
+    extra = np.clip(np.nan_to_num(np.asarray(y_low, np.float64) - 1.0, nan=0.0, posinf=0.0, neginf=0.0),
+                    0.0, float(np.exp(MAX_LOG_GAIN)))
+    if not mask.any() or not extra.any():
+        return np.ascontiguousarray(lin, dtype=np.float32)
+    from lighting.hdr_metrics import solid_angle_weights
+
+    cell = _cell_index(h, w, ch, cw)
+    sa = np.broadcast_to(solid_angle_weights(h, w), (h, w)).ravel()
+    m = mask.astype(np.float64).ravel()
+    n = ch * cw
+    # the energy each cell must receive: (y − 1) over its saturated solid angle
+    target = extra.reshape(n, -1) * np.bincount(cell, sa * m, n)[:, None]
+    gain = extra.copy()
+    for k in range(SPREAD_ITERATIONS + 1):
+        up = cv2.resize(gain.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR)
+        up = np.maximum(up.reshape(-1, extra.shape[-1]).astype(np.float64), 0.0)
+        got = np.stack([np.bincount(cell, sa * m * up[:, c], n) for c in range(up.shape[1])], axis=1)
+        ratio = np.where(got > 0.0, target / np.where(got > 0.0, got, 1.0), 0.0)
+        if k < SPREAD_ITERATIONS:       # smooth rounds, then one exact per-cell correction
+            gain = gain * ratio.reshape(gain.shape)
+    spread = m[:, None] * up * ratio[cell]
+    out = lin + spread.reshape(h, w, -1).astype(np.float32)
+    return np.ascontiguousarray(np.nan_to_num(out, nan=0.0, posinf=0.0), dtype=np.float32)
