@@ -130,8 +130,11 @@ def run(methods: list[str], use_synth: bool) -> dict:
     held = set(holdout())
     kl = key_light_fn()
     rows = []
+    sun_ldr = {}       # the light stage's path: the key light of the 8-bit frame itself
     for name, gt in maps:
         ldr = make_ldr(gt)
+        if name in SUN_SCENES:
+            sun_ldr[name] = sun_error(kl, ldr, gt)
         for m in methods:
             recover_hdr(ldr[:64, :128], m)               # warm up (session load) outside the timing
             t0 = time.perf_counter()
@@ -160,7 +163,9 @@ def run(methods: list[str], use_synth: bool) -> dict:
         summary[m]["sun_error_deg_median"] = float(np.median(suns)) if suns else "n/a"
         ts = [r["seconds"] for r in rows if r["method"] == m and r["size"] == [1024, 512]]
         summary[m]["seconds_per_1024x512"] = float(np.median(ts)) if ts else None
+    found = [v for v in sun_ldr.values() if isinstance(v, float)]
     return {"schema_version": 1, "machine": machine(), "holdout": sorted(held),
+            "sun_from_ldr": {"per_map": sun_ldr, "median": float(np.median(found)) if found else "n/a"},
             "ldr": "median Rec.709 luminance → 0.18, clip to [0, 1], sRGB OETF, 8 bit",
             "key_light": "lighting.key_light.estimate_key_light" if kl else "n/a (module absent)",
             "summary": summary, "rows": rows}
@@ -192,6 +197,15 @@ def write_md(res: dict, path: Path) -> None:
         ok_d, ok_s = h["diffuse_si_rmse"] <= 0.20, h["shadow_share_error"] <= 0.08
         lines.append(f"- {meth}: diffuse target {'met' if ok_d else 'missed'}, shadow-share target "
                      f"{'met' if ok_s else 'missed'}")
+    sl = res.get("sun_from_ldr")
+    if sl:
+        fmt = lambda v: f"{v:.1f}" if isinstance(v, float) else str(v)  # noqa: E731
+        lines += ["", "## Sun direction on the clear-sun maps (target ≤ 5° median)", "",
+                  "From the 8-bit LDR itself, as the light stage finds the key light in video frames, "
+                  "and from each method's recovered HDR (the per-map column below).", "",
+                  "| map | from the LDR (°) |", "|---|---|"]
+        lines += [f"| {k} | {fmt(v)} |" for k, v in sl["per_map"].items()]
+        lines.append(f"| **median** | **{fmt(sl['median'])}** |")
     for g, title in (("heldout_all", "held-out real + synthetic"), ("all", "all maps (training maps included)")):
         lines += ["", f"## Medians on {title}", "", "| method | n | diffuse | glossy | shadow share |",
                   "|---|---|---|---|---|"]

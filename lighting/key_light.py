@@ -14,7 +14,10 @@ One image (:func:`estimate_key_light`, LDR uint8 or linear HDR float):
    coloured surface clips in one or two channels and is no light;
 4. components ranked by energy ``Σ (Y − B) dω``; the key light is the largest, further lights are
    kept while their energy is ≥ ``min_relative_energy`` of the first (``max_lights``);
-5. per light: direction = energy-weighted mean bearing of its core (``Y − B ≥ ½ (peak − B)``),
+5. per light: direction = energy-weighted mean bearing of its core (``Y − B ≥ ½ (peak − B)``);
+   LDR: the point deepest inside the blob's white part (a clipped sun blooms into a glare, tens of
+   degrees wide under auto exposure, roughly centred on the sun; its centroid is not: clouds and
+   trees cut it unevenly);
    the pixel (u, v) it falls on, intensity = ``∫ (L − B) dω`` (RGB, the irradiance the light
    gives a surface facing it, in the map's units), angular radius from the core's solid angle
    (``resolved=False`` when the core is a few pixels: the radius is then an upper bound).
@@ -42,7 +45,9 @@ WORK_WIDTH = 1024
 MIN_CONTRAST = 30.0          # HDR: peak / background for "there is a dominant light"
 LDR_CLIP_CODE = 250
 LDR_WHITE_CODE = 240         # all channels: a light's core (codec chroma smear keeps it below 250)
-LDR_MAX_BLOB_SR = 2 * np.pi * (1 - np.cos(np.deg2rad(25.0)))   # clipped blobs wider than 25° are skipped
+LDR_MAX_BLOB_SR = 2 * np.pi * (1 - np.cos(np.deg2rad(60.0)))   # wider clipped blobs: overexposed sky, skipped
+GLARE_GRID = 129             # local grid (per side) on which the depth inside an LDR blob is measured
+GLARE_DEEP = 0.8             # the glare's centre: pixels at ≥ 0.8 × the greatest depth
 CANDIDATE_FRACTION = 0.1     # HDR candidate threshold: B + 0.1·(peak − B)
 CORE_FRACTION = 0.5
 MIN_RELATIVE_ENERGY = 0.1
@@ -292,7 +297,7 @@ def estimate_key_light(image, max_lights: int = 1, rotation=None, margin_deg: fl
     if is_ldr:
         codes = np.asarray(image)[..., :3]
         clipped = _area_resize((codes.max(axis=-1) >= LDR_CLIP_CODE).astype(np.float32), work_width)
-        white = _area_resize((codes.min(axis=-1) >= LDR_WHITE_CODE).astype(np.float32), work_width) > 0
+        white = _area_resize((codes.min(axis=-1) >= LDR_WHITE_CODE).astype(np.float32), work_width)
     small = _area_resize(lin, work_width)
     h, w = small.shape[:2]
     y = small @ LUMA.astype(np.float32)
@@ -322,7 +327,7 @@ def estimate_key_light(image, max_lights: int = 1, rotation=None, margin_deg: fl
     energy = np.bincount(flat, weights=excess.ravel(), minlength=n + 1)[1:]
     if is_ldr:  # clipped: every pixel is "1"; rank by clipped solid angle; no white pixel, no light
         energy = np.bincount(flat, weights=(omega * (clipped >= 0.5)).ravel(), minlength=n + 1)[1:]
-        energy[np.bincount(flat, weights=white.ravel(), minlength=n + 1)[1:] == 0] = 0.0
+        energy[np.bincount(flat, weights=(white > 0).ravel(), minlength=n + 1)[1:] == 0] = 0.0
     order = np.argsort(-energy)
     lights: list[Light] = []
     first = None
@@ -334,7 +339,7 @@ def estimate_key_light(image, max_lights: int = 1, rotation=None, margin_deg: fl
         comp = labels == (k + 1)
         if is_ldr and omega[comp].sum() > LDR_MAX_BLOB_SR:
             continue                  # an overexposed region (sky, window), not a light's blob
-        light = _measure(small, y, dirs, omega, comp, bg, bg_rgb, is_ldr, (w0, h0), (w, h), r)
+        light = _measure(small, y, dirs, omega, comp, bg, bg_rgb, white, (w0, h0), (w, h), r)
         if light is not None:
             lights.append(light)
             first = energy[k] if first is None else first
@@ -342,24 +347,29 @@ def estimate_key_light(image, max_lights: int = 1, rotation=None, margin_deg: fl
     return lights
 
 
-def _measure(img, y, dirs, omega, comp, bg, bg_rgb, is_ldr, size0, size, rotation) -> Light | None:
+def _measure(img, y, dirs, omega, comp, bg, bg_rgb, white, size0, size, rotation) -> Light | None:
+    """One light from its component; ``white`` (LDR only, else None): share of white pixels."""
     import cv2
 
+    is_ldr = white is not None
     w0, h0 = size0
     w, h = size
     yc = np.where(comp, y, 0.0)
     pk = float(yc.max())
-    core = comp & (y - bg >= CORE_FRACTION * (pk - bg))
     if is_ldr:
-        core = comp
-    wgt = np.where(core, np.maximum(y - bg, 1e-12) * omega, 0.0)
-    if is_ldr:
+        core = comp & (white >= 0.5)
+        core = core if core.any() else comp
         wgt = np.where(core, omega, 0.0)
+    else:
+        core = comp & (y - bg >= CORE_FRACTION * (pk - bg))
+        wgt = np.where(core, np.maximum(y - bg, 1e-12) * omega, 0.0)
     v = np.einsum("hw,hwc->c", wgt, dirs)
     norm = float(np.linalg.norm(v))
     if norm <= 0:
         return None
     d_cam = v / norm
+    if is_ldr:
+        d_cam = _deepest_point(core, dirs, d_cam)
     # intensity over the component grown by 2 pixels (its blur), seam-wrapped
     grown = cv2.dilate(np.pad(comp.astype(np.uint8), ((0, 0), (3, 3)), mode="wrap"),
                        np.ones((5, 5), np.uint8))[:, 3:-3].astype(bool)
@@ -374,6 +384,34 @@ def _measure(img, y, dirs, omega, comp, bg, bg_rgb, is_ldr, size0, size, rotatio
                  saturated=bool(is_ldr), resolved=bool(core.sum() > UNRESOLVED_PIXELS),
                  frame="camera" if rotation is None else "world",
                  camera_direction=None if rotation is None else d_cam, image_size=(w0, h0))
+
+
+def _deepest_point(core: np.ndarray, dirs: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """Direction of the points deepest inside ``core`` (farthest from its edge), measured on a local
+    azimuthal-equidistant grid about ``centre`` so that depth is isotropic (poles, seam)."""
+    import cv2
+
+    h, w = core.shape
+    radius = float(np.max(angular_distance(dirs[core], centre[None, :]))) + 4 * np.pi / h
+    radius = min(radius, np.pi)
+    helper = np.array([0.0, 1.0, 0.0]) if abs(centre[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    t1 = np.cross(helper, centre)
+    t1 /= np.linalg.norm(t1)
+    t2 = np.cross(centre, t1)
+    s = np.linspace(-radius, radius, GLARE_GRID)
+    gx, gy = np.meshgrid(s, s)
+    rho = np.hypot(gx, gy)
+    safe = np.maximum(rho, 1e-12)
+    d = (np.cos(rho)[..., None] * centre + (np.sin(rho) / safe)[..., None]
+         * (gx[..., None] * t1 + gy[..., None] * t2))
+    u, v = bearing_to_pixel(d, w, h)
+    local = core[np.clip(v.astype(int), 0, h - 1), np.asarray(u, int) % w] & (rho <= radius)
+    depth = cv2.distanceTransform(np.pad(local.astype(np.uint8), 1), cv2.DIST_L2, 5)[1:-1, 1:-1]
+    if depth.max() <= 0:
+        return centre
+    deep = depth >= GLARE_DEEP * depth.max()
+    out = np.einsum("ij,ijc->c", np.where(deep, depth, 0.0), d)
+    return out / np.linalg.norm(out)
 
 
 def _classify(lights: list[Light], is_ldr: bool) -> None:

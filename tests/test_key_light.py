@@ -115,6 +115,28 @@ def test_ldr_sunlit_coloured_surface_is_no_light():
     assert deg(lt.direction, sd) < 1.0 and lt.saturated
 
 
+def test_ldr_sun_glare_with_a_lit_cloud_streak():
+    """Auto exposure blows the sun's aureole into a white glare degrees wide; a sunlit cloud streak
+    clips white too and hangs off one side. The sun is the glare's deepest point; the centroid of
+    the white blob is dragged along the streak."""
+    img, _ = sky_map(w=1024, h=512)
+    d = pixel_grid_bearings(1024, 512)
+    sd = lonlat_to_bearing(0.5, 0.35)
+    theta = np.degrees(angular_distance(d, sd[None, None, :]))
+    img += (40.0 * np.maximum(theta, 0.3) ** -1.5)[..., None].astype(np.float32)   # aureole
+    lon, lat = np.arctan2(d[..., 0], -d[..., 2]), np.arcsin(d[..., 1])
+    streak = (np.abs(lat - 0.33) < 0.03) & (lon > 0.5) & (lon < 1.3)              # 45° long, 3° thick
+    img[streak] = np.maximum(img[streak], 4.0)
+    ldr = to_ldr(img, exposure=0.35)
+    glare = (ldr.min(-1) >= 250) & (d[..., 1] > 0)
+    assert np.degrees(angular_distance(d[glare & ~streak], sd[None, :])).max() > 6.0
+    centroid = (d[glare] * solid_angles(1024, 512)[np.nonzero(glare)[0]][:, None]).sum(0)
+    (lt,) = estimate_key_light(ldr)
+    print(f"glare + streak: centroid {deg(centroid, sd):.2f}°, estimate {deg(lt.direction, sd):.2f}° off")
+    assert deg(centroid, sd) > 3.0
+    assert deg(lt.direction, sd) < 1.0 and lt.saturated
+
+
 def test_world_frame_and_upper_hemisphere():
     """With the image's rotation the upper hemisphere is the world's and the direction is world."""
     sd_world = lonlat_to_bearing(0.4, 0.7)
