@@ -199,7 +199,7 @@ def write_md(res: dict, path: Path) -> None:
                      f"{'met' if ok_s else 'missed'}")
     sl = res.get("sun_from_ldr")
     if sl:
-        fmt = lambda v: f"{v:.1f}" if isinstance(v, float) else str(v)  # noqa: E731
+        fmt = lambda v: f"{v:.1f}" if isinstance(v, float) else str(v)
         lines += ["", "## Sun direction on the clear-sun maps (target ≤ 5° median)", "",
                   "From the 8-bit LDR itself, as the light stage finds the key light in video frames, "
                   "and from each method's recovered HDR (the per-map column below).", "",
