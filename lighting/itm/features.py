@@ -81,10 +81,25 @@ def inputs_from_low(lin_low: np.ndarray, m_low: np.ndarray, white_low: np.ndarra
 SPREAD_ITERATIONS = 4        # smooth-and-renormalise rounds of ``expand``
 
 
-def _cell_index(h: int, w: int, ch: int, cw: int) -> np.ndarray:
+def _cell_sums(values: np.ndarray, h: int, w: int, ch: int, cw: int) -> np.ndarray:
+    """(ch·cw, C) sums of (h·w, C) per-pixel values over the model cells (pixel → cell by floor)."""
+    if h % ch == 0 and w % cw == 0:          # the usual case: whole blocks (an area resize is their mean)
+        import cv2
+
+        c = values.shape[1]
+        mean = cv2.resize(values.reshape(h, w, c).astype(np.float32), (cw, ch), interpolation=cv2.INTER_AREA)
+        return mean.reshape(ch * cw, c).astype(np.float64) * ((h // ch) * (w // cw))
     rows = np.minimum((np.arange(h) * ch) // h, ch - 1)
     cols = np.minimum((np.arange(w) * cw) // w, cw - 1)
-    return (rows[:, None] * cw + cols[None, :]).ravel()
+    cell = (rows[:, None] * cw + cols[None, :]).ravel()
+    return np.stack([np.bincount(cell, values[:, c], ch * cw) for c in range(values.shape[1])], axis=1)
+
+
+def _per_pixel(cells: np.ndarray, h: int, w: int, ch: int, cw: int) -> np.ndarray:
+    """(h·w, C): each pixel's cell value (the inverse of ``_cell_sums``' binning)."""
+    rows = np.minimum((np.arange(h) * ch) // h, ch - 1)
+    cols = np.minimum((np.arange(w) * cw) // w, cw - 1)
+    return cells.reshape(ch, cw, -1)[rows[:, None], cols[None, :]].reshape(h * w, -1)
 
 
 def expand(lin: np.ndarray, mask: np.ndarray, y_low: np.ndarray) -> np.ndarray:
@@ -99,20 +114,18 @@ def expand(lin: np.ndarray, mask: np.ndarray, y_low: np.ndarray) -> np.ndarray:
         return np.ascontiguousarray(lin, dtype=np.float32)
     from lighting.hdr_metrics import solid_angle_weights
 
-    cell = _cell_index(h, w, ch, cw)
-    sa = np.broadcast_to(solid_angle_weights(h, w), (h, w)).ravel()
-    m = mask.astype(np.float64).ravel()
-    n = ch * cw
+    c = extra.shape[-1]
+    sa_m = (np.broadcast_to(solid_angle_weights(h, w), (h, w)) * mask).reshape(-1, 1).astype(np.float32)
     # the energy each cell must receive: (y − 1) over its saturated solid angle
-    target = extra.reshape(n, -1) * np.bincount(cell, sa * m, n)[:, None]
-    gain = extra.copy()
+    target = extra.reshape(-1, c) * _cell_sums(sa_m, h, w, ch, cw)
+    gain = extra
     for k in range(SPREAD_ITERATIONS + 1):
-        up = cv2.resize(gain.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR)
-        up = np.maximum(up.reshape(-1, extra.shape[-1]).astype(np.float64), 0.0)
-        got = np.stack([np.bincount(cell, sa * m * up[:, c], n) for c in range(up.shape[1])], axis=1)
+        up = np.maximum(cv2.resize(gain.astype(np.float32), (w, h), interpolation=cv2.INTER_LINEAR), 0.0)
+        up = up.reshape(-1, c)
+        got = _cell_sums(sa_m * up, h, w, ch, cw)
         ratio = np.where(got > 0.0, target / np.where(got > 0.0, got, 1.0), 0.0)
         if k < SPREAD_ITERATIONS:       # smooth rounds, then one exact per-cell correction
             gain = gain * ratio.reshape(gain.shape)
-    spread = m[:, None] * up * ratio[cell]
-    out = lin + spread.reshape(h, w, -1).astype(np.float32)
+    spread = mask.reshape(-1, 1) * up * _per_pixel(ratio, h, w, ch, cw)
+    out = lin + spread.reshape(h, w, c).astype(np.float32)
     return np.ascontiguousarray(np.nan_to_num(out, nan=0.0, posinf=0.0), dtype=np.float32)
