@@ -20,6 +20,8 @@ optional 2× downscale, auto exposure (median luminance → key ∈ [0.08, 0.45]
 pure gamma 1.8–2.4, or the extended-Reinhard shoulder of engine/synth/tone.py with white 2–24 then
 sRGB), clipping and 8-bit quantisation; then the features of ``lighting.itm.features`` at 128×64.
 Yaw rolls and flips are re-applied per batch (exact on the sphere).
+Validation: 5 % of the samples, or with ``--val-maps K`` K whole real maps kept out of training, whose
+loss picks the exported step (early stopping: long runs memorise the few training maps).
 
 Model: a small U-Net on the 128×64 sphere (columns wrap at the seam) with a global-context branch;
 it predicts log y ≥ 0, the radiance of the saturated part of each cell in clip units; the HDR is
@@ -349,6 +351,9 @@ def main(argv=None) -> int:
     ap.add_argument("--share-weight", type=float, default=2.0, help="weight of the shadow-share loss term")
     ap.add_argument("--init", type=Path, default=None, metavar="ONNX",
                     help="warm start: initial weights from an ONNX model exported by this script")
+    ap.add_argument("--val-maps", type=int, default=0, metavar="K",
+                    help="early stopping: hold K real training maps out as validation maps and export the "
+                         "step with the lowest loss on them (0: validate on samples of the training maps)")
     ap.add_argument("--out", type=Path, default=MODEL_PATH)
     ap.add_argument("--card", type=Path, default=CARD_PATH)
     ap.add_argument("--update-card", type=Path, default=None, metavar="BENCH_JSON",
@@ -385,6 +390,13 @@ def main(argv=None) -> int:
     maps = load_maps(not args.no_synth, log)
     if args.procedural:
         add_procedural(maps, args.procedural, args.seed, log)
+    val_maps = []
+    if args.val_maps:
+        real = [i for i, (name, _) in enumerate(maps) if _source(name) == "real"]
+        pick = set(np.random.default_rng(args.seed + 13).choice(real, size=args.val_maps, replace=False).tolist())
+        val_maps = [m for i, m in enumerate(maps) if i in pick]
+        maps = [m for i, m in enumerate(maps) if i not in pick]
+        log(f"validation maps (not trained on): {[n for n, _ in val_maps]}")
     if args.cache and args.cache.is_file():
         data = np.load(args.cache, allow_pickle=False)["data"]
         log(f"dataset: {len(data)} samples from {args.cache}")
@@ -394,8 +406,12 @@ def main(argv=None) -> int:
         if args.cache:
             np.savez(args.cache, data=data.astype(np.float32))
     data_t = torch.tensor(data)
-    n_val = max(len(data) // 20, 8)
-    val, train = data_t[:n_val], data_t[n_val:]
+    if val_maps:
+        val = torch.tensor(build_dataset(val_maps, max(96, len(data) // 12), args.seed + 29, 120.0, log))
+        train = data_t
+    else:
+        n_val = max(len(data) // 20, 8)
+        val, train = data_t[:n_val], data_t[n_val:]
 
     model = build_model(torch)
     n_params = sum(p.numel() for p in model.parameters())
@@ -425,6 +441,7 @@ def main(argv=None) -> int:
     t_train = time.time()
     step = 0
     history = []
+    best = None                      # (step, validation-map loss, weights) with --val-maps
     while True:
         frac = step / args.steps if args.steps else (time.time() - t_train) / budget
         if frac >= 1.0:
@@ -448,10 +465,15 @@ def main(argv=None) -> int:
                 vp = compose(torch, val, model(to_inputs(torch, val)))
                 vl, vparts = loss_fn(vp, val[:, 5:8])
             history.append({"step": step, "loss": loss.item(), "val": float(vl)})
+            if val_maps and (best is None or float(vl) < best[1]):
+                best = (step, float(vl), {k: v.detach().clone() for k, v in model.state_dict().items()})
             log(f"step {step} lr {opt.param_groups[0]['lr']:.2e} loss {loss.item():.4f} val {float(vl):.4f} "
                 + " ".join(f"{k} {float(v):.3f}" for k, v in vparts.items()))
         step += 1
     log(f"trained {step} steps in {time.time() - t_train:.0f} s")
+    if best is not None:
+        model.load_state_dict(best[2])
+        log(f"early stopping: step {best[0]} had the lowest validation-map loss ({best[1]:.4f})")
 
     model.eval()
     args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -466,10 +488,12 @@ def main(argv=None) -> int:
     with torch.no_grad():
         vp = compose(torch, val, model(to_inputs(torch, val)))
         vl, vparts = loss_fn(vp, val[:, 5:8])
+    used = step if best is None else best[0]
     meta = {"schema_version": 1, "date": date.today().isoformat(),
             "command": " ".join(["python", "tools/train_itm.py"] + (argv if argv is not None else sys.argv[1:])),
-            "seed": args.seed, "steps": step, "batch": args.batch, "share_weight": args.share_weight,
-            "init": str(args.init) if args.init else None, "total_steps": init_steps + step, "samples": int(len(data)), "parameters": int(n_params),
+            "seed": args.seed, "steps": used,
+            "val_maps": [n for n, _ in val_maps], "batch": args.batch, "share_weight": args.share_weight,
+            "init": str(args.init) if args.init else None, "total_steps": init_steps + used, "samples": int(len(data)), "parameters": int(n_params),
             "onnx_bytes": int(size), "holdout": HOLDOUT, "train_maps": [n for n, _ in maps],
             "shares": _shares(args.procedural_share),
             "val_loss": float(vl), "val_parts": {k: float(v) for k, v in vparts.items()},
