@@ -529,8 +529,9 @@ def write_card(path: Path, meta: dict, bench: dict | None = None) -> None:
         "Input (1, 6, 64, 128): the frame's inverse-sRGB linear RGB (area-averaged to 128×64 with",
         "solid-angle weights, encoded x^(1/2.2)), the soft saturation mask, the all-channels-white mask,",
         "sin(latitude). Output (1, 3, 64, 128): log y ≥ 0, the radiance of each cell's saturated part",
-        "in units of the clip level. HDR = inverse sRGB + soft_mask · upsample(y − 1)",
-        "(`lighting/itm/features.py`); unsaturated pixels stay inverse sRGB.",
+        "in units of the clip level. HDR = inverse sRGB + each cell's extra energy m_low · (y − 1),",
+        "spread smoothly over the cell's saturated pixels ∝ soft mask (`lighting/itm/features.py`);",
+        "unsaturated pixels stay inverse sRGB.",
         f"U-Net (wrap-around columns, global-context branch), {meta['parameters']:,} parameters, "
         f"{meta['onnx_bytes'] / 1e6:.2f} MB ONNX (opset 17). Run with onnxruntime only.",
         "",
