@@ -397,21 +397,30 @@ def main(argv=None) -> int:
         val_maps = [m for i, m in enumerate(maps) if i in pick]
         maps = [m for i, m in enumerate(maps) if i not in pick]
         log(f"validation maps (not trained on): {[n for n, _ in val_maps]}")
+    names = np.array([n for n, _ in maps])
     if args.cache and args.cache.is_file():
-        data = np.load(args.cache, allow_pickle=False)["data"]
+        cached = np.load(args.cache, allow_pickle=False)
+        if "maps" not in cached or not np.array_equal(cached["maps"], names):
+            print(f"--cache {args.cache}: built from other maps than this run trains on (see --val-maps, "
+                  "--procedural); give another cache file", file=sys.stderr)
+            return 2
+        data = cached["data"]
         log(f"dataset: {len(data)} samples from {args.cache}")
     else:
         data = build_dataset(maps, args.samples, args.seed, args.data_minutes * 60.0, log,
                              args.procedural_share)
         if args.cache:
-            np.savez(args.cache, data=data.astype(np.float32))
+            np.savez(args.cache, data=data.astype(np.float32), maps=names)
     data_t = torch.tensor(data)
     if val_maps:
         val = torch.tensor(build_dataset(val_maps, max(96, len(data) // 12), args.seed + 29, 120.0, log))
         train = data_t
     else:
-        n_val = max(len(data) // 20, 8)
+        n_val = min(max(len(data) // 20, 8), len(data) // 2)
         val, train = data_t[:n_val], data_t[n_val:]
+    if len(train) == 0 or len(val) == 0:
+        print(f"{len(data)} samples are too few to train and validate on; raise --samples", file=sys.stderr)
+        return 2
 
     model = build_model(torch)
     n_params = sum(p.numel() for p in model.parameters())

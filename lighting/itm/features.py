@@ -81,24 +81,27 @@ def inputs_from_low(lin_low: np.ndarray, m_low: np.ndarray, white_low: np.ndarra
 SPREAD_ITERATIONS = 4        # smooth-and-renormalise rounds of ``expand``
 
 
+def _cells_of_rows_cols(h: int, w: int, ch: int, cw: int) -> tuple[np.ndarray, np.ndarray]:
+    """The model cell row of each pixel row and cell column of each pixel column (by floor)."""
+    return np.minimum((np.arange(h) * ch) // h, ch - 1), np.minimum((np.arange(w) * cw) // w, cw - 1)
+
+
 def _cell_sums(values: np.ndarray, h: int, w: int, ch: int, cw: int) -> np.ndarray:
-    """(ch·cw, C) sums of (h·w, C) per-pixel values over the model cells (pixel → cell by floor)."""
+    """(ch·cw, C) sums of (h·w, C) per-pixel values over the model cells."""
+    c = values.shape[1]
     if h % ch == 0 and w % cw == 0:          # the usual case: whole blocks (an area resize is their mean)
         import cv2
 
-        c = values.shape[1]
         mean = cv2.resize(values.reshape(h, w, c).astype(np.float32), (cw, ch), interpolation=cv2.INTER_AREA)
         return mean.reshape(ch * cw, c).astype(np.float64) * ((h // ch) * (w // cw))
-    rows = np.minimum((np.arange(h) * ch) // h, ch - 1)
-    cols = np.minimum((np.arange(w) * cw) // w, cw - 1)
+    rows, cols = _cells_of_rows_cols(h, w, ch, cw)
     cell = (rows[:, None] * cw + cols[None, :]).ravel()
-    return np.stack([np.bincount(cell, values[:, c], ch * cw) for c in range(values.shape[1])], axis=1)
+    return np.stack([np.bincount(cell, values[:, k], ch * cw) for k in range(c)], axis=1)
 
 
 def _per_pixel(cells: np.ndarray, h: int, w: int, ch: int, cw: int) -> np.ndarray:
     """(h·w, C): each pixel's cell value (the inverse of ``_cell_sums``' binning)."""
-    rows = np.minimum((np.arange(h) * ch) // h, ch - 1)
-    cols = np.minimum((np.arange(w) * cw) // w, cw - 1)
+    rows, cols = _cells_of_rows_cols(h, w, ch, cw)
     return cells.reshape(ch, cw, -1)[rows[:, None], cols[None, :]].reshape(h * w, -1)
 
 
