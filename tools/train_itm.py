@@ -20,6 +20,7 @@ optional 2× downscale, auto exposure (median luminance → key ∈ [0.08, 0.45]
 pure gamma 1.8–2.4, or the extended-Reinhard shoulder of engine/synth/tone.py with white 2–24 then
 sRGB), clipping and 8-bit quantisation; then the features of ``lighting.itm.features`` at 128×64.
 Yaw rolls and flips are re-applied per batch (exact on the sphere).
+``--mix P``: a share P of the samples get a longitude wedge of another map (tried, not adopted).
 Validation: 5 % of the samples, or with ``--val-maps K`` K whole real maps kept out of training, whose
 loss picks the exported step (early stopping: long runs memorise the few training maps).
 
@@ -122,6 +123,26 @@ def camera_curve(x: np.ndarray, rng) -> tuple[np.ndarray, str]:
     return np.clip(np.round(255.0 * e), 0, 255).astype(np.uint8), name
 
 
+def _median_luma(img: np.ndarray) -> float:
+    lum = img @ LUMA.astype(np.float32)
+    med = float(np.median(lum))
+    return med if med > 0 else max(float(lum.mean()), 1e-6)
+
+
+def mix_wedge(hdr: np.ndarray, other: np.ndarray, rng) -> np.ndarray:
+    """``hdr`` with a full-height wedge (54–180° of longitude) of ``other``, both at one median
+    luminance: new combinations of lights and surroundings, so the model cannot learn a map by heart."""
+    h, w = hdr.shape[:2]
+    if other.shape[:2] != (h, w):
+        other = _upsize(other) if (h, w) == (512, 1024) else downsample_env(other, w)
+    out = hdr * np.float32(1.0 / _median_luma(hdr))
+    other = np.roll(other, int(rng.integers(0, w)), axis=1) * np.float32(1.0 / _median_luma(other))
+    width = int(rng.uniform(0.15, 0.5) * w)
+    cols = (int(rng.integers(0, w)) + np.arange(width)) % w
+    out[:, cols] = other[:, cols]
+    return out
+
+
 def make_sample(hdr: np.ndarray, rng) -> np.ndarray:
     """One (8, 64, 128) float32 sample: lin_low (3), soft mask, white mask, ground truth (3)."""
     h, w = hdr.shape[:2]
@@ -172,7 +193,7 @@ def add_procedural(maps, count: int, seed: int, log) -> None:
 
 
 def build_dataset(maps, n: int, seed: int, max_seconds: float, log,
-                  procedural_share: float = DEFAULT_PROCEDURAL_SHARE) -> np.ndarray:
+                  procedural_share: float = DEFAULT_PROCEDURAL_SHARE, mix: float = 0.0) -> np.ndarray:
     rng = np.random.default_rng(seed)
     kinds = np.array([_source(name) for name, _ in maps])
     if not np.any(kinds == "procedural"):   # every map equally often (how the shipped model was trained)
@@ -184,7 +205,10 @@ def build_dataset(maps, n: int, seed: int, max_seconds: float, log,
     out = []
     t0 = time.time()
     for i, k in enumerate(order):
-        out.append(make_sample(maps[k][1], rng).astype(np.float32))
+        hdr = maps[k][1]
+        if mix and rng.random() < mix:
+            hdr = mix_wedge(hdr, maps[int(rng.integers(0, len(maps)))][1], rng)
+        out.append(make_sample(hdr, rng).astype(np.float32))
         if time.time() - t0 > max_seconds:
             log(f"dataset: stopped at {i + 1} samples (time budget)")
             break
@@ -351,6 +375,8 @@ def main(argv=None) -> int:
     ap.add_argument("--share-weight", type=float, default=2.0, help="weight of the shadow-share loss term")
     ap.add_argument("--init", type=Path, default=None, metavar="ONNX",
                     help="warm start: initial weights from an ONNX model exported by this script")
+    ap.add_argument("--mix", type=float, default=0.0, metavar="P",
+                    help="share of samples with a longitude wedge from another map (0 = the shipped model)")
     ap.add_argument("--val-maps", type=int, default=0, metavar="K",
                     help="early stopping: hold K real training maps out as validation maps and export the "
                          "step with the lowest loss on them (0: validate on samples of the training maps)")
@@ -408,7 +434,7 @@ def main(argv=None) -> int:
         log(f"dataset: {len(data)} samples from {args.cache}")
     else:
         data = build_dataset(maps, args.samples, args.seed, args.data_minutes * 60.0, log,
-                             args.procedural_share)
+                             args.procedural_share, args.mix)
         if args.cache:
             np.savez(args.cache, data=data.astype(np.float32), maps=names)
     data_t = torch.tensor(data)
