@@ -20,7 +20,7 @@ One image (:func:`estimate_key_light`, LDR uint8 or linear HDR float):
    trees cut it unevenly);
    the pixel (u, v) it falls on, intensity = ``∫ (L − B) dω`` (RGB, the irradiance the light
    gives a surface facing it, in the map's units), angular radius from the core's solid angle
-   (``resolved=False`` when the core is a few pixels: the radius is then an upper bound).
+   (``resolved=False`` when the core is a few pixels or clipped: the radius is then an upper bound).
 
 A video (:func:`estimate_key_light_video`): the above on sampled frames (LDR, at reduced width),
 directions rotated to the world by the stabilising rotations, then the direction supported by the
@@ -381,7 +381,7 @@ def _measure(img, y, dirs, omega, comp, bg, bg_rgb, white, size0, size, rotation
     world = d_cam if rotation is None else rotation @ d_cam
     return Light(kind="sun", direction=world, pixel=(float(u), float(vv)), intensity=intensity,
                  angular_radius=radius, solid_angle=om, peak=pk, background=float(bg),
-                 saturated=bool(is_ldr), resolved=bool(core.sum() > UNRESOLVED_PIXELS),
+                 saturated=bool(is_ldr), resolved=bool(core.sum() > UNRESOLVED_PIXELS and not is_ldr),
                  frame="camera" if rotation is None else "world",
                  camera_direction=None if rotation is None else d_cam, image_size=(w0, h0))
 
@@ -417,9 +417,8 @@ def _deepest_point(core: np.ndarray, dirs: np.ndarray, centre: np.ndarray) -> np
 def _classify(lights: list[Light], is_ldr: bool) -> None:
     """Sun: one small, very bright light above the horizon; otherwise lamps (indoors)."""
     for i, lt in enumerate(lights):
-        # a clipped LDR sun blooms into a disc of several degrees
-        max_radius = SUN_MAX_RADIUS_DEG * (1.5 if is_ldr else 1.0)
-        small = np.degrees(lt.angular_radius) <= max_radius or not lt.resolved
+        # a clipped LDR sun blooms into a glare of any size: its radius is only an upper bound
+        small = np.degrees(lt.angular_radius) <= SUN_MAX_RADIUS_DEG or not lt.resolved
         bright = is_ldr or lt.peak >= SUN_MIN_CONTRAST * max(lt.background, 1e-30)
         up = lt.direction[1] > -np.sin(np.deg2rad(MARGIN_DEG))
         lt.kind = "sun" if (i == 0 and small and bright and up) else "lamp"

@@ -135,6 +135,7 @@ def test_ldr_sun_glare_with_a_lit_cloud_streak():
     print(f"glare + streak: centroid {deg(centroid, sd):.2f}°, estimate {deg(lt.direction, sd):.2f}° off")
     assert deg(centroid, sd) > 3.0
     assert deg(lt.direction, sd) < 1.0 and lt.saturated
+    assert lt.kind == "sun" and not lt.resolved       # the glare's size is only an upper bound
 
 
 def test_world_frame_and_upper_hemisphere():
