@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from engine.errors import InputError
-from engine.geometry import (angular_distance, bearing_to_pixel, lonlat_to_bearing, pixel_grid_bearings,
+from engine.geometry import (angular_distance, bearing_to_lonlat, bearing_to_pixel, lonlat_to_bearing, pixel_grid_bearings,
                              pixel_to_bearing, read_tum, rotate_equirect, rotation_from_rotvec)
 from lighting.key_light import (Light, estimate_key_light, estimate_key_light_video, median_direction,
                                 triangulate_rays)
@@ -124,7 +124,7 @@ def test_ldr_sun_glare_with_a_lit_cloud_streak():
     sd = lonlat_to_bearing(0.5, 0.35)
     theta = np.degrees(angular_distance(d, sd[None, None, :]))
     img += (40.0 * np.maximum(theta, 0.3) ** -1.5)[..., None].astype(np.float32)   # aureole
-    lon, lat = np.arctan2(d[..., 0], -d[..., 2]), np.arcsin(d[..., 1])
+    lon, lat = bearing_to_lonlat(d)
     streak = (np.abs(lat - 0.33) < 0.03) & (lon > 0.5) & (lon < 1.3)              # 45° long, 3° thick
     img[streak] = np.maximum(img[streak], 4.0)
     ldr = to_ldr(img, exposure=0.35)

@@ -155,10 +155,7 @@ def make_sample(hdr: np.ndarray, rng) -> np.ndarray:
     if rng.random() < 0.25:
         img = downsample_env(img, w // 2)
     img = np.ascontiguousarray(img, dtype=np.float32)
-    lum = img @ LUMA.astype(np.float32)
-    med = float(np.median(lum))
-    if not med > 0:
-        med = max(float(lum.mean()), 1e-6)
+    med = _median_luma(img)
     key = math.exp(rng.uniform(math.log(0.08), math.log(0.45)))
     x = img * np.float32(key / med)
     ldr, _ = camera_curve(x, rng)

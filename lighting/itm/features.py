@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from engine.synth.tone import srgb_eotf
-from lighting.hdr_metrics import downsample_env
+from lighting.hdr_metrics import downsample_env, solid_angle_weights
 
 MODEL_W, MODEL_H = 128, 64
 N_IN = 6
@@ -115,8 +115,6 @@ def expand(lin: np.ndarray, mask: np.ndarray, y_low: np.ndarray) -> np.ndarray:
                     0.0, float(np.exp(MAX_LOG_GAIN)))
     if not mask.any() or not extra.any():
         return np.ascontiguousarray(lin, dtype=np.float32)
-    from lighting.hdr_metrics import solid_angle_weights
-
     c = extra.shape[-1]
     sa_m = (np.broadcast_to(solid_angle_weights(h, w), (h, w)) * mask).reshape(-1, 1).astype(np.float32)
     # the energy each cell must receive: (y − 1) over its saturated solid angle
