@@ -6,7 +6,8 @@ For each ground-truth HDR map: an 8-bit LDR is made (auto exposure: median Rec.7
 clip at 1, sRGB OETF, round), each method recovers HDR from it, and lighting/hdr_metrics.py measures
 diffuse and glossy sphere renders (scale-invariant RMSE relative to the mean ground-truth render),
 the shadow-share error (share of ground irradiance from the brightest 0.5 % of the sky), and the sun
-direction error on sun scenes (only when lighting.key_light.estimate_key_light exists; else "n/a").
+direction error on sun scenes (only when lighting.key_light.estimate_key_light exists; else "n/a"),
+from the LDR itself on the clear-sun maps and on 60 procedural hazy skies with a known sun.
 Time is per frame at 1024×512 (the map's own size), wall clock, this machine. The maps in
 tools/train_itm.py HOLDOUT and the synthetic maps (seeds not used in training) were never seen by the
 learned model; the headline medians are over the held-out real maps. Skips cleanly when the maps are
@@ -69,6 +70,37 @@ def synth_maps() -> list[tuple[str, np.ndarray]]:
                              samples=1, env_width=1024, crf=28)
             out.append((f"synth_{light}_s{seed}", read_hdr_image(d / "env" / "frame_000000.exr")))
     return out
+
+
+PROCEDURAL_SUN_SEEDS = range(5000, 5060)   # tools/procedural_env.py skies; the trainer's seeds are < 5000
+
+
+def procedural_sun_errors(fn) -> dict:
+    """Sun direction from the 8-bit LDR of hazy procedural skies with a known sun (an aureole
+    30–3000× the sky, clouds, hills or buildings); only skies whose sun disc is visible count."""
+    import math
+
+    sys.path.insert(0, str(ROOT / "tools"))
+    from procedural_env import outdoor_with_sun
+
+    from engine.geometry import angular_distance, bearing_to_pixel
+
+    errs, missed = [], 0
+    for seed in PROCEDURAL_SUN_SEEDS:
+        rng = np.random.default_rng(seed)
+        aureole = math.exp(rng.uniform(math.log(30.0), math.log(3000.0)))
+        hdr, sun = outdoor_with_sun(rng, 1024, aureole=aureole)
+        lum = hdr @ LUMA.astype(np.float32)
+        u, v = bearing_to_pixel(sun, 1024, 512)
+        if not lum[int(v), int(u) % 1024] > 20 * np.median(lum[:256]):
+            continue                                 # behind a hill or a cloud: not a clear sun
+        res = fn(make_ldr(hdr))
+        missed += not res                            # a miss counts as 180° off
+        errs.append(float(np.degrees(angular_distance(res[0].direction, sun))) if res else 180.0)
+    e = np.array(errs)
+    return {"n": len(errs), "none_found": missed, "median_deg": float(np.median(e)),
+            "p75_deg": float(np.percentile(e, 75)), "share_over_5deg": float(np.mean(e > 5.0)),
+            "seeds": [PROCEDURAL_SUN_SEEDS.start, PROCEDURAL_SUN_SEEDS.stop - 1]}
 
 
 def key_light_fn():
@@ -164,8 +196,10 @@ def run(methods: list[str], use_synth: bool) -> dict:
         ts = [r["seconds"] for r in rows if r["method"] == m and r["size"] == [1024, 512]]
         summary[m]["seconds_per_1024x512"] = float(np.median(ts)) if ts else None
     found = [v for v in sun_ldr.values() if isinstance(v, float)]
+    procedural = procedural_sun_errors(kl) if kl is not None and use_synth else None
     return {"schema_version": 1, "machine": machine(), "holdout": sorted(held),
-            "sun_from_ldr": {"per_map": sun_ldr, "median": float(np.median(found)) if found else "n/a"},
+            "sun_from_ldr": {"per_map": sun_ldr, "median": float(np.median(found)) if found else "n/a",
+                             "procedural": procedural},
             "ldr": "median Rec.709 luminance → 0.18, clip to [0, 1], sRGB OETF, 8 bit",
             "key_light": "lighting.key_light.estimate_key_light" if kl else "n/a (module absent)",
             "summary": summary, "rows": rows}
@@ -206,6 +240,13 @@ def write_md(res: dict, path: Path) -> None:
                   "| map | from the LDR (°) |", "|---|---|"]
         lines += [f"| {k} | {fmt(v)} |" for k, v in sl["per_map"].items()]
         lines.append(f"| **median** | **{fmt(sl['median'])}** |")
+        pr = sl.get("procedural")
+        if pr:
+            lines += ["", f"Procedural hazy skies with a visible sun (tools/procedural_env.py "
+                      f"`outdoor_with_sun`, seeds {pr['seeds'][0]}–{pr['seeds'][1]}, n = {pr['n']}): "
+                      f"median {pr['median_deg']:.2f}°, 75th percentile {pr['p75_deg']:.2f}°, "
+                      f"{100 * pr['share_over_5deg']:.0f} % over 5°, no light found in {pr['none_found']} "
+                      "(counted as 180°)."]
     for g, title in (("heldout_all", "held-out real + synthetic"), ("all", "all maps (training maps included)")):
         lines += ["", f"## Medians on {title}", "", "| method | n | diffuse | glossy | shadow share |",
                   "|---|---|---|---|---|"]

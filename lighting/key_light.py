@@ -10,10 +10,12 @@ One image (:func:`estimate_key_light`, LDR uint8 or linear HDR float):
    the horizon included for low suns);
 3. candidate pixels: HDR ``Y > B + 0.1 (peak − B)`` with ``peak > min_contrast · B``; LDR: clipped
    codes (≥ 250). Connected components, wrapped across the seam and across both poles. An LDR blob
-   must hold a white pixel (every channel ≥ 240): the sun and lamps clip white, while a sunlit
+   must hold white pixels (every channel ≥ 240): the sun and lamps clip white, while a sunlit
    coloured surface clips in one or two channels and is no light;
-4. components ranked by energy ``Σ (Y − B) dω``; the key light is the largest, further lights are
-   kept while their energy is ≥ ``min_relative_energy`` of the first (``max_lights``);
+4. components ranked by energy ``Σ (Y − B) dω`` (LDR: the solid angle of their white part, since
+   the sky around a glare clips in one channel over a far wider area than the light itself); the
+   key light is the largest, further lights are kept while their energy is ≥
+   ``min_relative_energy`` of the first (``max_lights``);
 5. per light: direction = energy-weighted mean bearing of its core (``Y − B ≥ ½ (peak − B)``);
    LDR: the point deepest inside the blob's white part (a clipped sun blooms into a glare, tens of
    degrees wide under auto exposure, roughly centred on the sun; its centroid is not: clouds and
@@ -45,7 +47,7 @@ WORK_WIDTH = 1024
 MIN_CONTRAST = 30.0          # HDR: peak / background for "there is a dominant light"
 LDR_CLIP_CODE = 250
 LDR_WHITE_CODE = 240         # all channels: a light's core (codec chroma smear keeps it below 250)
-LDR_MAX_BLOB_SR = 2 * np.pi * (1 - np.cos(np.deg2rad(60.0)))   # wider clipped blobs: overexposed sky, skipped
+LDR_MAX_BLOB_SR = 2 * np.pi * (1 - np.cos(np.deg2rad(60.0)))   # wider white blobs: overexposed sky, skipped
 GLARE_GRID = 129             # local grid (per side) on which the depth inside an LDR blob is measured
 GLARE_DEEP = 0.8             # the glare's centre: pixels at ≥ 0.8 × the greatest depth
 CANDIDATE_FRACTION = 0.1     # HDR candidate threshold: B + 0.1·(peak − B)
@@ -325,9 +327,12 @@ def estimate_key_light(image, max_lights: int = 1, rotation=None, margin_deg: fl
     excess = np.maximum(y - bg, 0.0) * omega
     flat = labels.ravel()
     energy = np.bincount(flat, weights=excess.ravel(), minlength=n + 1)[1:]
-    if is_ldr:  # clipped: every pixel is "1"; rank by clipped solid angle; no white pixel, no light
-        energy = np.bincount(flat, weights=(omega * (clipped >= 0.5)).ravel(), minlength=n + 1)[1:]
-        energy[np.bincount(flat, weights=(white > 0).ravel(), minlength=n + 1)[1:] == 0] = 0.0
+    if is_ldr:
+        # clipped: every pixel is "1". Rank by the white part's solid angle: a glare's rim clips in
+        # one channel over a far wider sky (blue around the sun, red at dawn) than the light is;
+        # no white pixel, no light
+        white_omega = omega * (white >= 0.5)
+        energy = np.bincount(flat, weights=white_omega.ravel(), minlength=n + 1)[1:]
     order = np.argsort(-energy)
     lights: list[Light] = []
     first = None
@@ -337,7 +342,7 @@ def estimate_key_light(image, max_lights: int = 1, rotation=None, margin_deg: fl
         if first is not None and energy[k] < min_relative_energy * first:
             break
         comp = labels == (k + 1)
-        if is_ldr and omega[comp].sum() > LDR_MAX_BLOB_SR:
+        if is_ldr and white_omega[comp].sum() > LDR_MAX_BLOB_SR:
             continue                  # an overexposed region (sky, window), not a light's blob
         light = _measure(small, y, dirs, omega, comp, bg, bg_rgb, white, (w0, h0), (w, h), r)
         if light is not None:

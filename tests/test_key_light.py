@@ -138,6 +138,23 @@ def test_ldr_sun_glare_with_a_lit_cloud_streak():
     assert lt.kind == "sun" and not lt.resolved       # the glare's size is only an upper bound
 
 
+def test_ldr_sun_in_a_sky_whose_blue_channel_clips():
+    """A deep-blue sky under auto exposure clips in blue almost everywhere; only the sun's glare clips
+    white. The clipped blob is then the whole sky (far over the overexposure cap), but the light is
+    its white part (procedural sky seeds: 'no light' or 128° off before)."""
+    d = pixel_grid_bearings(1024, 512)
+    up = d[..., 1:2] > 0
+    img = np.where(up, np.array([0.3, 0.5, 1.3]) * (0.85 + 0.15 * d[..., 1:2]), 0.2).astype(np.float64)
+    sd = lonlat_to_bearing(-2.0, 0.45)
+    theta = np.degrees(angular_distance(d, sd[None, None, :]))
+    img += np.where(up, 30.0 * np.maximum(theta, 0.3)[..., None] ** -1.5, 0.0)         # white aureole
+    ldr = to_ldr(img.astype(np.float32))
+    sky = up[..., 0] & (ldr.max(-1) >= 250)
+    assert solid_angles(1024, 512)[np.nonzero(sky)[0]].sum() > 2 * np.pi * (1 - np.cos(np.deg2rad(60)))
+    (lt,) = estimate_key_light(ldr)
+    assert deg(lt.direction, sd) < 1.0 and lt.kind == "sun"
+
+
 def test_world_frame_and_upper_hemisphere():
     """With the image's rotation the upper hemisphere is the world's and the direction is world."""
     sd_world = lonlat_to_bearing(0.4, 0.7)

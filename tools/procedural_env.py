@@ -60,6 +60,13 @@ def _add_disc(img, d, centre, radius_rad, irradiance_rgb, pixel_sr):
 
 
 def outdoor(rng, width: int = 1024) -> np.ndarray:
+    return outdoor_with_sun(rng, width)[0]
+
+
+def outdoor_with_sun(rng, width: int = 1024, aureole: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """(HDR map, sun direction). ``aureole`` > 0 adds the circumsolar aureole of a hazy sky,
+    ``aureole`` × (0.5° / γ)² times the sky at angle γ from the sun: under auto exposure it blows
+    out into the glare, tens of degrees wide, in which the key light must find the sun."""
     h = width // 2
     d = pixel_grid_bearings(width, h)
     el = np.arcsin(np.clip(d[..., 1], -1, 1))
@@ -74,6 +81,9 @@ def outdoor(rng, width: int = 1024) -> np.ndarray:
     gamma = np.arccos(np.clip(d @ sun, -1, 1))
     glow_width = math.radians(rng.uniform(3.0, 20.0))
     sky = sky * (1 + rng.uniform(0.5, 6.0) * np.exp(-gamma / glow_width))[..., None]
+    if aureole > 0:
+        g0 = math.radians(0.5)
+        sky = sky * (1 + aureole * (g0 / np.maximum(gamma, g0)) ** 2)[..., None]
     # clouds: noise above a threshold, lit on the sun side
     cover = rng.uniform(0.0, 0.8)
     n = _noise(d, rng)
@@ -116,7 +126,7 @@ def outdoor(rng, width: int = 1024) -> np.ndarray:
     sun_az = math.atan2(sun[0], -sun[2])
     lit = 1 + 0.3 * (e_sun / max(e_sky, 1e-9)) * np.clip(np.cos(az - sun_az), 0, 1)[..., None]  # sunlit faces
     img = np.where(behind[..., None], occ * lit, img)
-    return img.astype(np.float32)
+    return img.astype(np.float32), sun
 
 
 def indoor(rng, width: int = 1024) -> np.ndarray:
