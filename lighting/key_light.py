@@ -27,7 +27,10 @@ One image (:func:`estimate_key_light`, LDR uint8 or linear HDR float):
 A video (:func:`estimate_key_light_video`): the above on sampled frames (LDR, at reduced width),
 directions rotated to the world by the stabilising rotations, then the direction supported by the
 most frames and its median over them. A light whose direction moves with the camera (parallax) is
-a lamp, triangulated from the camera centres; a fixed one is the sun.
+a lamp, triangulated from the camera centres; a fixed one is the sun. A lamp near a ceiling lights
+a spot there that clips white too and is seen from more frames than the lamp: of two lamps close
+in direction, the one whose clipped core fades out near the clip (``rim_level``) is taken for that
+lit spot and goes after the sharp-edged emitter.
 """
 from __future__ import annotations
 
@@ -58,6 +61,9 @@ UNRESOLVED_PIXELS = 6
 SUN_MAX_RADIUS_DEG = 10.0
 SUN_MIN_CONTRAST = 50.0       # peak / background of a sun (a lamp indoors may be dimmer)
 CLUSTER_DEG = 4.0
+RIM_OUTER = 4                # pixels: the ring outside an LDR core whose level tells sharp from soft
+LIT_SPOT_DEG = 25.0          # video: a soft lamp this close to a sharp one is the spot it lights
+LIT_SPOT_RIM = 0.1           # … when its rim is this much nearer the clip
 
 
 @dataclass
@@ -74,6 +80,7 @@ class Light:
     background: float                  # background luminance B
     saturated: bool = False            # LDR: clipped, intensity is a lower bound
     resolved: bool = True              # False: radius is only an upper bound (a few pixels)
+    rim_level: float = float("nan")    # LDR: median level just outside the white core (1 = clip)
     frame: str = "camera"              # "camera" (the image's own) or "world"
     camera_direction: np.ndarray | None = None
     frames: int = 1                    # video: frames that support it
@@ -106,6 +113,7 @@ class Light:
             "solid_angle_sr": float(self.solid_angle),
             "peak": float(self.peak), "background": float(self.background),
             "saturated": bool(self.saturated), "resolved": bool(self.resolved),
+            "rim_level": float(self.rim_level),
             "frames": int(self.frames), "spread_deg": float(self.spread_deg),
         }
         if self.camera_direction is not None:
@@ -382,13 +390,28 @@ def _measure(img, y, dirs, omega, comp, bg, bg_rgb, white, size0, size, rotation
     intensity = np.einsum("hw,hwc->c", np.where(grown, omega, 0.0), ex)
     om = float(omega[core].sum())
     radius = float(np.arccos(np.clip(1.0 - om / (2 * np.pi), -1.0, 1.0)))
+    rim = _rim_level(core, y) if is_ldr else float("nan")
     u, vv = bearing_to_pixel(d_cam, w0, h0)
     world = d_cam if rotation is None else rotation @ d_cam
     return Light(kind="sun", direction=world, pixel=(float(u), float(vv)), intensity=intensity,
                  angular_radius=radius, solid_angle=om, peak=pk, background=float(bg),
                  saturated=bool(is_ldr), resolved=bool(core.sum() > UNRESOLVED_PIXELS and not is_ldr),
+                 rim_level=rim,
                  frame="camera" if rotation is None else "world",
                  camera_direction=None if rotation is None else d_cam, image_size=(w0, h0))
+
+
+def _rim_level(core: np.ndarray, y: np.ndarray) -> float:
+    """Median of ``y`` in a ring 2–4 pixels outside ``core`` (seam-wrapped): an emitter's clipped
+    core ends in a sharp edge, a glare or a surface lit by a lamp fades out still near the clip."""
+    import cv2
+
+    p = RIM_OUTER
+    c8 = np.pad(core.astype(np.uint8), ((0, 0), (p, p)), mode="wrap")
+    outer = cv2.dilate(c8, np.ones((2 * p + 1, 2 * p + 1), np.uint8))[:, p:-p].astype(bool)
+    inner = cv2.dilate(c8, np.ones((3, 3), np.uint8))[:, p:-p].astype(bool)
+    ring = outer & ~inner
+    return float(np.median(y[ring])) if ring.any() else float("nan")
 
 
 def _deepest_point(core: np.ndarray, dirs: np.ndarray, centre: np.ndarray) -> np.ndarray:
@@ -512,7 +535,7 @@ def estimate_key_light_video(video, stabilising_rotations, centres=None, max_lig
     results: list[Light] = []
     remaining = list(per_frame)
     rng = np.random.default_rng(0)
-    while remaining and len(results) < max_lights:
+    while remaining and len(results) < max_lights + 2:    # spares: a lit spot may hide a lamp
         dirs = np.array([lt.direction for _, lt in remaining])
         frame_of = np.array([i for i, _ in remaining])
         sun_sel, sun_dir = _sun_hypothesis(dirs, frame_of)
@@ -540,6 +563,7 @@ def estimate_key_light_video(video, stabilising_rotations, centres=None, max_lig
                       background=float(np.median([lt.background for lt in lights_sel])),
                       saturated=any(lt.saturated for lt in lights_sel),
                       resolved=all(lt.resolved for lt in lights_sel), frame="world",
+                      rim_level=float(np.median([lt.rim_level for lt in lights_sel])),
                       frames=len(sel), spread_deg=spread, position=pos)
         light.extra["frame_indices"] = [int(frame_of[m]) for m in sel]
         results.append(light)
@@ -549,7 +573,23 @@ def estimate_key_light_video(video, stabilising_rotations, centres=None, max_lig
         chosen[sel] = True
         remaining = [remaining[m] for m in range(len(remaining))
                      if not chosen[m] and not (gate[m] and kind == "sun")]
-    return results
+    return _emitters_first(results)[:max_lights]
+
+
+def _emitters_first(results: list[Light]) -> list[Light]:
+    """A lamp near a ceiling lights a spot on it that clips white as well and, wider than the lamp,
+    is seen from more frames. Of two lamps close in direction, the one whose clipped core fades
+    out near the clip (soft rim) is that lit spot: the sharp one, the emitter, goes before it."""
+    out = list(results)
+    for j in range(1, len(out)):
+        for i in range(j):
+            a, b = out[i], out[j]
+            if (a.kind == b.kind == "lamp" and a.rim_level >= b.rim_level + LIT_SPOT_RIM
+                    and np.degrees(angular_distance(a.direction, b.direction)) < LIT_SPOT_DEG):
+                a.extra["lit_spot"] = True
+                out.insert(i, out.pop(j))
+                break
+    return out
 
 
 def _one_per_frame(idx: np.ndarray, frame_of: np.ndarray, err: np.ndarray) -> np.ndarray:

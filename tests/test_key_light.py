@@ -210,6 +210,33 @@ def test_user_light_validation():
             Light.from_dict(bad)
 
 
+def test_video_lamp_before_the_ceiling_spot_it_lights():
+    """An LDR room: a lamp 0.4 m under the ceiling lights a soft spot there that clips white too and,
+    wider than the lamp (hidden by its shade from a third of the frames), is seen from every frame.
+    The lamp — the sharp-edged one — is the key light, the spot comes after it (synthetic lamp
+    rooms: the spot came first before)."""
+    n = 12
+    centres = np.c_[np.linspace(-1.5, 1.5, n), np.full(n, 1.5), np.linspace(0.5, -0.5, n)]
+    lamp, spot = np.array([0.3, 2.4, -1.6]), np.array([0.3, 3.0, -1.6])
+    d = pixel_grid_bearings(512, 256)
+    frames = []
+    for k, c in enumerate(centres):
+        img = np.full((256, 512, 3), 0.25)
+        theta = np.degrees(angular_distance(d, (spot - c)[None, None, :] / np.linalg.norm(spot - c)))
+        img += (1.2 / (1 + (theta / 6.0) ** 2))[..., None]                   # lit plaster, fading out
+        if k % 3:
+            to_lamp = (lamp - c) / np.linalg.norm(lamp - c)
+            img[(d @ to_lamp) > np.cos(np.deg2rad(2.0))] = 40.0              # the bulb: a sharp disc
+        frames.append(to_ldr(img.astype(np.float32)))
+    lights = estimate_key_light_video(frames, np.repeat(np.eye(3)[None], n, 0), centres, max_lights=2)
+    assert [lt.kind for lt in lights] == ["lamp", "lamp"]
+    assert np.linalg.norm(lights[0].position - lamp) < 0.1 and lights[0].frames < n
+    assert np.linalg.norm(lights[1].position - spot) < 0.15 and lights[1].extra["lit_spot"]
+    assert lights[0].rim_level < lights[1].rim_level
+    assert np.linalg.norm(estimate_key_light_video(frames, np.repeat(np.eye(3)[None], n, 0),
+                                                   centres)[0].position - lamp) < 0.1
+
+
 def test_video_median_and_lamp_parallax():
     """A lamp at P seen from a moving camera: its direction moves → kind lamp, triangulated."""
     rng = np.random.default_rng(0)
