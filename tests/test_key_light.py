@@ -211,7 +211,7 @@ def test_user_light_validation():
 
 
 def test_video_lamp_before_the_ceiling_spot_it_lights():
-    """An LDR room: a lamp 0.4 m under the ceiling lights a soft spot there that clips white too and,
+    """An LDR room: a lamp 0.6 m under the ceiling lights a soft spot there that clips white too and,
     wider than the lamp (hidden by its shade from a third of the frames), is seen from every frame.
     The lamp — the sharp-edged one — is the key light, the spot comes after it (synthetic lamp
     rooms: the spot came first before)."""
