@@ -362,8 +362,6 @@ def estimate_key_light(image, max_lights: int = 1, rotation=None, margin_deg: fl
 
 def _measure(img, y, dirs, omega, comp, bg, bg_rgb, white, size0, size, rotation) -> Light | None:
     """One light from its component; ``white`` (LDR only, else None): share of white pixels."""
-    import cv2
-
     is_ldr = white is not None
     w0, h0 = size0
     w, h = size
@@ -384,8 +382,7 @@ def _measure(img, y, dirs, omega, comp, bg, bg_rgb, white, size0, size, rotation
     if is_ldr:
         d_cam = _deepest_point(core, dirs, d_cam)
     # intensity over the component grown by 2 pixels (its blur), seam-wrapped
-    grown = cv2.dilate(np.pad(comp.astype(np.uint8), ((0, 0), (3, 3)), mode="wrap"),
-                       np.ones((5, 5), np.uint8))[:, 3:-3].astype(bool)
+    grown = _dilate_seam(comp, 2)
     ex = np.maximum(img - bg_rgb[None, None, :].astype(np.float32), 0.0)
     intensity = np.einsum("hw,hwc->c", np.where(grown, omega, 0.0), ex)
     om = float(omega[core].sum())
@@ -401,16 +398,19 @@ def _measure(img, y, dirs, omega, comp, bg, bg_rgb, white, size0, size, rotation
                  camera_direction=None if rotation is None else d_cam, image_size=(w0, h0))
 
 
+def _dilate_seam(mask: np.ndarray, radius: int) -> np.ndarray:
+    """``mask`` grown by ``radius`` pixels (square), wrapped across the seam."""
+    import cv2
+
+    k = 2 * radius + 1
+    padded = np.pad(mask.astype(np.uint8), ((0, 0), (radius, radius)), mode="wrap")
+    return cv2.dilate(padded, np.ones((k, k), np.uint8))[:, radius:-radius].astype(bool)
+
+
 def _rim_level(core: np.ndarray, y: np.ndarray) -> float:
     """Median of ``y`` in a ring 2–4 pixels outside ``core`` (seam-wrapped): an emitter's clipped
     core ends in a sharp edge, a glare or a surface lit by a lamp fades out still near the clip."""
-    import cv2
-
-    p = RIM_OUTER
-    c8 = np.pad(core.astype(np.uint8), ((0, 0), (p, p)), mode="wrap")
-    outer = cv2.dilate(c8, np.ones((2 * p + 1, 2 * p + 1), np.uint8))[:, p:-p].astype(bool)
-    inner = cv2.dilate(c8, np.ones((3, 3), np.uint8))[:, p:-p].astype(bool)
-    ring = outer & ~inner
+    ring = _dilate_seam(core, RIM_OUTER) & ~_dilate_seam(core, 1)
     return float(np.median(y[ring])) if ring.any() else float("nan")
 
 
