@@ -216,10 +216,24 @@ class Ground:
     source: str                        # "auto" (RANSAC below the path) or "selection"
     metres_per_unit: float | None = None
     warnings: list[str] = field(default_factory=list)
+    inlier_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    camera_height_m: float | None = None     # the user's measured camera height
+    metric: bool = False                     # the SfM result is in metres already
 
     @property
     def up(self) -> np.ndarray:
         return self.normal
+
+    def floor_height_along(self, up: np.ndarray, points=None) -> float:
+        """The floor's height along ``up`` (SfM units): the median of its points' heights."""
+        if len(self.inlier_points):
+            return float(np.median(self.inlier_points @ up))
+        return -float(self.offset) if np.allclose(up, self.normal) else float("nan")
+
+    def metres_per_unit_for(self, camera_height: float) -> float | None:
+        if self.metric:
+            return 1.0
+        return None if self.camera_height_m is None else float(self.camera_height_m) / camera_height
 
     def to_dict(self) -> dict:
         return {"normal": [float(v) for v in self.normal], "offset": float(self.offset),
@@ -248,31 +262,29 @@ def fit_ground(points, camera_centres, camera_up=None, selection=None,
         sel = np.asarray(selection)
         if sel.dtype == bool:
             if sel.shape != (len(p),):
-                raise InputError(f"ground selection mask has {sel.size} entries for {len(p)} points")
+                raise InputError(f"the mask has {sel.size} entries for {len(p)} points")
             idx = np.flatnonzero(sel)
         else:
             idx = np.unique(sel.astype(np.int64).reshape(-1))
             if len(idx) and (idx.min() < 0 or idx.max() >= len(p)):
-                raise InputError(f"ground selection refers to point {int(idx.max())} but there are "
-                                 f"only {len(p)} points")
+                raise InputError(f"point {int(idx.max()) if idx.max() >= len(p) else int(idx.min())} does "
+                                 f"not exist: points.ply has {len(p)} points (0 … {len(p) - 1})")
         if len(idx) < 3:
             raise InputError(f"select at least 3 points for the ground plane (got {len(idx)})")
-        normal, offset = fit_plane(p[idx])          # < 3 or collinear points: InputError
-        inliers, source = len(idx), "selection"
+        normal, offset = fit_plane(p[idx])          # < 3 or (nearly) collinear points: InputError
+        on_plane, source = p[idx], "selection"
         if len(idx) >= 6:                            # RANSAC within the selection (stray picks)
             try:
                 plane = fit_ground_plane(p[idx], cams, None)
                 if int(plane.inliers.sum()) >= 3:
-                    normal, offset, inliers = plane.normal, plane.offset, int(plane.inliers.sum())
+                    normal, offset, on_plane = plane.normal, plane.offset, p[idx][plane.inliers]
             except InputError:
                 pass
         if np.median(cams @ normal + offset) < 0:
             normal, offset = -normal, -offset
-        if camera_up is not None and normal @ _unit(camera_up, "camera up") < 0.5:
-            warnings.append("the selected plane is tilted more than 60° from the cameras' up axis")
     else:
         plane = fit_ground_plane(p, cams, camera_up)
-        normal, offset, inliers, source = plane.normal, plane.offset, int(plane.inliers.sum()), "auto"
+        normal, offset, on_plane, source = plane.normal, plane.offset, p[plane.inliers], "auto"
     normal = np.asarray(normal, np.float64)
     heights = cams @ normal + offset
     height = float(np.median(heights))
@@ -285,7 +297,8 @@ def fit_ground(points, camera_centres, camera_up=None, selection=None,
         if not (camera_height_m > 0 and np.isfinite(camera_height_m)):
             raise InputError(f"camera height must be a positive number of metres, got {camera_height_m}")
         mpu = float(camera_height_m) / height
-    return Ground(normal, float(offset), height, int(inliers), source, mpu, warnings)
+    return Ground(normal, float(offset), height, len(on_plane), source, mpu, warnings, on_plane,
+                  camera_height_m, metric)
 
 
 def _segments(grey: np.ndarray, min_len: float) -> np.ndarray:

@@ -27,7 +27,8 @@ Project settings read (``project.json`` → ``settings``, engine.project.Setting
 usable; relative to the project folder), ``ground_selection`` (indices into points.ply),
 ``lights`` (a list of user-placed lights: ``{"direction": [x, y, z], "intensity": …,
 "angular_radius_deg": …, "kind": "sun"|"lamp"}`` in the levelled world — no estimation then),
-``max_lights`` (default 1), ``probe_width`` (default 1024), ``itm_method`` (default "auto").
+``max_lights`` (default 1), ``probe_width`` (default 1024), ``itm_method`` (default "auto"),
+``level`` (where up comes from: "auto", "ground", "vertical_lines", "camera"; lighting/levelling.py).
 """
 from __future__ import annotations
 
@@ -44,11 +45,14 @@ from engine.errors import InputError
 from engine.geometry import Trajectory, read_tum, write_tum
 from engine.progress import Progress, report
 
+from .levelling import level_and_ground
+
 TRACK_STAGE = "track"
 LIGHT_STAGE = "light"
-LIGHT_VERSION = 1            # bump when the light stage's outputs change meaning
+LIGHT_VERSION = 2            # bump when the light stage's outputs change meaning
 SCHEMA_VERSION = 1
 RUN_FIRST = "run `panocomp process PROJECT` first"
+SOURCE_FILE = "source.json"  # in a track entry: the fingerprint of the video it was tracked from
 
 
 @dataclass
@@ -115,8 +119,8 @@ def _cache(project):
 def _check_video(project) -> Path:
     video = project.video_path
     if not video.is_file():
-        raise InputError("the project's video is missing; relink it in the editor or edit "
-                         "project.json", video)
+        raise InputError("the project's video is missing: put it back, or point \"video\" in "
+                         "project.json at it", video)
     return video
 
 
@@ -140,6 +144,7 @@ def light_params(project) -> dict:
             "max_lights": s.max_lights,
             "probe_width": s.probe_width or DEFAULT_PROBE_WIDTH,
             "itm_method": s.itm_method,
+            "level": s.level,
             "itm_available": _itm_available(),
             "ggx": [DEFAULT_LEVELS, DEFAULT_BASE_WIDTH]}
 
@@ -173,27 +178,36 @@ def run_track(project, progress: Progress | None = None) -> StageResult:
         return StageResult(TRACK_STAGE, key, hit, True)
     with cache.write(TRACK_STAGE, key) as tmp:
         rec = track_video(video, tmp, track_options(project), progress)
+        record_track_source(cache, tmp, video)
     hit = cache.lookup(TRACK_STAGE, key)
     return StageResult(TRACK_STAGE, key, hit, False,
                        {"registered_frames": rec.report.get("registered_frames"),
                         "points": rec.report.get("points")})
 
 
+def record_track_source(cache, entry: Path, video: Path) -> None:
+    """Which video content a track entry was computed from (checked by find_track_result)."""
+    _write_json(entry / SOURCE_FILE, {"schema_version": SCHEMA_VERSION, "video": str(video),
+                                      "fingerprint": cache.fingerprint(video)})
+
+
 def find_track_result(project) -> tuple[str, Path]:
     """The track entry for the project's video: the current key's, else the newest entry tracked
-    from the same video file. InputError ("run `panocomp process PROJECT` first") when none."""
+    (with other settings) from a video of the same content — never one of a video that has since
+    changed. InputError ("run `panocomp process PROJECT` first") when none."""
     video = _check_video(project)
     cache = _cache(project)
     key = track_key(project)
     hit = cache.lookup(TRACK_STAGE, key)
     if hit is not None:
         return key, hit
+    current = cache.fingerprint(video)
     for k, path in cache.entries(TRACK_STAGE):
         try:
-            cams = json.loads((path / "cameras.json").read_text("utf-8"))
-            if os.path.samefile(cams.get("video", ""), video):
+            src = json.loads((path / SOURCE_FILE).read_text("utf-8"))
+            if src.get("fingerprint") == current:
                 return k, path
-        except (OSError, ValueError, TypeError):
+        except (OSError, ValueError, TypeError, AttributeError):
             continue
     raise InputError(f"the video has no SfM results (camera path, points) yet: {RUN_FIRST}", project.root)
 
@@ -224,73 +238,6 @@ def _video_trajectory(traj: Trajectory, cams: dict, n: int, fps: float, video) -
     else:
         centres = traj.interpolate(np.arange(n) / fps).centres
     return Trajectory(np.arange(n) / fps, rots, centres)
-
-
-def level_and_ground(traj: Trajectory, points: np.ndarray, cams: dict, project,
-                     video=None) -> tuple[np.ndarray, dict, list[str]]:
-    """(up in the SfM world, ground.json document, warnings): ground plane first, then the
-    vertical vanishing direction of a few frames, then the mean camera up."""
-    from .stabilise import fit_ground, levelling_rotation, mean_camera_up
-
-    warnings: list[str] = []
-    camera_up = mean_camera_up(traj.rotations)
-    selection = project.settings.ground_selection
-    ground = None
-    doc: dict = {"schema_version": SCHEMA_VERSION}
-    if cams.get("scale") == "none":
-        warnings.append("rotation-only SfM result: no ground plane (no scale, no points)")
-    else:
-        try:
-            ground = fit_ground(points, traj.centres, camera_up, selection=selection,
-                                camera_height_m=project.settings.camera_height_m,
-                                metric=cams.get("scale") == "metric")
-        except InputError as exc:
-            if selection is not None:
-                raise InputError(f"ground selection: {exc.message}", project.json_path) from None
-            warnings.append(f"ground plane: {exc.message}")
-    if ground is not None:
-        up, source = ground.normal, f"ground plane ({ground.source})"
-        warnings.extend(ground.warnings)
-        doc.update({"plane": ground.to_dict()})
-    else:
-        up, source = None, None
-        if video is not None:
-            try:
-                up, info = _up_from_lines(video, traj)
-                source = f"vertical lines ({info['inliers']} of {info['lines']})"
-            except InputError as exc:
-                warnings.append(f"vertical lines: {exc.message}")
-        if up is None:
-            up, source = camera_up, "mean camera up (no ground plane or vertical lines found)"
-        doc["plane"] = None
-    lev = levelling_rotation(up)
-    doc.update({
-        "up": [float(v) for v in up], "up_source": source,
-        "levelling": np.round(lev, 12).tolist(),
-        "levelling_note": "x_levelled = levelling · x_sfm; rotations S = levelling · R_wc",
-        "camera_height": None if ground is None else ground.camera_height,
-        "metres_per_unit": None if ground is None else ground.metres_per_unit,
-        "floor_y_levelled": None if ground is None else -float(ground.offset),
-        "camera_up_mean": [float(v) for v in camera_up],
-        "tilt_corrected_deg": float(np.degrees(np.arccos(np.clip(up @ camera_up, -1, 1)))),
-        "warnings": warnings,
-    })
-    return np.asarray(up, np.float64), doc, warnings
-
-
-def _up_from_lines(video, traj: Trajectory, frames: int = 6, width: int = 1024):
-    from engine.video import VideoReader
-
-    from .stabilise import up_from_vertical_lines
-
-    n = len(traj)
-    idx = np.unique(np.linspace(0, n - 1, min(frames, n)).round().astype(int))
-    with VideoReader(video) as probe:
-        w0, h0 = probe.width, probe.height
-    size = None if w0 <= width else (width, max(2, int(round(width * h0 / w0))))
-    with VideoReader(video, size=size) as reader:
-        imgs = [reader.read(int(i)) for i in idx]
-    return up_from_vertical_lines(imgs, traj.rotations[idx])
 
 
 def _user_lights(project):

@@ -22,7 +22,7 @@ from engine.io import write_ply
 from engine.progress import Progress
 
 from .decoding import COLOUR_DOWNSAMPLE, DecodingFrames
-from .ground_plane import fit_ground_plane
+from .ground_plane import MIN_FLOOR_POINTS, fit_ground_plane
 from .params import DEFAULT_WORKING_WIDTH, SfmParams
 from .reconstruct import Reconstruction, reconstruct
 from .tracking import Tracks, TrackingParams, track_frames
@@ -101,6 +101,10 @@ def apply_metric_scale(rec: Reconstruction, camera_height: float | None, camera_
         return None, 1.0
     scale = 1.0
     if camera_height is not None:
+        if int(plane.inliers.sum()) < MIN_FLOOR_POINTS:
+            rec.report["warnings"].append(f"ground plane: only {int(plane.inliers.sum())} points lie on "
+                                          "it: too few to measure the camera height; scale left unknown")
+            return plane, 1.0
         if plane.camera_height <= 0:
             rec.report["warnings"].append("ground plane is not below the cameras: scale left unknown")
             return plane, 1.0

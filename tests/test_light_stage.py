@@ -76,6 +76,7 @@ def write_track_entry(project, traj, points, scale="metric"):
             "schema_version": 1, "video": str(project.video_path), "fps": 10.0, "first_frame": 0,
             "frames": len(traj), "scale": scale}))
         (tmp / "report.json").write_text("{}")
+        stage.record_track_source(cache, tmp, project.video_path)
     return key
 
 
@@ -208,6 +209,23 @@ def test_process_runs_track_then_light_and_skips_unchanged(tmp_path, monkeypatch
     assert not any(r.skipped for r in third) and len(calls) == 2
     g3 = json.loads((third[1].path / "ground.json").read_text())
     assert g3["metres_per_unit"] == pytest.approx(1.0, rel=0.02)
+
+
+def test_light_never_uses_the_tracking_of_a_video_that_has_changed(tmp_path):
+    """A track entry made with other settings serves the light stage only while the video's
+    content is the one it was tracked from; after the file is replaced, "run process" again."""
+    from engine.video import VideoWriter
+
+    project, sfm_traj, points, _, _ = make_case(tmp_path, n=6)
+    write_track_entry(project, sfm_traj, points)
+    project.settings.working_width = 128                 # another track key, the same video
+    key, _ = stage.find_track_result(project)
+    assert key != stage.track_key(project)
+    with VideoWriter(project.video_path, 256, 128, 10.0, crf=12) as vw:   # the user replaces the file
+        for k in range(6):
+            vw.write(np.full((128, 256, 3), 40 * k, np.uint8))
+    with pytest.raises(InputError, match="no SfM results"):
+        stage.find_track_result(project)
 
 
 # ---------------------------------------------------------------------------------------------

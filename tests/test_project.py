@@ -249,7 +249,8 @@ CASES = [
     ("settings.max_lights", 0, "settings.max_lights: must be at least 1"),
     ("settings.max_lights", 50, "settings.max_lights: at most 8"),
     ("settings.probe_width", 16, "settings.probe_width: must be at least 64"),
-    ("settings.itm_method", "magic", "settings.itm_method: unknown method 'magic'; valid: auto"),
+    ("settings.itm_method", "magic", "settings.itm_method: unknown value 'magic'; valid: auto"),
+    ("settings.level", "tilted", "settings.level: unknown value 'tilted'; valid: auto, ground"),
     ("created", "yesterday", "created: not an ISO 8601 timestamp"),
     ("modified", 12, "modified: expected a string"),
 ]

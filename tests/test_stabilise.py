@@ -333,7 +333,7 @@ def test_ground_from_points_selection_and_bad_selections():
     with pytest.raises(InputError, match="at least 3"):
         fit_ground(pts, cams, selection=[1, 2])
     line = np.c_[np.linspace(0, 1, 5), np.zeros(5), np.zeros(5)]
-    with pytest.raises(InputError, match="collinear"):
+    with pytest.raises(InputError, match="one line"):
         fit_ground(np.r_[line, pts], cams, selection=[0, 1, 2, 3])
-    with pytest.raises(InputError):
+    with pytest.raises(InputError, match=r"point 10000 does not exist: points.ply has \d+ points"):
         fit_ground(pts, cams, selection=[0, 1, 10_000])

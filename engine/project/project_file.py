@@ -327,6 +327,7 @@ class SceneObject:
 
 
 ITM_METHODS = ("auto", "learned", "classical", "gamma")
+LEVEL_MODES = ("auto", "ground", "vertical_lines", "camera")   # lighting/levelling.py
 """HDR recovery of the probe frames (lighting.itm): auto = the benchmark's winner."""
 MAX_LIGHTS = 8
 
@@ -346,12 +347,13 @@ class Settings:
     max_lights: int = 1                   # how many dominant lights to estimate
     probe_width: int | None = None        # probe equirect width (1024)
     itm_method: str = "auto"              # one of ITM_METHODS
+    level: str = "auto"                   # horizon from: one of LEVEL_MODES
     export: dict[str, Any] = field(default_factory=dict)  # codec, bitrate, … (free-form)
     extra: dict[str, Any] = field(default_factory=dict)
 
     _KNOWN = frozenset({"working_width", "camera_height_m", "probe_segments", "mask",
                         "track_nadir_mask_deg", "nadir_mask_deg", "ground_selection", "lights",
-                        "max_lights", "probe_width", "itm_method", "export"})
+                        "max_lights", "probe_width", "itm_method", "level", "export"})
 
     def to_dict(self) -> dict[str, Any]:
         d: dict[str, Any] = {"working_width": self.working_width,
@@ -366,6 +368,7 @@ class Settings:
                              "max_lights": self.max_lights,
                              "probe_width": self.probe_width,
                              "itm_method": self.itm_method,
+                             "level": self.level,
                              "export": _sorted_json(self.export)}
         d.update(_sorted_json({k: v for k, v in self.extra.items() if k not in d}))
         return d
@@ -400,11 +403,13 @@ class Settings:
                 _vector(x["direction"], 3, p, f"{w}[{i}].direction")
             return out
 
-        def method(v, p, w):
-            m = _string(v, p, w)
-            if m not in ITM_METHODS:
-                _fail(p, w, f"unknown method {m!r}; valid: {', '.join(ITM_METHODS)}")
-            return m
+        def one_of(choices):
+            def check(v, p, w):
+                m = _string(v, p, w)
+                if m not in choices:
+                    _fail(p, w, f"unknown value {m!r}; valid: {', '.join(choices)}")
+                return m
+            return check
 
         height = opt("camera_height_m", _number)
         if height is not None and height <= 0:
@@ -425,7 +430,8 @@ class Settings:
             lights=opt("lights", lights),
             max_lights=1 if max_lights is None else max_lights,
             probe_width=opt("probe_width", lambda v, p, w: _integer(v, p, w, 64)),
-            itm_method=opt("itm_method", method) or "auto",
+            itm_method=opt("itm_method", one_of(ITM_METHODS)) or "auto",
+            level=opt("level", one_of(LEVEL_MODES)) or "auto",
             export=_json_value(export, path, _join(where, "export")),
             extra=_extra(d, cls._KNOWN, path, where),
         )
