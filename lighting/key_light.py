@@ -208,30 +208,10 @@ def linear_from_image(img) -> tuple[np.ndarray, bool]:
 
 
 def read_equirect_image(path: str | os.PathLike) -> np.ndarray:
-    """An LDR (PNG/JPEG/…: uint8 RGB) or HDR (EXR/HDR: float32) equirect image."""
-    from pathlib import Path
+    """An LDR (uint8 RGB) or HDR (float32 RGB) equirect image (engine.io.read_image)."""
+    from engine.io import read_image
 
-    p = Path(path)
-    if not p.is_file():
-        raise InputError("file not found", p)
-    if p.suffix.lower() in (".exr", ".hdr", ".pic"):
-        from engine.io import read_hdr_image
-
-        return read_hdr_image(p)
-    import cv2
-
-    img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise InputError("cannot read image (expected PNG, JPEG, TIFF, EXR or HDR)", p)
-    if img.ndim == 3 and img.shape[2] == 4:
-        img = img[..., :3]
-    if img.ndim == 3:
-        img = img[..., ::-1]
-    if img.dtype == np.uint16:
-        img = (img.astype(np.float32) / 257.0).round().astype(np.uint8)
-    elif img.dtype not in (np.uint8,) and np.issubdtype(img.dtype, np.floating):
-        img = img.astype(np.float32)
-    return np.ascontiguousarray(img)
+    return read_image(path)
 
 
 # --------------------------------------------------------------------------------------------
@@ -344,8 +324,9 @@ def estimate_key_light(image, max_lights: int = 1, rotation=None, margin_deg: fl
     order = np.argsort(-energy)
     lights: list[Light] = []
     first = None
-    for k in order[:max(1, 4 * max_lights)]:
-        if len(lights) >= max_lights or energy[k] <= 0:
+    wanted = max_lights + 1 if is_ldr else max_lights     # LDR: a spare, a lit spot may hide a lamp
+    for k in order[:max(1, 4 * wanted)]:
+        if len(lights) >= wanted or energy[k] <= 0:
             break
         if first is not None and energy[k] < min_relative_energy * first:
             break
@@ -356,6 +337,8 @@ def estimate_key_light(image, max_lights: int = 1, rotation=None, margin_deg: fl
         if light is not None:
             lights.append(light)
             first = energy[k] if first is None else first
+    if is_ldr:
+        lights = _emitters_first(lights, any_kind=True)[:max_lights]
     _classify(lights, is_ldr)
     return lights
 
@@ -576,7 +559,7 @@ def estimate_key_light_video(video, stabilising_rotations, centres=None, max_lig
     return _emitters_first(results)[:max_lights]
 
 
-def _emitters_first(results: list[Light]) -> list[Light]:
+def _emitters_first(results: list[Light], any_kind: bool = False) -> list[Light]:
     """A lamp near a ceiling lights a spot on it that clips white as well and, wider than the lamp,
     is seen from more frames. Of two lamps close in direction, the one whose clipped core fades
     out near the clip (soft rim) is that lit spot: the sharp one, the emitter, goes before it."""
@@ -584,7 +567,7 @@ def _emitters_first(results: list[Light]) -> list[Light]:
     for j in range(1, len(out)):
         for i in range(j):
             a, b = out[i], out[j]
-            if (a.kind == b.kind == "lamp" and a.rim_level >= b.rim_level + LIT_SPOT_RIM
+            if ((any_kind or a.kind == b.kind == "lamp") and a.rim_level >= b.rim_level + LIT_SPOT_RIM
                     and np.degrees(angular_distance(a.direction, b.direction)) < LIT_SPOT_DEG):
                 a.extra["lit_spot"] = True
                 out.insert(i, out.pop(j))

@@ -237,6 +237,23 @@ def test_video_lamp_before_the_ceiling_spot_it_lights():
                                                    centres)[0].position - lamp) < 0.1
 
 
+def test_image_lamp_before_the_ceiling_spot_it_lights():
+    """The same room in one photo: the bulb, smaller than the lit spot beside it, is reported first
+    (`panocomp sun` named the spot, 7.9° off the lamp, on a synthetic lamp room)."""
+    c = np.array([0.0, 1.5, 0.0])
+    lamp, spot = np.array([0.3, 2.4, -1.6]), np.array([0.3, 3.0, -1.6])
+    d = pixel_grid_bearings(512, 256)
+    img = np.full((256, 512, 3), 0.25)
+    theta = np.degrees(angular_distance(d, (spot - c)[None, None, :] / np.linalg.norm(spot - c)))
+    img += (1.2 / (1 + (theta / 6.0) ** 2))[..., None]
+    to_lamp = (lamp - c) / np.linalg.norm(lamp - c)
+    img[(d @ to_lamp) > np.cos(np.deg2rad(2.0))] = 40.0
+    lights = estimate_key_light(to_ldr(img.astype(np.float32)))
+    assert len(lights) == 1 and np.degrees(angular_distance(lights[0].direction, to_lamp)) < 1.0
+    both = estimate_key_light(to_ldr(img.astype(np.float32)), max_lights=2)
+    assert both[1].extra["lit_spot"] and both[0].rim_level < both[1].rim_level
+
+
 def test_video_median_and_lamp_parallax():
     """A lamp at P seen from a moving camera: its direction moves → kind lamp, triangulated."""
     rng = np.random.default_rng(0)
