@@ -227,8 +227,8 @@ def main(argv: list[str] | None = None) -> int:
     except PanocompError as exc:
         print(f"panocomp: error: {exc}", file=sys.stderr)
         return exc.exit_code
-    except (ValueError, OSError) as exc:
-        # argument combinations the parser cannot check (odd width, unwritable folder …)
+    except OSError as exc:
+        # the system refused (unwritable folder, disk full …): the user can fix it
         print(f"panocomp: error: {_one_line(exc)}", file=sys.stderr)
         return 2
     except Exception as exc:  # a bug: one line for the user, the traceback in a log

@@ -91,9 +91,16 @@ def cmd_sun(args) -> int:
 
     from lighting.key_light import estimate_key_light, read_equirect_image
 
+    from engine.errors import InputError
+
     img = read_equirect_image(args.image)
     h, w = img.shape[:2]
-    lights = estimate_key_light(img, max_lights=args.max_lights)
+    try:
+        lights = estimate_key_light(img, max_lights=args.max_lights)
+    except InputError as exc:
+        if exc.path is not None:
+            raise
+        raise InputError(exc.message, args.image) from None
     kind = "LDR" if img.dtype == np.uint8 else "HDR"
     if args.json:
         print(json.dumps({"schema_version": 1, "image": str(args.image), "width": w, "height": h,
@@ -195,6 +202,43 @@ def cmd_itm(args) -> int:
     return 0
 
 
+def cmd_settings(args) -> int:
+    """Show the project's settings, or set some: ``KEY=VALUE`` with VALUE as JSON (``null``
+    restores the default; bare words are strings). Validated like project.json, saved atomically."""
+    from engine.errors import InputError
+    from engine.project import save_project
+    from engine.project.project_file import Settings
+
+    project = _load_project(args.project)
+    current = project.settings.to_dict()
+    if not args.assignments:
+        print(json.dumps(current, indent=2, sort_keys=True))
+        return 0
+    changed = dict(current)
+    for item in args.assignments:
+        key, eq, text = item.partition("=")
+        key = key.strip()
+        if not eq or not key:
+            raise InputError(f"expected KEY=VALUE, got {item!r} (e.g. probe_segments=6)")
+        if key not in Settings._KNOWN:
+            raise InputError(f"unknown setting {key!r}; known: {', '.join(sorted(Settings._KNOWN))}")
+        try:
+            value = json.loads(text)
+        except ValueError:
+            value = text                 # a bare word: a string (level=ground, itm_method=classical)
+        if value is None:
+            changed.pop(key, None)
+        else:
+            changed[key] = value
+    project.settings = Settings.from_dict(changed, project.json_path)
+    save_project(project)
+    for item in args.assignments:
+        key = item.partition("=")[0].strip()
+        print(f"{key} = {json.dumps(project.settings.to_dict().get(key))}")
+    print(f"saved {project.json_path}; `panocomp process {args.project}` reruns what they affect")
+    return 0
+
+
 # --- parser --------------------------------------------------------------------------------------
 
 def _three_floats(text: str):
@@ -246,5 +290,15 @@ def register(sub) -> None:
     s = sub.add_parser("itm", help="inverse tone mapping: LDR equirect image → HDR EXR")
     s.add_argument("input", metavar="IN")
     s.add_argument("out", metavar="OUT.exr")
-    s.add_argument("--method", default="auto", help="method of lighting.itm (default auto)")
+    s.add_argument("--method", default="auto", choices=["auto", "learned", "classical", "gamma"],
+                   help="auto (the benchmark's winner, default), learned, classical or gamma")
     s.set_defaults(func=cmd_itm)
+
+    s = sub.add_parser("settings", help="show or change a project's settings (probe segments, camera "
+                       "height, ground selection, levelling, lights, ITM method …)")
+    s.add_argument("project")
+    s.add_argument("assignments", nargs="*", metavar="KEY=VALUE",
+                   help="VALUE is JSON: probe_segments=6 camera_height_m=1.6 level=vertical_lines "
+                        "ground_selection=[3,17,42] 'lights=[{\"direction\":[0,1,1]}]'; KEY=null "
+                        "restores the default")
+    s.set_defaults(func=cmd_settings)

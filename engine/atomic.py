@@ -8,6 +8,15 @@ from pathlib import Path
 from typing import Iterator
 
 
+def _default_mode() -> int:
+    mask = os.umask(0o022)          # read it once (setting it back at once), at import
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+_NEW_FILE_MODE = _default_mode()
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[Path]:
     """Yield a temp path next to ``path``; on success fsync it and rename it over ``path``.
@@ -24,6 +33,11 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None) -> Iterator[
         yield tmp_path
         with open(tmp_path, "rb+") as fh:
             os.fsync(fh.fileno())
+        try:                         # mkstemp makes 0600 files: give the result a normal file's mode
+            mode = path.stat().st_mode & 0o7777 if path.exists() else _NEW_FILE_MODE
+            os.chmod(tmp_path, mode)
+        except OSError:
+            pass
         os.replace(tmp_path, path)
         _fsync_dir(path.parent)
     finally:

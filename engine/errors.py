@@ -23,6 +23,12 @@ class InputError(PanocompError):
     """A file the user gave cannot be used as it is."""
 
 
+class UsageError(PanocompError, ValueError):
+    """An argument out of its range (an odd video width, a CRF of 99 …). It is a ValueError too, so
+    library callers can catch it as one; the CLI reports it like bad input, while any other
+    ValueError is a bug and reported as an internal error."""
+
+
 class Cancelled(PanocompError):
     """The user cancelled a running task; nothing was written."""
 

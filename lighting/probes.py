@@ -64,10 +64,12 @@ def recover_hdr_or_fallback(ldr: np.ndarray, method: str = "auto") -> tuple[np.n
     Uses ``lighting.itm.api.recover_hdr(ldr, method)`` when that module can be imported.
     """
     try:
-        from lighting.itm.api import recover_hdr  # written by the inverse-tone-mapping module
+        from lighting.itm.api import recover_hdr, resolve_auto
     except ImportError:
         recover_hdr = None
     if recover_hdr is not None:
+        if method == "auto":
+            method = resolve_auto()      # record what ran, not "auto"
         try:
             hdr = np.asarray(recover_hdr(ldr, method=method), dtype=np.float32)
         except InputError as exc:

@@ -138,3 +138,26 @@ def test_track_degenerate_videos(tmp_path):
     assert len(traj) == 12 and np.all(traj.centres == 0)
     report = json.loads((tmp_path / "t_static" / "report.json").read_text())
     assert report["scale"].startswith("none")
+
+
+def test_settings_shows_sets_validates_and_resets(tmp_path):
+    video = tmp_path / "shot.mp4"
+    write_video(video)
+    assert panocomp("new", tmp_path / "proj", video).returncode == 0
+    shown = panocomp("settings", tmp_path / "proj")
+    assert shown.returncode == 0 and json.loads(shown.stdout)["level"] == "auto"
+    r = panocomp("settings", tmp_path / "proj", "probe_segments=4", "level=vertical_lines",
+                 "ground_selection=[3, 17, 42]", "camera_height_m=1.6")
+    assert r.returncode == 0, r.stderr
+    s = json.loads((tmp_path / "proj" / "project.json").read_text())["settings"]
+    assert (s["probe_segments"], s["level"], s["ground_selection"], s["camera_height_m"]) == \
+        (4, "vertical_lines", [3, 17, 42], 1.6)
+    for bad, says in [("level=tilted", "settings.level: unknown value 'tilted'"),
+                      ("probe_segments=0", "settings.probe_segments: must be at least 1"),
+                      ("colour=red", "unknown setting 'colour'"), ("probe_segments", "expected KEY=VALUE")]:
+        r = panocomp("settings", tmp_path / "proj", bad)
+        assert r.returncode == 2 and says in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert json.loads((tmp_path / "proj" / "project.json").read_text())["settings"] == s   # untouched
+    assert panocomp("settings", tmp_path / "proj", "level=null", "probe_segments=null").returncode == 0
+    s = json.loads((tmp_path / "proj" / "project.json").read_text())["settings"]
+    assert s["level"] == "auto" and s["probe_segments"] is None

@@ -404,3 +404,20 @@ def test_invalid_names_in_stage_cache(tmp_path):
             c.lookup("sfm", bad)
         with pytest.raises(ValueError):
             c.lookup(bad, "k")
+
+
+def test_atomic_writes_give_ordinary_file_modes(tmp_path):
+    """mkstemp's temp files are 0600; what lands must be readable like any file the user makes
+    (0666 less the umask), and a rewrite keeps the mode the file already had."""
+    import os
+
+    from engine.atomic import atomic_write_text
+
+    mask = os.umask(0o022)
+    os.umask(mask)
+    new = tmp_path / "new.json"
+    atomic_write_text(new, "{}")
+    assert new.stat().st_mode & 0o777 == 0o666 & ~mask
+    os.chmod(new, 0o640)
+    atomic_write_text(new, "[]")
+    assert new.stat().st_mode & 0o777 == 0o640 and new.read_text() == "[]"

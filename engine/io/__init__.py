@@ -1,6 +1,7 @@
-"""File formats shared by every stage: OpenEXR/Radiance HDR images, PLY point clouds, NPZ."""
+"""File formats shared by every stage: OpenEXR/Radiance HDR images, LDR images, PLY point clouds, NPZ."""
 from .hdr_image import read_hdr_image, write_exr
+from .image import read_image
 from .ply import read_ply, write_ply
 from .npz import load_npz, save_npz
 
-__all__ = ["read_hdr_image", "write_exr", "read_ply", "write_ply", "load_npz", "save_npz"]
+__all__ = ["read_hdr_image", "write_exr", "read_image", "read_ply", "write_ply", "load_npz", "save_npz"]

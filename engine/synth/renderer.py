@@ -12,6 +12,8 @@ from importlib import resources as _res
 
 import numpy as np
 
+from engine.errors import UsageError
+
 from .scene import MAX_BOXES, N_ROOM_SURFACES, Scene, sky_radiance_np
 
 _GLSL_VERSION = "#version 330 core\n"
@@ -104,11 +106,11 @@ class SynthRenderer:
     def __init__(self, scene: Scene, width: int, samples: int = 2, ctx=None):
         width = int(width)
         if width < 8 or width % 2:
-            raise ValueError(f"width must be even and ≥ 8, got {width}")
+            raise UsageError(f"width must be even and ≥ 8, got {width}")
         if not 1 <= int(samples) <= 8:
-            raise ValueError(f"samples must be 1..8, got {samples}")
+            raise UsageError(f"samples must be 1..8, got {samples}")
         if len(scene.boxes) > MAX_BOXES:
-            raise ValueError(f"at most {MAX_BOXES} boxes")
+            raise UsageError(f"at most {MAX_BOXES} boxes")
         self.scene = scene
         self.width = width
         self.height = width // 2

@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import BinaryIO, Iterator
 
 from ..atomic import atomic_path
-from ..errors import InputError
+from ..errors import InputError, UsageError
 
 SPHERICAL_UUID = _uuid.UUID("ffcc8263-f855-4a93-8814-587a02521fdd").bytes
 STEREO_MODES = {"mono": 0, "top-bottom": 1, "left-right": 2}
@@ -404,7 +404,7 @@ def _patch_fragments(fh: BinaryIO, top: list[_TopBox], moov: _TopBox, delta: int
 
 def _build(path_in: Path, stereo: str) -> tuple[_Moov, bytes, int]:
     if stereo not in STEREO_MODES:
-        raise ValueError(f"stereo must be one of {sorted(STEREO_MODES)}, not {stereo!r}")
+        raise UsageError(f"stereo must be one of {sorted(STEREO_MODES)}, not {stereo!r}")
     parsed = _read_moov(path_in)
     moov_box = parsed.moov
     tree = parsed.tree

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..atomic import atomic_path
+from ..errors import UsageError
 from .spherical_metadata import STEREO_MODES, inject_in_place
 
 _FORMATS = {".mp4": "mp4", ".m4v": "mp4", ".mov": "mov"}
@@ -41,18 +42,18 @@ class VideoWriter:
         path = Path(path)
         fmt = _FORMATS.get(path.suffix.lower())
         if fmt is None:
-            raise ValueError(f"VideoWriter writes .mp4 or .mov files, not {path.suffix or 'no extension'!r}")
+            raise UsageError(f"the output must be an .mp4 or .mov file, not {path.suffix or 'no extension'!r}", path)
         if int(width) != width or int(height) != height or width <= 0 or height <= 0:
-            raise ValueError(f"video size must be positive integers, not {width}×{height}")
+            raise UsageError(f"video size must be positive integers, not {width}×{height}")
         if width % 2 or height % 2:
-            raise ValueError(f"H.264 yuv420p needs even width and height, not {width}×{height}; "
+            raise UsageError(f"H.264 yuv420p needs even width and height, not {width}×{height}; "
                              "choose an even output size")
         if not fps or fps <= 0:
-            raise ValueError(f"fps must be positive, not {fps}")
+            raise UsageError(f"fps must be positive, not {fps}")
         if stereo not in STEREO_MODES:
-            raise ValueError(f"stereo must be one of {sorted(STEREO_MODES)}, not {stereo!r}")
+            raise UsageError(f"stereo must be one of {sorted(STEREO_MODES)}, not {stereo!r}")
         if not 0 <= int(crf) <= 51:
-            raise ValueError(f"crf must be in 0..51, not {crf}")
+            raise UsageError(f"crf must be in 0..51, not {crf}")
         self.path = path
         self.width, self.height = int(width), int(height)
         self.fps = float(fps)

@@ -13,13 +13,13 @@ from pathlib import Path
 import numpy as np
 
 from engine.errors import InputError
+from engine.io.image import HDR_EXTENSIONS
 
 METHODS = ("auto", "learned", "classical", "gamma")
 # Winner of bench/results/lighting.md (python bench/lighting.py, 2026-12-13): on the held-out real
-# maps learned / classical / gamma = diffuse si-RMSE 0.264 / 0.326 / 0.531, glossy 1.09 / 1.25 / 1.44,
-# shadow-share error 0.127 / 0.112 / 0.319 (held-out real + synthetic: diffuse 0.172 / 0.440 / 0.531).
+# maps learned / classical / gamma = diffuse si-RMSE 0.266 / 0.326 / 0.531, glossy 1.10 / 1.25 / 1.44,
+# shadow-share error 0.098 / 0.112 / 0.319 (held-out real + synthetic: diffuse 0.171 / 0.440 / 0.531).
 AUTO_METHOD = "learned"
-HDR_EXTENSIONS = (".exr", ".hdr", ".pic")
 BLACK_CODE = 3       # every pixel ≤ this: nothing to recover
 WHITE_CODE = 252     # every pixel ≥ this in every channel: all clipped
 
@@ -89,22 +89,16 @@ def resolve_auto() -> str:
 
 def load_ldr(path: str | os.PathLike) -> np.ndarray:
     """Read an 8-bit PNG/JPEG (etc.) as uint8 RGB; InputError for HDR files and unusable images."""
-    import cv2
+    from engine.io import read_image
 
     path = Path(path)
     if path.suffix.lower() in HDR_EXTENSIONS:
         raise InputError("the image is already HDR (linear radiance); it needs no inverse tone "
                          "mapping — use it directly as an environment map", path)
-    if not path.is_file():
-        raise InputError("file not found", path)
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise InputError("cannot read the image (expected PNG or JPEG)", path)
-    if img.dtype in (np.float32, np.float64):
+    img = read_image(path)
+    if img.dtype != np.uint8:
         raise InputError("the image is already HDR (float pixels); it needs no inverse tone mapping",
                          path)
-    if img.ndim == 3:
-        img = img[..., [2, 1, 0]] if img.shape[2] >= 3 else img
     return validate_ldr(img, path)
 
 
