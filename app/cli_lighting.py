@@ -89,11 +89,12 @@ def cmd_stabilise(args) -> int:
 def cmd_sun(args) -> int:
     import numpy as np
 
-    from lighting.key_light import estimate_key_light, read_equirect_image
+    from engine.io import read_image
+    from lighting.key_light import estimate_key_light
 
     from engine.errors import InputError
 
-    img = read_equirect_image(args.image)
+    img = read_image(args.image)
     h, w = img.shape[:2]
     try:
         lights = estimate_key_light(img, max_lights=args.max_lights)
@@ -257,6 +258,7 @@ def _three_floats(text: str):
 def register(sub) -> None:
     """Add the lighting subcommands to the main parser's subparsers."""
     from app.cli import _positive_int
+    from engine.project.project_file import ITM_METHODS
 
     s = sub.add_parser("stabilise", help="write the video rotated into the levelled world frame")
     s.add_argument("input", metavar="VIDEO_OR_PROJECT")
@@ -290,7 +292,7 @@ def register(sub) -> None:
     s = sub.add_parser("itm", help="inverse tone mapping: LDR equirect image → HDR EXR")
     s.add_argument("input", metavar="IN")
     s.add_argument("out", metavar="OUT.exr")
-    s.add_argument("--method", default="auto", choices=["auto", "learned", "classical", "gamma"],
+    s.add_argument("--method", default="auto", choices=ITM_METHODS,
                    help="auto (the benchmark's winner, default), learned, classical or gamma")
     s.set_defaults(func=cmd_itm)
 

@@ -207,13 +207,6 @@ def linear_from_image(img) -> tuple[np.ndarray, bool]:
     return f, False
 
 
-def read_equirect_image(path: str | os.PathLike) -> np.ndarray:
-    """An LDR (uint8 RGB) or HDR (float32 RGB) equirect image (engine.io.read_image)."""
-    from engine.io import read_image
-
-    return read_image(path)
-
-
 # --------------------------------------------------------------------------------------------
 # components on the sphere
 
@@ -636,4 +629,4 @@ def _lamp_hypothesis(dirs, frame_of, cams, rng, pairs: int = 300):
 
 
 __all__ = ["Light", "estimate_key_light", "estimate_key_light_video", "linear_from_image",
-           "read_equirect_image", "median_direction", "triangulate_rays"]
+           "median_direction", "triangulate_rays"]

@@ -21,9 +21,9 @@ import numpy as np
 
 from engine.errors import InputError
 from engine.geometry import Trajectory
+from engine.project.project_file import LEVEL_MODES
 from sfm.ground_plane import MIN_FLOOR_POINTS
 
-LEVEL_MODES = ("auto", "ground", "vertical_lines", "camera")
 AGREE_DEG = 2.0
 TUMBLE_CONCENTRATION = 0.9     # |mean of the cameras' up axes| below this: the camera tumbles
 LINE_FRAMES = 6
@@ -38,11 +38,11 @@ def _angle_deg(a: np.ndarray, b: np.ndarray) -> float:
 
 def camera_up_prior(rotations: np.ndarray) -> tuple[np.ndarray, str | None]:
     """(up guess, warning or None): the cameras' mean up axis, or frame 0's when they tumble."""
+    from .stabilise import mean_camera_up
+
     r = np.asarray(rotations, np.float64).reshape(-1, 3, 3)
-    m = r[:, :, 1].mean(axis=0)
-    conc = float(np.linalg.norm(m))
-    if conc >= TUMBLE_CONCENTRATION:
-        return m / conc, None
+    if float(np.linalg.norm(r[:, :, 1].mean(axis=0))) >= TUMBLE_CONCENTRATION:
+        return mean_camera_up(r), None
     spread = np.degrees(np.arccos(np.clip(r[:, :, 1] @ (r[0, :, 1]), -1.0, 1.0))).max()
     return r[0, :, 1].copy(), (f"the camera's up axis turns by up to {spread:.0f}° over the clip: "
                                "up is searched near frame 0's orientation")
@@ -147,7 +147,7 @@ def level_and_ground(traj: Trajectory, points: np.ndarray, cams: dict, project,
 
     height = floor = mpu = None
     if ground is not None and (trusted or mode == "ground" or ground.inliers >= MIN_HEIGHT_POINTS):
-        floor = ground.floor_height_along(up, points)
+        floor = ground.floor_height_along(up)
         height = float(np.median(traj.centres @ up)) - floor
         if height > 0:
             mpu = ground.metres_per_unit_for(height)

@@ -224,11 +224,9 @@ class Ground:
     def up(self) -> np.ndarray:
         return self.normal
 
-    def floor_height_along(self, up: np.ndarray, points=None) -> float:
+    def floor_height_along(self, up: np.ndarray) -> float:
         """The floor's height along ``up`` (SfM units): the median of its points' heights."""
-        if len(self.inlier_points):
-            return float(np.median(self.inlier_points @ up))
-        return -float(self.offset) if np.allclose(up, self.normal) else float("nan")
+        return float(np.median(self.inlier_points @ up))
 
     def metres_per_unit_for(self, camera_height: float) -> float | None:
         if self.metric:
