@@ -49,9 +49,10 @@ from .levelling import level_and_ground
 
 TRACK_STAGE = "track"
 LIGHT_STAGE = "light"
-LIGHT_VERSION = 2            # bump when the light stage's outputs change meaning
+LIGHT_VERSION = 3            # bump when the light stage's outputs change meaning
 SCHEMA_VERSION = 1
 RUN_FIRST = "run `panocomp process PROJECT` first"
+NOMINAL_POINT_DISTANCE_M = 3.0   # probe spacing without a floor: a room's points are ~3 m away
 SOURCE_FILE = "source.json"  # in a track entry: the fingerprint of the video it was tracked from
 
 
@@ -317,6 +318,13 @@ def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress 
     if mpu is None and ground_doc.get("camera_height"):
         mpu = 1.6 / float(ground_doc["camera_height"])   # nominal 1.6 m camera height
         warnings.append("probe spacing assumes a 1.6 m camera height (set camera_height_m)")
+    elif mpu is None and len(points) and cams.get("scale") != "none":
+        # no floor to measure: the scene's points taken as NOMINAL_POINT_DISTANCE_M away
+        dist = float(np.median(np.linalg.norm(points - traj.centres.mean(axis=0), axis=1)))
+        if dist > 0 and np.isfinite(dist):
+            mpu = NOMINAL_POINT_DISTANCE_M / dist
+            warnings.append(f"probe spacing assumes the scene's points are about "
+                            f"{NOMINAL_POINT_DISTANCE_M:g} m away (set camera_height_m)")
     spacing = DEFAULT_SPACING_M / mpu if mpu else DEFAULT_SPACING_M
     mask_path = _mask_path(project)
     user_mask = None

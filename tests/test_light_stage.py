@@ -211,6 +211,18 @@ def test_process_runs_track_then_light_and_skips_unchanged(tmp_path, monkeypatch
     assert g3["metres_per_unit"] == pytest.approx(1.0, rel=0.02)
 
 
+def test_a_barely_moving_camera_without_a_floor_gets_one_probe(tmp_path):
+    """No floor in the points (so no camera height) and SfM units of a centimetre: probes are spaced
+    as if the points were a room's 3 m away, so 8 cm of motion is one probe, not one per unit."""
+    project, sfm_traj, points, _, _ = make_case(tmp_path, n=6)
+    c0 = sfm_traj.centres[:1]
+    slow = Trajectory(sfm_traj.timestamps, sfm_traj.rotations, 100.0 * (c0 + 0.04 * (sfm_traj.centres - c0)))
+    write_track_entry(project, slow, 100.0 * points[400:], scale="first_baseline")    # the wall only
+    res = stage.run_light(project)
+    assert res.summary["probes"] == 1
+    assert any("points are about 3 m away" in w for w in res.summary["warnings"])
+
+
 def test_light_never_uses_the_tracking_of_a_video_that_has_changed(tmp_path):
     """A track entry made with other settings serves the light stage only while the video's
     content is the one it was tracked from; after the file is replaced, "run process" again."""
