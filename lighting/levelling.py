@@ -70,7 +70,7 @@ def level_and_ground(traj: Trajectory, points: np.ndarray, cams: dict, project,
     from .stabilise import fit_ground, levelling_rotation
 
     settings = project.settings
-    mode = getattr(settings, "level", "auto")
+    mode = settings.level
     selection = settings.ground_selection
     warnings: list[str] = []
     prior, note = camera_up_prior(traj.rotations)
