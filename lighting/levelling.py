@@ -91,7 +91,6 @@ def level_and_ground(traj: Trajectory, points: np.ndarray, cams: dict, project,
                 raise InputError(f"settings.ground_selection: {exc.message}", project.json_path) from None
             warnings.append(f"ground plane: {exc.message}")
     if ground is not None:
-        warnings.extend(ground.warnings)
         trusted = ground.source == "selection" or ground.inliers >= MIN_FLOOR_POINTS
         if not trusted:
             warnings.append(f"ground plane: only {ground.inliers} points lie on the plane found below "

@@ -29,7 +29,7 @@ Two ways to apply it:
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -212,11 +212,8 @@ class Ground:
     normal: np.ndarray                 # unit, pointing up (towards the cameras)
     offset: float                      # plane: normal·x + offset = 0
     camera_height: float               # median camera height above it, SfM units
-    inliers: int
     source: str                        # "auto" (RANSAC below the path) or "selection"
-    metres_per_unit: float | None = None
-    warnings: list[str] = field(default_factory=list)
-    inlier_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    inlier_points: np.ndarray          # (K, 3) the points on the plane
     camera_height_m: float | None = None     # the user's measured camera height
     metric: bool = False                     # the SfM result is in metres already
 
@@ -224,11 +221,20 @@ class Ground:
     def up(self) -> np.ndarray:
         return self.normal
 
+    @property
+    def inliers(self) -> int:
+        return len(self.inlier_points)
+
+    @property
+    def metres_per_unit(self) -> float | None:
+        return self.metres_per_unit_for(self.camera_height)
+
     def floor_height_along(self, up: np.ndarray) -> float:
         """The floor's height along ``up`` (SfM units): the median of its points' heights."""
         return float(np.median(self.inlier_points @ up))
 
     def metres_per_unit_for(self, camera_height: float) -> float | None:
+        """Scale for a camera ``camera_height`` SfM units above the floor (None without one)."""
         if self.metric:
             return 1.0
         return None if self.camera_height_m is None else float(self.camera_height_m) / camera_height
@@ -237,8 +243,8 @@ class Ground:
         return {"normal": [float(v) for v in self.normal], "offset": float(self.offset),
                 "up": [float(v) for v in self.normal], "camera_height": float(self.camera_height),
                 "camera_height_unit": "metres" if self.metres_per_unit == 1.0 else "SfM units",
-                "metres_per_unit": self.metres_per_unit, "inliers": int(self.inliers),
-                "source": self.source, "warnings": list(self.warnings)}
+                "metres_per_unit": self.metres_per_unit, "inliers": self.inliers,
+                "source": self.source}
 
 
 def fit_ground(points, camera_centres, camera_up=None, selection=None,
@@ -255,7 +261,6 @@ def fit_ground(points, camera_centres, camera_up=None, selection=None,
 
     p = np.asarray(points, np.float64).reshape(-1, 3)
     cams = np.asarray(camera_centres, np.float64).reshape(-1, 3)
-    warnings: list[str] = []
     if selection is not None:
         sel = np.asarray(selection)
         if sel.dtype == bool:
@@ -288,15 +293,9 @@ def fit_ground(points, camera_centres, camera_up=None, selection=None,
     height = float(np.median(heights))
     if not np.isfinite(height) or height <= 0:
         raise InputError("the ground plane is not below the camera path; select points on the floor")
-    mpu = None
-    if metric:
-        mpu = 1.0
-    elif camera_height_m is not None:
-        if not (camera_height_m > 0 and np.isfinite(camera_height_m)):
-            raise InputError(f"camera height must be a positive number of metres, got {camera_height_m}")
-        mpu = float(camera_height_m) / height
-    return Ground(normal, float(offset), height, len(on_plane), source, mpu, warnings, on_plane,
-                  camera_height_m, metric)
+    if not metric and camera_height_m is not None and not (camera_height_m > 0 and np.isfinite(camera_height_m)):
+        raise InputError(f"camera height must be a positive number of metres, got {camera_height_m}")
+    return Ground(normal, float(offset), height, source, on_plane, camera_height_m, metric)
 
 
 def _segments(grey: np.ndarray, min_len: float) -> np.ndarray:

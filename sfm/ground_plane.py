@@ -7,7 +7,8 @@ most of them), so the triples are drawn from the points below the cameras, hypot
 MSAC (truncated squared distance, not an inlier count, which rewards planes that graze the
 floor-wall corners), and the best few are refined by iterated least squares on their inliers
 (local optimisation). :class:`GroundPlane` says how much the result can be trusted: how many
-inliers, how far they spread around the cameras and the normal's standard error.
+inliers, how close to the plane and how far they spread (the inlier count decides, see
+lighting/levelling.py: a standard error from the scatter proved far too optimistic for SfM points).
 """
 from __future__ import annotations
 
@@ -38,8 +39,6 @@ class GroundPlane:
     """RMS distance of the inliers from the plane."""
     spread: float = 0.0
     """Standard deviation of the inliers along their narrower in-plane axis (how wide the floor is)."""
-    normal_sigma_deg: float = 0.0
-    """Standard error of the normal's direction from the inliers' scatter, degrees."""
 
     def height_of(self, x: np.ndarray) -> np.ndarray:
         return np.asarray(x, np.float64) @ self.normal + self.offset
@@ -47,7 +46,7 @@ class GroundPlane:
     def to_dict(self) -> dict:
         return {"normal": self.normal.tolist(), "offset": self.offset,
                 "inliers": int(self.inliers.sum()), "camera_height": self.camera_height,
-                "rms": self.rms, "spread": self.spread, "normal_sigma_deg": self.normal_sigma_deg}
+                "rms": self.rms, "spread": self.spread}
 
 
 def _plane_svd(p: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
@@ -70,14 +69,11 @@ def fit_plane(points: np.ndarray) -> tuple[np.ndarray, float]:
     return n, d
 
 
-def plane_quality(p: np.ndarray, normal: np.ndarray, offset: float) -> tuple[float, float, float]:
-    """(rms distance, in-plane minor-axis spread, normal standard error in degrees) of ``p``."""
+def plane_quality(p: np.ndarray, normal: np.ndarray, offset: float) -> tuple[float, float]:
+    """(rms distance, in-plane minor-axis spread) of the points ``p`` on the plane."""
     r = p @ normal + offset
-    rms = float(np.sqrt(np.mean(r * r)))
     _, _, s = _plane_svd(p)
-    spread = float(s[1] / np.sqrt(len(p)))
-    sigma = np.degrees(rms / max(spread * np.sqrt(max(len(p) - 3, 1)), 1e-300))
-    return rms, spread, float(min(sigma, 180.0))
+    return float(np.sqrt(np.mean(r * r))), float(s[1] / np.sqrt(len(p)))
 
 
 def _orient(n: np.ndarray, d: np.ndarray, cams: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -153,5 +149,5 @@ def fit_ground_plane(points: np.ndarray, camera_centres: np.ndarray, camera_up: 
             best_n, best_d, best_cost = ni, di, ci
     inl = np.abs(p @ best_n + best_d) < thr
     heights = cams @ best_n + best_d
-    rms, spread, sigma = plane_quality(p[inl], best_n, best_d) if inl.sum() >= 4 else (0.0, 0.0, 180.0)
-    return GroundPlane(best_n, float(best_d), inl, float(np.median(heights)), rms, spread, sigma)
+    rms, spread = plane_quality(p[inl], best_n, best_d) if inl.sum() >= 4 else (0.0, 0.0)
+    return GroundPlane(best_n, float(best_d), inl, float(np.median(heights)), rms, spread)

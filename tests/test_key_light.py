@@ -397,3 +397,21 @@ def test_cli_sun(tmp_path):
     assert r.returncode == 2 and "all black" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     r = _panocomp("itm", tmp_path / "m.exr", tmp_path / "o.exr")
     assert r.returncode == 2 and "already HDR" in r.stderr
+
+
+def test_grey_16_bit_and_rgba_images_are_read_as_rgb(tmp_path):
+    """`panocomp sun` crashed on a single-channel PNG ("not enough values to unpack")."""
+    import cv2
+
+    from engine.io import read_image
+
+    grey = np.tile(np.arange(64, dtype=np.uint8)[None] * 4, (32, 1))
+    for name, data in [("grey.png", grey), ("grey16.png", grey.astype(np.uint16) * 257)]:
+        cv2.imwrite(str(tmp_path / name), data)
+        img = read_image(tmp_path / name)
+        assert img.shape == (32, 64, 3) and img.dtype == np.uint8
+        assert np.array_equal(img[..., 0], grey) and np.array_equal(img[..., 2], grey)
+    rgba = np.dstack([np.zeros_like(grey), grey, np.full_like(grey, 200), np.full_like(grey, 255)])  # BGRA
+    cv2.imwrite(str(tmp_path / "rgba.png"), rgba)
+    img = read_image(tmp_path / "rgba.png")
+    assert np.array_equal(img[..., 0], np.full_like(grey, 200)) and np.array_equal(img[..., 2], np.zeros_like(grey))

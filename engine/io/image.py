@@ -15,6 +15,20 @@ from engine.errors import InputError
 HDR_EXTENSIONS = (".exr", ".hdr", ".pic")
 
 
+def rgb_channels(img: np.ndarray) -> np.ndarray:
+    """(H, W, 3) of an (H, W) or (H, W, C) RGB-ordered image: grey (+ alpha) repeated, alpha
+    dropped, 16-bit codes rounded to 8 bit; other pixel types are left as they are."""
+    a = np.asarray(img)
+    if a.ndim == 2:
+        a = a[..., None]
+    if a.ndim == 3 and a.shape[2] in (1, 2):
+        a = np.repeat(a[..., :1], 3, axis=2)
+    a = a[..., :3]
+    if a.dtype == np.uint16:
+        a = np.round(a.astype(np.float32) / 257.0).astype(np.uint8)
+    return a
+
+
 def read_image(path: str | os.PathLike) -> np.ndarray:
     """(H, W, 3) uint8 RGB for 8/16-bit images, float32 RGB for HDR and float images."""
     p = Path(path)
@@ -29,16 +43,10 @@ def read_image(path: str | os.PathLike) -> np.ndarray:
     img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
     if img is None or img.size == 0:
         raise InputError("cannot read the image (expected PNG, JPEG, TIFF, EXR or HDR)", p)
-    if img.ndim == 2:
-        img = img[..., None]
-    channels = img.shape[2]
-    if channels in (1, 2):                       # grey (+ alpha)
-        img = np.repeat(img[..., :1], 3, axis=2)
-    elif channels >= 3:                          # BGR(A) → RGB
-        img = img[..., 2::-1]
-    if img.dtype == np.uint16:
-        img = np.round(img.astype(np.float32) / 257.0).astype(np.uint8)
-    elif np.issubdtype(img.dtype, np.floating):
+    if img.ndim == 3 and img.shape[2] >= 3:
+        img = img[..., 2::-1]                    # BGR(A) → RGB
+    img = rgb_channels(img)
+    if np.issubdtype(img.dtype, np.floating):
         img = img.astype(np.float32)
     elif img.dtype != np.uint8:
         raise InputError(f"unsupported pixel type {img.dtype} (expected 8- or 16-bit, or float)", p)

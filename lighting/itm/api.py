@@ -25,17 +25,13 @@ WHITE_CODE = 252     # every pixel ≥ this in every channel: all clipped
 
 
 def _as_rgb8(img: np.ndarray, path=None) -> np.ndarray:
+    from engine.io.image import rgb_channels
+
     a = np.asarray(img)
-    if a.ndim == 2:
-        a = np.repeat(a[..., None], 3, axis=2)
-    if a.ndim != 3 or a.shape[2] not in (1, 3, 4) or a.shape[0] < 2 or a.shape[1] < 2:
+    if a.ndim not in (2, 3) or a.shape[0] < 2 or a.shape[1] < 2 or (a.ndim == 3 and a.shape[2] > 4):
         raise InputError(f"expected an (H, W, 3) RGB image, got shape {a.shape}", path)
-    if a.shape[2] == 1:
-        a = np.repeat(a, 3, axis=2)
-    a = a[..., :3]
-    if a.dtype == np.uint16:
-        a = np.round(a.astype(np.float64) / 257.0).astype(np.uint8)
-    elif a.dtype != np.uint8:
+    a = rgb_channels(a)
+    if a.dtype != np.uint8:
         if np.issubdtype(a.dtype, np.floating):
             raise InputError("expected 8-bit LDR codes; a float image is already HDR (linear) and "
                              "needs no inverse tone mapping", path)
