@@ -103,6 +103,13 @@ def cmd_sun(args) -> int:
             raise
         raise InputError(exc.message, args.image) from None
     kind = "LDR" if img.dtype == np.uint8 else "HDR"
+    from engine.io.image import equirect_aspect_warning
+
+    aspect = equirect_aspect_warning(w, h)
+    if aspect:
+        import sys
+
+        print(f"warning: {args.image}: {aspect}", file=sys.stderr)
     if args.json:
         print(json.dumps({"schema_version": 1, "image": str(args.image), "width": w, "height": h,
                           "input": kind, "frame": "the image's camera frame (docs/conventions.md: "
@@ -200,6 +207,8 @@ def cmd_itm(args) -> int:
                  f"{result['seconds']:.2f} s" if "seconds" in result else ""]
         extra = " (" + ", ".join(p for p in parts if p) + ")"
     print(f"wrote {args.out}{extra}")
+    for w in result.get("warnings", []) if isinstance(result, dict) else []:
+        print(f"warning: {args.input}: {w}")
     return 0
 
 

@@ -41,6 +41,7 @@ import numpy as np
 
 from engine.errors import InputError
 from engine.geometry import angular_distance, bearing_to_pixel, pixel_grid_bearings
+from engine.io.image import check_equirect_size, check_ldr_frame
 from engine.progress import Progress, report
 
 from .sh import solid_angles
@@ -124,8 +125,9 @@ class Light:
         return _json_safe(d)
 
     @classmethod
-    def from_dict(cls, d: dict, where: str = "light") -> "Light":
-        """A light as a user places it: at least ``direction`` (3 numbers); validated, unit length."""
+    def from_dict(cls, d: dict, where: str = "light", image_size: tuple[int, int] = (0, 0)) -> "Light":
+        """A light as a user places it: at least ``direction`` (3 numbers); validated, unit length.
+        ``image_size``: the (stabilised) frame its ``pixel`` is given in; none without one."""
         if not isinstance(d, dict):
             raise InputError(f"{where} must be an object with a 'direction'")
         try:
@@ -149,11 +151,19 @@ class Light:
             raise InputError(f"{where}.kind must be 'sun' or 'lamp'")
         pos = d.get("position")
         if pos is not None:
-            pos = np.asarray(pos, np.float64).reshape(3)
-        return cls(kind=kind, direction=direc, pixel=(float("nan"), float("nan")), intensity=inten,
+            try:
+                pos = np.asarray(pos, np.float64).reshape(3)
+            except (TypeError, ValueError):
+                pos = None
+            if pos is None or not np.all(np.isfinite(pos)):
+                raise InputError(f"{where}.position must be 3 finite numbers (levelled world)")
+        w, h = int(image_size[0]), int(image_size[1])
+        pixel = tuple(float(v) for v in bearing_to_pixel(direc, w, h)) if w > 0 and h > 0 else (
+            float("nan"), float("nan"))
+        return cls(kind=kind, direction=direc, pixel=pixel, intensity=inten,
                    angular_radius=np.deg2rad(radius), solid_angle=2 * np.pi * (1 - np.cos(np.deg2rad(radius))),
                    peak=float("nan"), background=float("nan"), frame=d.get("frame", "world"),
-                   position=pos, source=d.get("source", "user"), frames=0, image_size=(0, 0))
+                   position=pos, source=d.get("source", "user"), frames=0, image_size=(w, h))
 
 
 def _json_safe(obj):
@@ -178,23 +188,18 @@ def linear_from_image(img) -> tuple[np.ndarray, bool]:
     a = np.asarray(img)
     if a.ndim == 2:
         a = np.repeat(a[..., None], 3, axis=2)
-    if a.ndim != 3 or a.shape[2] < 3 or a.shape[0] < 4 or a.shape[1] < 8:
+    if a.ndim != 3 or a.shape[2] < 3:
         raise InputError(f"expected an equirect RGB image, got shape {a.shape}")
     a = a[..., :3]
     if a.dtype == np.uint8:
-        lo, hi = int(a.min()), int(a.max())
-        if hi <= 3:
-            raise InputError("the image is all black: no light to find")
-        if lo >= 252:
-            raise InputError("the image is all white (overexposed): no light to find")
-        if hi - lo <= 2:
-            raise InputError("the image is a constant colour: no light to find")
+        check_ldr_frame(a, task="find")
         # inverse sRGB EOTF: enough to rank pixels; clipped codes stay clipped (intensity unknown)
         x = a.astype(np.float32) / 255.0
         lin = np.where(x <= 0.04045, x / 12.92, ((x + 0.055) / 1.055) ** 2.4).astype(np.float32)
         return lin, True
     if a.dtype == np.uint16:
         raise InputError("16-bit images are not supported: give an 8-bit LDR or an EXR/HDR map")
+    check_equirect_size(a)
     f = a.astype(np.float32)
     if not np.all(np.isfinite(f)):
         raise InputError("the HDR map contains NaN or inf values")
@@ -203,7 +208,7 @@ def linear_from_image(img) -> tuple[np.ndarray, bool]:
     if peak <= 0.0:
         raise InputError("the HDR map is all black: no light to find")
     if float(f.min()) >= peak * (1 - 1e-6):
-        raise InputError("the HDR map is a constant colour: no light to find")
+        raise InputError("the HDR map is one flat colour: no light to find")
     return f, False
 
 
@@ -272,7 +277,7 @@ def estimate_key_light(image, max_lights: int = 1, rotation=None, margin_deg: fl
     the world's and each light carries its world ``direction`` (frame "world") besides
     ``camera_direction``. Without it directions are in the image's own frame (frame "camera").
     Returns [] when no light stands out (overcast, night, no clipped pixel in an LDR image).
-    Raises InputError for an all-black, all-white or constant image.
+    Raises InputError for an all-black, all-white, flat or tiny image.
     """
     lin, is_ldr = linear_from_image(image)
     h0, w0 = lin.shape[:2]

@@ -338,13 +338,15 @@ def build_probes(video: str | os.PathLike, trajectory: Trajectory, out_dir: str 
                  progress: Progress | None = None, up=None, spacing: float = DEFAULT_SPACING_M,
                  probe_width: int = DEFAULT_PROBE_WIDTH, user_mask: np.ndarray | None = None,
                  itm_method: str = "auto", ggx_levels: int = DEFAULT_LEVELS,
-                 ggx_base_width: int = DEFAULT_BASE_WIDTH, quality: dict | None = None) -> dict:
+                 ggx_base_width: int = DEFAULT_BASE_WIDTH, quality: dict | None = None,
+                 metres_per_unit: tuple[float, str] | None = None) -> dict:
     """Build the probes into ``out_dir``; returns (and writes) the ``probes.json`` document.
 
     ``trajectory``: camera-to-world poses of the video's frames (SfM world). ``up``: the world up
     in that frame (ground-plane normal …); the probes are in the levelled world ``L·world``
     (``levelling`` in probes.json), positions included. ``user_mask``: camera-frame image,
     True/white = usable, False/black = fill. ``quality``: precomputed :func:`frame_quality`.
+    ``metres_per_unit``: (scale, where it comes from), recorded with each probe's ``position_m``.
     """
     from engine.video import VideoReader
 
@@ -393,6 +395,8 @@ def build_probes(video: str | os.PathLike, trajectory: Trajectory, out_dir: str 
                 "index": k, "segment": [ch.start, ch.stop], "frame": ch.frame,
                 "time_s": ch.frame / fps,
                 "position": [float(v) for v in ltraj.centres[ch.frame]],
+                **({"position_m": [float(v) * metres_per_unit[0] for v in ltraj.centres[ch.frame]]}
+                   if metres_per_unit else {}),
                 "rotation_world_from_camera": np.round(s_rot, 12).tolist(),
                 "exr": f"{name}.exr", "ggx": f"{name}_ggx.npz",
                 "ggx_roughness": [float(r) for r in chain.roughness],
@@ -411,6 +415,9 @@ def build_probes(video: str | os.PathLike, trajectory: Trajectory, out_dir: str 
         "conventions": "docs/conventions.md; maps, positions and SH in the levelled world "
                        "(x_levelled = levelling · x_sfm), y up",
         "levelling": np.round(lev, 12).tolist(),
+        "units": "positions in SfM units (trajectory_levelled.tum); position_m = position × metres_per_unit",
+        "metres_per_unit": float(metres_per_unit[0]) if metres_per_unit else None,
+        "metres_per_unit_source": metres_per_unit[1] if metres_per_unit else None,
         "n_segments": len(choices),
         "nadir_mask_deg": float(nadir_mask_deg),
         "nadir_mask_frame": "camera (the tripod/stick is fixed to the camera body)",

@@ -163,6 +163,42 @@ def light_key(project, track: str, progress: Progress | None = None) -> str:
                                upstream=[track], progress=progress)
 
 
+LIGHTS_ONLY = ("lights", "max_lights")    # settings that change lights.json and nothing else
+
+
+def probes_key(project, track: str) -> str:
+    """What a light entry's probes depend on: its key's inputs less :data:`LIGHTS_ONLY`, so that
+    placing or re-estimating lights reuses the probes (their inverse tone mapping is the slow part)."""
+    params = {k: v for k, v in light_params(project).items() if k not in LIGHTS_ONLY}
+    return _cache(project).key("probes", params, _track_inputs(project), upstream=[track])
+
+
+def _link_or_copy(src: str, dst: str) -> None:
+    try:
+        os.link(src, dst)            # cache files are never modified in place: sharing is safe
+    except OSError:
+        import shutil
+
+        shutil.copy2(src, dst)
+
+
+def _reuse_probes(cache, key: str, dest: Path) -> Path | None:
+    """Copy (hard-link) the probes of a light entry with the same :func:`probes_key` into ``dest``."""
+    import shutil
+
+    for _, entry in cache.entries(LIGHT_STAGE):
+        src = entry / "probes"
+        if _read_report(entry).get("probes_key") != key or not (src / "probes.json").is_file():
+            continue
+        try:
+            shutil.copytree(src, dest, copy_function=_link_or_copy)
+        except OSError:
+            shutil.rmtree(dest, ignore_errors=True)
+            continue
+        return entry
+    return None
+
+
 # --------------------------------------------------------------------------------------------
 # the track stage
 
@@ -241,14 +277,15 @@ def _video_trajectory(traj: Trajectory, cams: dict, n: int, fps: float, video) -
     return Trajectory(np.arange(n) / fps, rots, centres)
 
 
-def _user_lights(project):
+def _user_lights(project, frame_size: tuple[int, int]):
+    """The user's lights (settings.lights), with their pixel in a stabilised frame of ``frame_size``."""
     from .key_light import Light
 
     raw = project.settings.lights
     if raw is None:
         return None
     try:
-        return [Light.from_dict(d, f"settings.lights[{i}]") for i, d in enumerate(raw)]
+        return [Light.from_dict(d, f"settings.lights[{i}]", frame_size) for i, d in enumerate(raw)]
     except InputError as exc:
         raise InputError(exc.message, project.json_path) from None
 
@@ -283,8 +320,10 @@ def _write_json(path: Path, doc: dict) -> None:
     atomic_write_text(path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
 
 
-def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress | None = None) -> dict:
-    """Everything of the light stage into ``out`` (a fresh folder); returns the report."""
+def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress | None = None,
+                        probes_key: str | None = None) -> dict:
+    """Everything of the light stage into ``out`` (a fresh folder); returns the report.
+    ``probes_key``: reuse the probes of an entry that has it (only the lights differ)."""
     from engine.io import save_npz
     from engine.video import probe_video
 
@@ -315,14 +354,17 @@ def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress 
 
     t = time.perf_counter()
     mpu = ground_doc.get("metres_per_unit")
+    scale = "camera_height_m and the ground plane" if mpu else None
     if mpu is None and ground_doc.get("camera_height"):
         mpu = 1.6 / float(ground_doc["camera_height"])   # nominal 1.6 m camera height
+        scale = "assumed: a 1.6 m camera height"
         warnings.append("probe spacing assumes a 1.6 m camera height (set camera_height_m)")
     elif mpu is None and len(points) and cams.get("scale") != "none":
         # no floor to measure: the scene's points taken as NOMINAL_POINT_DISTANCE_M away
         dist = float(np.median(np.linalg.norm(points - traj.centres.mean(axis=0), axis=1)))
         if dist > 0 and np.isfinite(dist):
             mpu = NOMINAL_POINT_DISTANCE_M / dist
+            scale = f"assumed: the scene's points {NOMINAL_POINT_DISTANCE_M:g} m away"
             warnings.append(f"probe spacing assumes the scene's points are about "
                             f"{NOMINAL_POINT_DISTANCE_M:g} m away (set camera_height_m)")
     spacing = DEFAULT_SPACING_M / mpu if mpu else DEFAULT_SPACING_M
@@ -336,11 +378,18 @@ def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress 
             raise InputError("cannot read mask image (expected PNG/JPEG, white = usable)", mask_path)
         user_mask = m > 127
     probes_dir = out / "probes"
-    probes_doc = build_probes(video, traj, probes_dir, n_segments=project.settings.probe_segments,
-                              nadir_mask_deg=_probe_nadir_deg(project),
-                              progress=progress.sub("probes") if progress else None, up=up, spacing=spacing,
-                              probe_width=project.settings.probe_width or DEFAULT_PROBE_WIDTH, user_mask=user_mask,
-                              itm_method=project.settings.itm_method)
+    reused = None if probes_key is None else _reuse_probes(_cache(project), probes_key, probes_dir)
+    if reused is not None:
+        from .probes import load_probes
+
+        probes_doc = load_probes(probes_dir)
+    else:
+        probes_doc = build_probes(video, traj, probes_dir, n_segments=project.settings.probe_segments,
+                                  nadir_mask_deg=_probe_nadir_deg(project),
+                                  progress=progress.sub("probes") if progress else None, up=up,
+                                  spacing=spacing, probe_width=project.settings.probe_width or DEFAULT_PROBE_WIDTH,
+                                  user_mask=user_mask, itm_method=project.settings.itm_method,
+                                  metres_per_unit=(mpu, scale) if mpu else None)
     timings["probes_s"] = time.perf_counter() - t
     if any(m == "inverse_srgb_fallback" for m in probes_doc["itm"]):
         warnings.append("inverse tone mapping unavailable (lighting.itm.api): probes use the "
@@ -348,7 +397,7 @@ def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress 
     report(progress, 3, 4, "key light")
 
     t = time.perf_counter()
-    user = _user_lights(project)
+    user = _user_lights(project, (info.width, info.height))
     if user is not None:
         lights, source = user, "user"
     else:
@@ -366,6 +415,7 @@ def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress 
     rep = {"schema_version": SCHEMA_VERSION, "stage": LIGHT_STAGE, "frames": info.frame_count,
            "up_source": ground_doc["up_source"], "probes": len(probes_doc["probes"]),
            "lights": len(lights), "lights_source": source, "itm": probes_doc["itm"],
+           "probes_key": probes_key, "probes_reused_from": None if reused is None else reused.name,
            "timings_s": {k: round(v, 3) for k, v in timings.items()}, "warnings": warnings}
     _write_json(out / "report.json", rep)
     report(progress, 4, 4, "done")
@@ -385,7 +435,7 @@ def run_light(project, progress: Progress | None = None, track: tuple[str, Path]
     if hit is not None:
         return StageResult(LIGHT_STAGE, key, hit, True, _read_report(hit))
     with cache.write(LIGHT_STAGE, key) as tmp:
-        rep = build_light_outputs(project, tpath, tmp, progress)
+        rep = build_light_outputs(project, tpath, tmp, progress, probes_key=probes_key(project, tkey))
     return StageResult(LIGHT_STAGE, key, cache.lookup(LIGHT_STAGE, key), False, rep)
 
 

@@ -114,6 +114,15 @@ def test_bad_inputs_raise_input_error(tmp_path):
     with pytest.raises(InputError, match="all white") as e:
         load_ldr(white)
     assert "white.jpg" in str(e.value)
+    flat = tmp_path / "grey.png"
+    cv2.imwrite(str(flat), np.full((32, 64, 3), (90, 120, 200), np.uint8))
+    with pytest.raises(InputError, match="one flat colour"):
+        load_ldr(flat)
+    tiny = tmp_path / "tiny.png"
+    cv2.imwrite(str(tiny), np.random.default_rng(0).integers(0, 256, (4, 8, 3)).astype(np.uint8))
+    with pytest.raises(InputError, match="too small") as e:
+        load_ldr(tiny)
+    assert "4" in e.value.message and e.value.path == str(tiny)
     from engine.io import write_exr
 
     exr = tmp_path / "env.exr"
@@ -147,7 +156,7 @@ def test_itm_file_writes_exr(tmp_path):
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(arrays(np.uint8, st.tuples(st.integers(2, 24), st.integers(2, 48), st.just(3))),
+@given(arrays(np.uint8, st.tuples(st.integers(16, 24), st.integers(32, 48), st.just(3))),
        st.sampled_from(["gamma", "classical", "learned", "auto"]))
 def test_recover_hdr_never_nan(img, method):
     if method == "learned" and not model_available():
@@ -155,7 +164,8 @@ def test_recover_hdr_never_nan(img, method):
     try:
         out = recover_hdr(img, method)
     except InputError:
-        assert img.max() <= 3 or img.min() >= 252
+        flat = int((img.reshape(-1, 3).max(0).astype(int) - img.reshape(-1, 3).min(0)).max()) <= 2
+        assert img.max() <= 3 or img.min() >= 252 or flat
         return
     assert out.shape == img.shape and np.all(np.isfinite(out)) and out.min() >= 0
 

@@ -188,9 +188,9 @@ def test_indoor_lamps_and_no_light():
 @pytest.mark.parametrize("img,msg", [
     (np.zeros((64, 128, 3), np.uint8), "black"),
     (np.full((64, 128, 3), 255, np.uint8), "white"),
-    (np.full((64, 128, 3), 120, np.uint8), "constant"),
+    (np.full((64, 128, 3), 120, np.uint8), "flat colour"),
     (np.zeros((64, 128, 3), np.float32), "black"),
-    (np.full((64, 128, 3), 2.0, np.float32), "constant"),
+    (np.full((64, 128, 3), 2.0, np.float32), "flat colour"),
     (np.full((64, 128, 3), np.nan, np.float32), "NaN"),
 ])
 def test_bad_images_give_a_clear_message(img, msg):
@@ -397,6 +397,17 @@ def test_cli_sun(tmp_path):
     assert r.returncode == 2 and "all black" in r.stderr and len(r.stderr.strip().splitlines()) == 1
     r = _panocomp("itm", tmp_path / "m.exr", tmp_path / "o.exr")
     assert r.returncode == 2 and "already HDR" in r.stderr
+    cv2.imwrite(str(tmp_path / "flat.png"), np.full((64, 128, 3), 77, np.uint8))
+    r = _panocomp("sun", tmp_path / "flat.png")
+    assert r.returncode == 2 and "flat colour" in r.stderr and "flat.png" in r.stderr
+    wide = np.zeros((40, 200, 3), np.uint8)
+    wide[5:8, 50:53] = 255
+    wide[20:] = 60
+    cv2.imwrite(str(tmp_path / "wide.png"), wide)
+    r = _panocomp("itm", tmp_path / "wide.png", tmp_path / "wide.exr")
+    assert r.returncode == 0 and "not 2:1" in r.stdout and (tmp_path / "wide.exr").is_file()
+    r = _panocomp("sun", tmp_path / "wide.png")
+    assert r.returncode == 0 and "not 2:1" in r.stderr
 
 
 def test_grey_16_bit_and_rgba_images_are_read_as_rgb(tmp_path):

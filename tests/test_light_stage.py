@@ -102,6 +102,9 @@ def test_light_stage_outputs_in_the_levelled_world(processed):
     assert up_err < 0.5
     assert ground["camera_height"] == pytest.approx(1.5, rel=0.02)
     assert ground["metres_per_unit"] == 1.0 and abs(ground["floor_y_levelled"]) < 0.02
+    probes = json.loads((res.path / "probes" / "probes.json").read_text())
+    assert probes["metres_per_unit"] == 1.0 and probes["metres_per_unit_source"].startswith("camera_height_m")
+    assert probes["probes"][0]["position_m"] == probes["probes"][0]["position"]
     # the stabilising rotations undo the tilt: S_i = L·T·R_i ≈ R_i (true world)
     stab = load_npz(res.path / "stabilisation.npz")
     assert stab["rotations"].shape == (12, 3, 3)
@@ -152,6 +155,19 @@ def test_user_light_skips_estimation_and_bad_ground_selection(processed):
     lights = json.loads((res.path / "lights.json").read_text())
     assert lights["source"] == "user"
     np.testing.assert_allclose(lights["lights"][0]["direction"], np.array([0, 1, 1]) / np.sqrt(2))
+    u, v = lights["lights"][0]["pixel"]          # in a stabilised frame of the video's size
+    w, h = lights["lights"][0]["image_size"]
+    assert (min(u, w - u), v) == pytest.approx((0.0, h / 4))   # +z is behind the camera: the seam
+    # only the lights changed: the probes (and their inverse tone mapping) are reused, not rebuilt
+    rep = json.loads((res.path / "report.json").read_text())
+    src = stage._cache(p).entry_path(stage.LIGHT_STAGE, rep["probes_reused_from"])
+    assert rep["probes_reused_from"] != res.key and (src / "report.json").is_file()
+    for f in (src / "probes").iterdir():
+        assert (res.path / "probes" / f.name).read_bytes() == f.read_bytes()
+    p.settings.lights = [{"direction": [0, 1, 1], "position": [0, "x", 1]}]
+    save_project(p)
+    with pytest.raises(InputError, match="position must be 3 finite numbers"):
+        stage.run_light(load_project(project.root))
     p.settings.lights = None
     p.settings.ground_selection = [3, 4]
     save_project(p)

@@ -51,3 +51,40 @@ def read_image(path: str | os.PathLike) -> np.ndarray:
     elif img.dtype != np.uint8:
         raise InputError(f"unsupported pixel type {img.dtype} (expected 8- or 16-bit, or float)", p)
     return np.ascontiguousarray(img)
+
+
+MIN_EQUIRECT_SIZE = (32, 16)   # (width, height): below this a pixel spans > 11°, no light to find
+BLACK_CODE = 3                 # every pixel ≤ this: no light in the image
+WHITE_CODE = 252               # every pixel ≥ this in every channel: completely overexposed
+FLAT_RANGE = 2                 # every channel within this many codes: one flat colour
+
+
+def check_equirect_size(img: np.ndarray, path=None) -> None:
+    h, w = np.shape(img)[:2]
+    if w < MIN_EQUIRECT_SIZE[0] or h < MIN_EQUIRECT_SIZE[1]:
+        raise InputError(f"the image is {w}×{h} pixels: too small for a 360° equirect frame "
+                         f"(at least {MIN_EQUIRECT_SIZE[0]}×{MIN_EQUIRECT_SIZE[1]})", path)
+
+
+def check_ldr_frame(codes: np.ndarray, path=None, task: str = "work with") -> None:
+    """InputError for an 8-bit equirect frame with nothing in it to ``task``: too small, all black,
+    all white, or one flat colour (a blank export, a failed decode, a test card)."""
+    a = np.asarray(codes)
+    check_equirect_size(a, path)
+    if int(a.max()) <= BLACK_CODE:
+        raise InputError(f"the image is all black: there is no light to {task}", path)
+    if int(a.min()) >= WHITE_CODE:
+        raise InputError(f"the image is all white (completely overexposed): there is no detail to {task}",
+                         path)
+    flat = a.reshape(-1, a.shape[-1]) if a.ndim == 3 else a.reshape(-1, 1)
+    if int((flat.max(axis=0).astype(np.int32) - flat.min(axis=0)).max()) <= FLAT_RANGE:
+        raise InputError(f"the image is one flat colour (no detail at all): nothing to {task}; is it a "
+                         f"blank or failed export?", path)
+
+
+def equirect_aspect_warning(width: int, height: int) -> str | None:
+    """A warning when an image is not 2:1, so it is unlikely to be a full 360° equirect frame."""
+    if abs(width - 2 * height) <= max(2, 0.01 * width):
+        return None
+    return (f"the image is {width}×{height}, not 2:1: it is read as a full 360°×180° equirect frame, "
+            f"so directions and solid angles will be off if it is not one")

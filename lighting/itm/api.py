@@ -20,8 +20,6 @@ METHODS = ("auto", "learned", "classical", "gamma")
 # maps learned / classical / gamma = diffuse si-RMSE 0.266 / 0.326 / 0.531, glossy 1.10 / 1.25 / 1.44,
 # shadow-share error 0.098 / 0.112 / 0.319 (held-out real + synthetic: diffuse 0.171 / 0.440 / 0.531).
 AUTO_METHOD = "learned"
-BLACK_CODE = 3       # every pixel ≤ this: nothing to recover
-WHITE_CODE = 252     # every pixel ≥ this in every channel: all clipped
 
 
 def _as_rgb8(img: np.ndarray, path=None) -> np.ndarray:
@@ -41,12 +39,10 @@ def _as_rgb8(img: np.ndarray, path=None) -> np.ndarray:
 
 def validate_ldr(ldr: np.ndarray, path=None) -> np.ndarray:
     """uint8 (H, W, 3) or an InputError for images with nothing to recover."""
+    from engine.io.image import check_ldr_frame
+
     a = _as_rgb8(ldr, path)
-    if int(a.max()) <= BLACK_CODE:
-        raise InputError("the image is all black: there is no light to recover HDR from", path)
-    if int(a.min()) >= WHITE_CODE:
-        raise InputError("the image is all white (completely overexposed): there is no detail to "
-                         "recover HDR from", path)
+    check_ldr_frame(a, path, "recover HDR from")
     return a
 
 
@@ -108,7 +104,10 @@ def itm_file(in_path, out_path, method: str = "auto") -> dict:
     hdr = recover_hdr(ldr, used)
     peak = float(hdr.max())
     write_exr(out_path, hdr, half=peak < 60000.0)
-    return {"input": str(in_path), "output": str(out_path), "method": used,
+    from engine.io.image import equirect_aspect_warning
+
+    aspect = equirect_aspect_warning(ldr.shape[1], ldr.shape[0])
+    return {"warnings": [aspect] if aspect else [],"input": str(in_path), "output": str(out_path), "method": used,
             "width": int(ldr.shape[1]), "height": int(ldr.shape[0]),
             "saturated_fraction": float((ldr.max(axis=-1) >= 250).mean()),
             "max": peak, "mean": float(hdr.mean()), "dynamic_range_over_clip": peak,
