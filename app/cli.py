@@ -51,6 +51,8 @@ def cmd_new(args) -> int:
                              force=args.overwrite)
     print(f"created project {project.root} for {info.path} "
           f"({info.width}×{info.height}, {info.frame_count} frames at {info.fps:g} fps)")
+    for w in info.warnings:
+        print(f"warning: {info.path}: {w}")
     return 0
 
 

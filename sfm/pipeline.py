@@ -153,6 +153,7 @@ def track_video(video: str | os.PathLike, out_dir: str | os.PathLike, options: T
 
     deg_to_px = size[0] / 360.0
     rep = dict(rec.report)
+    rep["warnings"] = [f"video: {w}" for w in info.warnings] + list(rep.get("warnings", []))
     rep["timings_s"] = {**{k: round(v, 3) for k, v in timings.items()}, "sfm_detail": rec.report["timings_s"]}
     rep["video"] = {"path": str(video), "width": info.width, "height": info.height, "fps": fps,
                     "frames_tracked": n, "first_frame": opts.start}

@@ -478,6 +478,12 @@ def test_truncated_with_moov_first_reports_decodable_frames(tmp_path):
     cut.write_bytes(data[:len(data) // 2])
     info = probe_video(cut)
     assert 5 < info.frame_count < 40
+    # ... and the user is told the rest is missing (the complete file gets no warning)
+    assert len(info.warnings) == 1 and f"only {info.frame_count} of the 40 frames" in info.warnings[0]
+    assert probe_video(full).warnings == []
+    from engine.video import format_info
+
+    assert "truncated" in format_info(info)
     seq = sequential(cut)
     assert len(seq) == info.frame_count
     assert [index_of(f) for f in seq] == list(range(info.frame_count))

@@ -57,6 +57,7 @@ class VideoInfo:
     has_audio: bool
     spherical: dict = field(default_factory=dict)
     projection: ProjectionGuess = field(default_factory=lambda: ProjectionGuess("unknown", 0.0, ""))
+    warnings: list[str] = field(default_factory=list)   # e.g. a truncated file: frames missing
 
     def to_dict(self) -> dict:
         """Plain JSON types only (project files and ``panocomp info --json`` store it)."""
@@ -360,6 +361,7 @@ def scan_video(path: str | os.PathLike) -> _Scan:
         fps = _frame_rate(stream, pts, tb)
         n = int(len(pts))
         duration = n / fps
+        warnings = _missing_frames_warning(n, fps, stated, container, stream, tb)
         spherical = {}
         if container.format.name.startswith("mov"):
             try:
@@ -373,12 +375,30 @@ def scan_video(path: str | os.PathLike) -> _Scan:
             bit_rate=int(round(total_bytes * 8 / duration)) if duration > 0 else None,
             container=_container_name(container.format.name, path),
             has_audio=bool(container.streams.audio), spherical=spherical,
-            projection=guess_projection(width, height, spherical))
+            projection=guess_projection(width, height, spherical), warnings=warnings)
         return _Scan(info, stream.index, Fraction(tb), pts, key_index)
     except av.FFmpegError as exc:
         raise InputError(_ffmpeg_reason(exc), path) from None
     finally:
         container.close()
+
+
+def _missing_frames_warning(n: int, fps: float, stated: int, container, stream, tb: Fraction) -> list[str]:
+    """A warning when the header promises more video than can be read (a file cut short: an MP4
+    with its index at the front keeps listing the lost frames)."""
+    expected = stated
+    if not expected:
+        length = None
+        if stream.duration and tb:
+            length = float(stream.duration * tb)
+        elif container.duration:
+            length = container.duration / 1e6           # AV_TIME_BASE
+        expected = int(round(length * fps)) if length and math.isfinite(length) else 0
+    if expected <= n or expected - n < max(2, 0.02 * expected):
+        return []
+    return [f"only {n} of the {expected} frames its header lists can be read: the file is truncated "
+            f"or damaged after {n / fps:.2f} s (the rest of the video is ignored; re-copy or "
+            f"re-export it to use all of it)"]
 
 
 def _frame_rate(stream, pts: np.ndarray, tb: Fraction) -> float:
@@ -423,6 +443,7 @@ def format_info(info: VideoInfo) -> str:
         f"audio:       {'yes' if info.has_audio else 'no'}",
         f"projection:  {info.projection.kind} — {info.projection.message}",
     ]
+    lines += [f"warning:     {w}" for w in info.warnings]
     if not info.spherical:
         lines.append("spherical:   none")
     else:
