@@ -51,11 +51,10 @@ def cmd_stabilise(args) -> int:
         project = _load_project(args.input)
         rotations = stabilisation_for_project(project)
         video, up_text = project.video_path, "from the project's ground plane / light stage"
-        traj = None
     else:
         from engine.geometry import read_tum
         from engine.io import read_ply
-        from lighting.stabilise import fit_ground, mean_camera_up
+        from lighting.stage import stabilisation_for_video
 
         video = Path(args.input)
         if not video.is_file():
@@ -64,22 +63,14 @@ def cmd_stabilise(args) -> int:
             raise InputError("a bare video needs --trajectory TUM (camera-to-world poses, one per "
                              "frame), or give a project folder processed by `panocomp process`")
         traj = read_tum(args.trajectory)
-        rotations = None
-        if args.up:
-            up, up_text = np.asarray(args.up, float), "--up"
-        elif args.points:
-            pts, _ = read_ply(args.points)
-            ground = fit_ground(pts, traj.centres, mean_camera_up(traj.rotations))
-            up, up_text = ground.normal, f"ground plane of {Path(args.points).name} ({ground.inliers} inliers)"
-        else:
-            up, up_text = None, "mean camera up (pass --up or --points to level by the ground)"
+        points = read_ply(args.points)[0] if args.points else None
+        rotations, up_text, warnings = stabilisation_for_video(
+            video, traj, points, None if not args.up else np.asarray(args.up, float))
+        for w in warnings:
+            print(f"warning: {w}")
     progress, listener = _progress(args)
     try:
-        if rotations is not None:
-            out = stabilise_video(video, None, args.out, progress=progress, crf=args.crf,
-                                  rotations=rotations)
-        else:
-            out = stabilise_video(video, traj, args.out, up=up, progress=progress, crf=args.crf)
+        out = stabilise_video(video, None, args.out, progress=progress, crf=args.crf, rotations=rotations)
     finally:
         listener.close()
     print(f"wrote {out} (stabilised, levelled: {up_text}; 360° metadata)")
@@ -277,7 +268,9 @@ def register(sub) -> None:
     s.add_argument("--up", type=_three_floats, default=None, metavar="X,Y,Z",
                    help="world up in the trajectory's frame (bare video)")
     s.add_argument("--points", metavar="PLY", default=None,
-                   help="sparse points: level by their ground plane (bare video)")
+                   help="sparse points: level by their ground plane where at least 30 points lie on "
+                        "it and the video's vertical lines agree (bare video; without --up or "
+                        "--points: the vertical lines, else the cameras' up axis)")
     s.add_argument("--crf", type=int, default=18, help="H.264 quality (0–51, lower is better)")
     s.add_argument("--quiet", action="store_true")
     s.set_defaults(func=cmd_stabilise)

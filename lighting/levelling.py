@@ -64,12 +64,13 @@ def up_from_video_lines(video, traj: Trajectory, up_guess: np.ndarray):
     return up_from_vertical_lines(imgs, traj.rotations[idx], up_guess=up_guess)
 
 
-def level_and_ground(traj: Trajectory, points: np.ndarray, cams: dict, project,
-                     video=None) -> tuple[np.ndarray, dict, list[str]]:
-    """(up in the SfM world, ground.json document, warnings)."""
+def level_and_ground(traj: Trajectory, points: np.ndarray, cams: dict, settings,
+                     video=None, where=None) -> tuple[np.ndarray, dict, list[str]]:
+    """(up in the SfM world, ground.json document, warnings). ``settings``: the project's
+    (engine.project.Settings: level, ground_selection, camera_height_m); ``where``: the file its
+    errors name (project.json)."""
     from .stabilise import fit_ground, levelling_rotation
 
-    settings = project.settings
     mode = settings.level
     selection = settings.ground_selection
     warnings: list[str] = []
@@ -88,7 +89,7 @@ def level_and_ground(traj: Trajectory, points: np.ndarray, cams: dict, project,
                                 metric=cams.get("scale") == "metric")
         except InputError as exc:
             if selection is not None:
-                raise InputError(f"settings.ground_selection: {exc.message}", project.json_path) from None
+                raise InputError(f"settings.ground_selection: {exc.message}", where) from None
             warnings.append(f"ground plane: {exc.message}")
     if ground is not None:
         trusted = ground.source == "selection" or ground.inliers >= MIN_FLOOR_POINTS
@@ -103,17 +104,17 @@ def level_and_ground(traj: Trajectory, points: np.ndarray, cams: dict, project,
         except InputError as exc:
             if mode == "vertical_lines":
                 raise InputError(f"settings.level is 'vertical_lines' but {exc.message}",
-                                 project.json_path) from None
+                                 where) from None
             warnings.append(f"vertical lines: {exc.message}")
     elif mode == "vertical_lines":
         raise InputError("settings.level is 'vertical_lines' but the video is not available",
-                         project.json_path)
+                         where)
 
     lines_text = None if lines_info is None else f"vertical lines ({lines_info['inliers']} of {lines_info['lines']})"
     if mode == "ground":
         if ground is None:
             raise InputError("settings.level is 'ground' but no ground plane was found; select "
-                             "floor points (settings.ground_selection)", project.json_path)
+                             "floor points (settings.ground_selection)", where)
         up, source = ground.normal, f"ground plane ({ground.source})"
     elif mode == "vertical_lines":
         up, source = lines_up, lines_text

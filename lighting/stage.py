@@ -339,7 +339,7 @@ def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress 
     traj = _video_trajectory(raw_traj, cams, info.frame_count, info.fps, video)
 
     t = time.perf_counter()
-    up, ground_doc, warnings = level_and_ground(traj, points, cams, project, video)
+    up, ground_doc, warnings = level_and_ground(traj, points, cams, project.settings, video, project.json_path)
     warnings[:0] = [f"video: {w}" for w in info.warnings]
     lev = levelling_rotation(up)
     _write_json(out / "ground.json", ground_doc)
@@ -481,12 +481,35 @@ def stabilisation_for_project(project) -> np.ndarray:
     info = probe_video(video)
     raw_traj, cams, points = _load_track(tpath)
     traj = _video_trajectory(raw_traj, cams, info.frame_count, info.fps, video)
-    up, _, _ = level_and_ground(traj, points, cams, project, video)
+    up, _, _ = level_and_ground(traj, points, cams, project.settings, video, project.json_path)
     from .stabilise import stabilising_rotations
 
     return stabilising_rotations(traj.rotations, up)
 
 
+def stabilisation_for_video(video, trajectory: Trajectory, points=None, up=None) -> tuple[np.ndarray, str, list[str]]:
+    """(N, 3, 3) stabilising rotations of a bare video (no project) from its camera path, the way
+    up was chosen, and warnings. ``up`` (SfM world) levels as given; else the project's levelling
+    policy (lighting/levelling.py) runs on ``points`` (PLY points, may be None) and the video's
+    vertical lines, so a plane on a few points never tilts the horizon here either."""
+    from engine.project.project_file import Settings
+    from engine.video import probe_video
+
+    from .stabilise import stabilising_rotations
+
+    info = probe_video(video)
+    traj = _video_trajectory(trajectory, {"first_frame": 0}, info.frame_count, info.fps, video)
+    if up is not None:
+        return stabilising_rotations(traj.rotations, up), "--up", []
+    pts = np.zeros((0, 3)) if points is None else np.asarray(points, np.float64).reshape(-1, 3)
+    cams = {"scale": "relative"} if len(pts) else {"scale": "none"}
+    up, doc, warnings = level_and_ground(traj, pts, cams, Settings(), video)
+    if points is None:
+        warnings = [w for w in warnings if not w.startswith("rotation-only")]
+    return stabilising_rotations(traj.rotations, up), doc["up_source"], warnings
+
+
 __all__ = ["run_process", "run_light", "run_track", "find_track_result", "track_params", "track_options",
            "light_params", "track_key", "light_key", "light_result", "stabilisation_for_project",
+           "stabilisation_for_video",
            "level_and_ground", "build_light_outputs", "StageResult", "TRACK_STAGE", "LIGHT_STAGE"]

@@ -1,6 +1,5 @@
 """The levelling policy (lighting/levelling.py): which witness of up wins, and what the user is told."""
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -23,8 +22,11 @@ def room(rng, floor_points=200, tilt_deg=0.0):
     return pts @ tilt.T, traj, tilt @ [0.0, 1.0, 0.0]
 
 
-def project(**settings):
-    return SimpleNamespace(settings=Settings(**settings), json_path=Path("/p/project.json"))
+WHERE = Path("/p/project.json")
+
+
+def settings(**values):
+    return Settings(**values)
 
 
 def angle(a, b):
@@ -35,7 +37,7 @@ def test_trusted_floor_levels_and_gives_the_height():
     pts, traj, true_up = room(np.random.default_rng(0), tilt_deg=0.0)
     tilted = traj.rotations @ rotation_from_rotvec([0.0, 0.0, np.radians(4.0)])   # the camera leans 4°
     traj = Trajectory(traj.timestamps, tilted, traj.centres)
-    up, doc, warnings = L.level_and_ground(traj, pts, {"scale": "relative"}, project(camera_height_m=1.5))
+    up, doc, warnings = L.level_and_ground(traj, pts, {"scale": "relative"}, settings(camera_height_m=1.5), where=WHERE)
     assert angle(up, true_up) < 0.2 and doc["up_source"] == "ground plane (auto)"
     assert doc["tilt_corrected_deg"] == pytest.approx(4.0, abs=0.2)
     assert doc["camera_height"] == pytest.approx(1.5, rel=0.01) and doc["metres_per_unit"] == pytest.approx(1.0, rel=0.01)
@@ -48,7 +50,7 @@ def test_few_floor_points_do_not_tilt_the_horizon():
     pts, traj, true_up = room(np.random.default_rng(1), floor_points=12)
     pts = pts[np.r_[np.arange(12), 12 + np.flatnonzero(pts[12:, 1] > 0.5)]]   # no wall points near the floor
     pts = np.vstack([pts, [[2.9, 0.1, -2.0], [2.9, 0.05, 2.0], [-1.0, 0.6, 2.9]]])
-    up, doc, warnings = L.level_and_ground(traj, pts, {"scale": "relative"}, project())
+    up, doc, warnings = L.level_and_ground(traj, pts, {"scale": "relative"}, settings(), where=WHERE)
     assert angle(up, true_up) < 1e-6 and doc["up_source"].startswith("camera up axis")
     assert not doc["plane"]["trusted"]
     assert any(f"at least {L.MIN_FLOOR_POINTS} are needed" in w for w in warnings)
@@ -58,32 +60,32 @@ def test_lines_overrule_a_plane_that_disagrees(monkeypatch):
     pts, traj, true_up = room(np.random.default_rng(2))
     lines_up = rotation_from_rotvec([0.0, 0.0, np.radians(3.0)]) @ true_up
     monkeypatch.setattr(L, "up_from_video_lines", lambda video, tr, guess: (lines_up, {"lines": 50, "inliers": 40}))
-    up, doc, warnings = L.level_and_ground(traj, pts, {"scale": "relative"}, project(), video="v.mp4")
+    up, doc, warnings = L.level_and_ground(traj, pts, {"scale": "relative"}, settings(), video="v.mp4")
     assert angle(up, lines_up) < 1e-9 and doc["up_source"] == "vertical lines (40 of 50)"
     assert any("tilted 3.0° from the video's vertical lines" in w for w in warnings)
     # the user can insist on the plane, or on the camera's own axis
-    up, doc, _ = L.level_and_ground(traj, pts, {"scale": "relative"}, project(level="ground"), video="v.mp4")
+    up, doc, _ = L.level_and_ground(traj, pts, {"scale": "relative"}, settings(level="ground"), video="v.mp4")
     assert angle(up, true_up) < 0.2 and doc["level"] == "ground"
-    up, _, _ = L.level_and_ground(traj, pts, {"scale": "relative"}, project(level="camera"), video="v.mp4")
+    up, _, _ = L.level_and_ground(traj, pts, {"scale": "relative"}, settings(level="camera"), video="v.mp4")
     assert angle(up, true_up) < 1e-6
     # agreeing witnesses: the plane, and the source says both
     monkeypatch.setattr(L, "up_from_video_lines", lambda video, tr, guess: (true_up, {"lines": 50, "inliers": 40}))
-    _, doc, warnings = L.level_and_ground(traj, pts, {"scale": "relative"}, project(), video="v.mp4")
+    _, doc, warnings = L.level_and_ground(traj, pts, {"scale": "relative"}, settings(), video="v.mp4")
     assert doc["up_source"].startswith("ground plane (auto); vertical lines (40 of 50) within") and warnings == []
 
 
 def test_forced_modes_without_their_witness_say_so():
     pts, traj, _ = room(np.random.default_rng(3))
     with pytest.raises(InputError, match="settings.level is 'vertical_lines' but the video is not available"):
-        L.level_and_ground(traj, pts, {"scale": "relative"}, project(level="vertical_lines"))
+        L.level_and_ground(traj, pts, {"scale": "relative"}, settings(level="vertical_lines"), where=WHERE)
     with pytest.raises(InputError, match="settings.level is 'ground' but no ground plane"):
-        L.level_and_ground(traj, pts, {"scale": "none"}, project(level="ground"))
+        L.level_and_ground(traj, pts, {"scale": "none"}, settings(level="ground"), where=WHERE)
 
 
 def test_a_selection_off_the_floor_is_questioned():
     pts, traj, _ = room(np.random.default_rng(4))
     wall = list(range(200, 230))                       # points on the wall x = 3
-    up, doc, warnings = L.level_and_ground(traj, pts, {"scale": "relative"}, project(ground_selection=wall))
+    up, doc, warnings = L.level_and_ground(traj, pts, {"scale": "relative"}, settings(ground_selection=wall), where=WHERE)
     assert doc["up_source"] == "ground plane (selection)"
     assert warnings == ["the selected plane is tilted 90° from the cameras' up axis: are the "
                         "selected points on the floor?"]

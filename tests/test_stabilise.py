@@ -15,6 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from engine.errors import InputError
+from engine.io import write_ply
 from engine.geometry import (Trajectory, bearing_to_pixel, pixel_grid_bearings, read_tum, rotate_equirect, rotation_angle,
                              rotation_from_rotvec, write_tum)
 from lighting.stabilise import (fit_ground, frame_rotations, levelling_rotation, mean_camera_up,
@@ -170,6 +171,12 @@ def test_cli_stabilise_bare_video(tmp_path):
     r = run("stabilise", src, tmp_path / "o.mp4", "--trajectory", tum, "--up", "0,1,0", "--quiet")
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "o.mp4").is_file()
+    # a ground plane on 3 points never levels the video: the policy of projects applies
+    write_ply(tmp_path / "p.ply", np.array([[0, -1.5, 0], [1, -1.4, 0], [0, -1.5, 1.0]]))
+    r = run("stabilise", src, tmp_path / "o2.mp4", "--trajectory", tum, "--points", tmp_path / "p.ply", "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert "ground plane" in r.stdout and "warning" in r.stdout and "levelled: ground plane" not in r.stdout
+    assert (tmp_path / "o2.mp4").is_file()
 
 
 # ---------------------------------------------------------------------------------------------
