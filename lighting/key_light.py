@@ -50,6 +50,7 @@ LUMA = np.array([0.2126, 0.7152, 0.0722])
 WORK_WIDTH = 1024
 MIN_CONTRAST = 30.0          # HDR: peak / background for "there is a dominant light"
 LDR_CLIP_CODE = 250
+MIN_SUPPORT_SHARE = 0.1       # video: share of the analysed frames a light must be seen in (≤ 3)
 LDR_WHITE_CODE = 240         # all channels: a light's core (codec chroma smear keeps it below 250)
 LDR_MAX_BLOB_SR = 2 * np.pi * (1 - np.cos(np.deg2rad(60.0)))   # wider white blobs: overexposed sky, skipped
 GLARE_GRID = 129             # local grid (per side) on which the depth inside an LDR blob is measured
@@ -341,6 +342,25 @@ def estimate_key_light(image, max_lights: int = 1, rotation=None, margin_deg: fl
     return lights
 
 
+def energy_around(hdr: np.ndarray, direction, radius: float, ring_deg: float = 5.0) -> np.ndarray:
+    """RGB ∫(L − B)⁺ dω of a linear equirect map over the disc of ``radius`` (radians, grown by
+    1° and two pixels for blur) around ``direction`` (the map's frame); B: the median of a
+    ``ring_deg`` ring outside it. What a light found as a clipped LDR blob holds in a recovered map
+    even where the map has no peak of its own to detect."""
+    lin = np.asarray(hdr, np.float32)[..., :3]
+    h, w = lin.shape[:2]
+    d = np.asarray(direction, np.float64).reshape(3)
+    d = d / np.linalg.norm(d)
+    ang = np.arccos(np.clip(pixel_grid_bearings(w, h) @ d, -1.0, 1.0))
+    r = float(radius) + np.deg2rad(1.0) + 2.0 * np.pi / w
+    disc, ring = ang <= r, (ang > r) & (ang <= r + np.deg2rad(ring_deg))
+    if not disc.any() or not ring.any():
+        return np.zeros(3)
+    omega = np.broadcast_to(solid_angles(w, h)[:, None], (h, w))
+    bg = np.median(lin[ring], axis=0)
+    return np.einsum("n,nc->c", omega[disc], np.maximum(lin[disc] - bg, 0.0)).astype(np.float64)
+
+
 def _measure(img, y, dirs, omega, comp, bg, bg_rgb, white, size0, size, rotation) -> Light | None:
     """One light from its component; ``white`` (LDR only, else None): share of white pixels."""
     is_ldr = white is not None
@@ -516,11 +536,16 @@ def estimate_key_light_video(video, stabilising_rotations, centres=None, max_lig
     results: list[Light] = []
     remaining = list(per_frame)
     rng = np.random.default_rng(0)
+    # a light must be seen in MIN_SUPPORT_SHARE of the frames analysed (at most 3, so that a sun
+    # glimpsed through a window counts): one frame's blob is a flash, a reflection, noise
+    min_support = max(1, min(3, int(np.ceil(MIN_SUPPORT_SHARE * len(idx)))))
     while remaining and len(results) < max_lights + 2:    # spares: a lit spot may hide a lamp
         dirs = np.array([lt.direction for _, lt in remaining])
         frame_of = np.array([i for i, _ in remaining])
         sun_sel, sun_dir = _sun_hypothesis(dirs, frame_of)
         lamp = None if cams is None else _lamp_hypothesis(dirs, frame_of, cams, rng)
+        if max(len(sun_sel), 0 if lamp is None else len(lamp[0])) < min_support:
+            break
         if lamp is not None and len(lamp[0]) > len(sun_sel):
             sel, pos = lamp
             rays = pos[None, :] - cams[frame_of[sel]]

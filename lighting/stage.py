@@ -49,7 +49,7 @@ from .levelling import level_and_ground
 
 TRACK_STAGE = "track"
 LIGHT_STAGE = "light"
-LIGHT_VERSION = 3            # bump when the light stage's outputs change meaning
+LIGHT_VERSION = 4            # bump when the light stage's outputs change meaning
 SCHEMA_VERSION = 1
 RUN_FIRST = "run `panocomp process PROJECT` first"
 NOMINAL_POINT_DISTANCE_M = 3.0   # probe spacing without a floor: a room's points are ~3 m away
@@ -295,21 +295,30 @@ def _refine_intensity(lights, probes_dir: Path, probes_doc: dict) -> None:
     from engine.geometry import angular_distance
     from engine.io import read_hdr_image
 
-    from .key_light import estimate_key_light
+    from .key_light import energy_around, estimate_key_light
 
+    maps = [read_hdr_image(probes_dir / pr["exr"]) for pr in probes_doc["probes"]]
+    itm = ", ".join(probes_doc["itm"])
     for lt in lights:
         if not lt.saturated:
             continue
         found = []
-        for pr in probes_doc["probes"]:
-            hdr = read_hdr_image(probes_dir / pr["exr"])
+        for hdr in maps:
             for c in estimate_key_light(hdr, max_lights=3):
                 if angular_distance(c.direction, lt.direction) < np.deg2rad(3.0) and not c.saturated:
-                    found.append(c)
+                    found.append(c.intensity)
                     break
+        how = "the light found in"
+        if not found:
+            # the recovered map holds the light's energy without a peak to detect (a small sun the
+            # learned model expands over a 2.8° cell): measure it over the light's disc
+            lower = float(np.mean(lt.intensity))       # what the clipped LDR blob alone holds
+            found = [e for e in (energy_around(m, lt.direction, lt.angular_radius) for m in maps)
+                     if float(np.mean(e)) > lower]
+            how = "the light's disc in"
         if found:
-            lt.intensity = np.median(np.array([c.intensity for c in found]), axis=0)
-            lt.extra["intensity_source"] = f"probe HDR ({', '.join(probes_doc['itm'])}), {len(found)} probe(s)"
+            lt.intensity = np.median(np.array(found), axis=0)
+            lt.extra["intensity_source"] = f"{how} the probe HDR ({itm}), {len(found)} probe(s)"
             if all(m == "inverse_srgb_fallback" for m in probes_doc["itm"]):
                 lt.extra["intensity_source"] += ": inverse sRGB only, a lower bound"
         else:

@@ -426,3 +426,30 @@ def test_grey_16_bit_and_rgba_images_are_read_as_rgb(tmp_path):
     cv2.imwrite(str(tmp_path / "rgba.png"), rgba)
     img = read_image(tmp_path / "rgba.png")
     assert np.array_equal(img[..., 0], np.full_like(grey, 200)) and np.array_equal(img[..., 2], np.zeros_like(grey))
+
+
+def test_energy_around_a_light_measures_its_disc():
+    """A recovered map may hold a small sun's energy without a peak to detect: the light stage then
+    measures it over the disc the LDR blob gave (lighting.stage._refine_intensity)."""
+    from lighting.key_light import energy_around
+
+    sd = lonlat_to_bearing(0.7, 0.6)
+    rad = np.deg2rad(0.8)
+    img, exact = sky_map(suns=[(sd, rad, [400.0, 300.0, 200.0])])
+    e = energy_around(img, sd, rad)
+    # minus the sky the disc covers (≈ 1.2 × its solid angle)
+    np.testing.assert_allclose(e, np.asarray(exact[0]) - 1.2 * np.pi * rad ** 2, rtol=0.05)
+    far = lonlat_to_bearing(-2.0, 0.3)
+    assert float(energy_around(img, far, rad).max()) < 1e-3 * float(e.max())
+
+
+def test_video_light_seen_in_one_frame_is_not_a_light():
+    from lighting.key_light import estimate_key_light_video
+
+    sd = lonlat_to_bearing(0.4, 0.7)
+    sunny = to_ldr(sky_map(w=256, h=128, suns=[(sd, np.deg2rad(1.5), [3000.0] * 3)])[0], 0.5)
+    plain = to_ldr(sky_map(w=256, h=128)[0], 0.5)
+    rots = np.repeat(np.eye(3)[None], 20, axis=0)
+    assert estimate_key_light_video([sunny] + [plain] * 19, rots) == []       # a flash in frame 0
+    found = estimate_key_light_video([sunny] * 3 + [plain] * 17, rots)        # a glimpse: 3 frames
+    assert len(found) == 1 and found[0].frames == 3 and deg(found[0].direction, sd) < 1.0
