@@ -62,6 +62,7 @@ MARGIN_DEG = 5.0
 UNRESOLVED_PIXELS = 6
 SUN_MAX_RADIUS_DEG = 10.0
 SUN_MIN_CONTRAST = 50.0       # peak / background of a sun (a lamp indoors may be dimmer)
+LDR_SKY_BLUE = 0.06           # one LDR image: a sun needs a sky this blue (see _classify)
 CLUSTER_DEG = 4.0
 RIM_OUTER = 4                # pixels: the ring outside an LDR core whose level tells sharp from soft
 LIT_SPOT_DEG = 25.0          # video: a soft lamp this close to a sharp one is the spot it lights
@@ -338,7 +339,12 @@ def estimate_key_light(image, max_lights: int = 1, rotation=None, margin_deg: fl
             first = energy[k] if first is None else first
     if is_ldr:
         lights = _emitters_first(lights, any_kind=True)[:max_lights]
-    _classify(lights, is_ldr)
+    sky = None
+    if is_ldr:      # outdoors the sky above 20° is blue; a room's ceiling is not (and rarely is dawn)
+        high = (world[..., 1] > np.sin(np.deg2rad(20.0))) & (white < 0.5)
+        if high.any():
+            sky = _weighted_median((small[..., 2] - small[..., 0])[high], omega[high])
+    _classify(lights, is_ldr, sky)
     return lights
 
 
@@ -443,12 +449,18 @@ def _deepest_point(core: np.ndarray, dirs: np.ndarray, centre: np.ndarray) -> np
     return out / np.linalg.norm(out)
 
 
-def _classify(lights: list[Light], is_ldr: bool) -> None:
-    """Sun: one small, very bright light above the horizon; otherwise lamps (indoors)."""
+def _classify(lights: list[Light], is_ldr: bool, sky_blue: float | None = None) -> None:
+    """Sun: one small, very bright light above the horizon; otherwise lamps (indoors). A clipped
+    LDR blob is as bright as any lamp, so one image's light is a sun only under a blue sky
+    (``sky_blue``: median linear blue − red above 20° of elevation, white pixels left out: 24
+    real, procedural and synthetic rooms measured ≤ 0.04, 14 of 17 outdoor maps with a sun
+    0.09–0.75; greenish or grey skies below 0.06 give "lamp", the cautious label). A video tells
+    a sun from a lamp by parallax instead."""
     for i, lt in enumerate(lights):
         # a clipped LDR sun blooms into a glare of any size: its radius is only an upper bound
         small = np.degrees(lt.angular_radius) <= SUN_MAX_RADIUS_DEG or not lt.resolved
-        bright = is_ldr or lt.peak >= SUN_MIN_CONTRAST * max(lt.background, 1e-30)
+        bright = (sky_blue is not None and sky_blue >= LDR_SKY_BLUE) if is_ldr else (
+            lt.peak >= SUN_MIN_CONTRAST * max(lt.background, 1e-30))
         up = lt.direction[1] > -np.sin(np.deg2rad(MARGIN_DEG))
         lt.kind = "sun" if (i == 0 and small and bright and up) else "lamp"
 

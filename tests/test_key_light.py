@@ -453,3 +453,12 @@ def test_video_light_seen_in_one_frame_is_not_a_light():
     assert estimate_key_light_video([sunny] + [plain] * 19, rots) == []       # a flash in frame 0
     found = estimate_key_light_video([sunny] * 3 + [plain] * 17, rots)        # a glimpse: 3 frames
     assert len(found) == 1 and found[0].frames == 3 and deg(found[0].direction, sd) < 1.0
+
+
+def test_one_ldr_image_calls_its_light_a_sun_only_under_a_blue_sky():
+    sd = lonlat_to_bearing(0.4, 0.7)
+    img, _ = sky_map(suns=[(sd, np.deg2rad(1.0), [3000.0] * 3)])
+    [sun] = estimate_key_light(to_ldr(img, 0.5))
+    grey = np.repeat(img.mean(axis=-1, keepdims=True), 3, axis=-1)       # a room: no blue above
+    [lamp] = estimate_key_light(to_ldr(grey, 0.5))
+    assert sun.kind == "sun" and lamp.kind == "lamp" and deg(lamp.direction, sd) < 1.0
