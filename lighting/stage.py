@@ -349,7 +349,7 @@ def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress 
 
     t = time.perf_counter()
     up, ground_doc, warnings = level_and_ground(traj, points, cams, project.settings, video, project.json_path)
-    warnings[:0] = [f"video: {w}" for w in info.warnings]
+    warnings = [f"video: {w}" for w in info.warnings] + warnings   # ground.json keeps its own
     lev = levelling_rotation(up)
     _write_json(out / "ground.json", ground_doc)
     timings["ground_s"] = time.perf_counter() - t
