@@ -1,6 +1,6 @@
 """HDR-recovery (ITM) benchmark: every method on every HDR map of ../shared/assets/hdr + synth maps.
 
-    python bench/lighting.py [--methods gamma,classical,learned] [--no-synth] [--out bench/results]
+    python bench/lighting.py [--methods gamma,classical,learned,blend] [--no-synth] [--out bench/results]
 
 For each ground-truth HDR map: an 8-bit LDR is made (auto exposure: median Rec.709 luminance → 0.18,
 clip at 1, sRGB OETF, round), each method recovers HDR from it, and lighting/hdr_metrics.py measures
@@ -267,7 +267,7 @@ def write_md(res: dict, path: Path) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--methods", default="gamma,classical,learned")
+    ap.add_argument("--methods", default="gamma,classical,learned,blend")
     ap.add_argument("--no-synth", action="store_true")
     ap.add_argument("--out", type=Path, default=RESULTS)
     args = ap.parse_args(argv)
@@ -277,9 +277,9 @@ def main(argv=None) -> int:
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     from lighting.itm.learned import model_available
 
-    if "learned" in methods and not model_available():
-        print("learned model missing (resources/models/itm.onnx): skipping that method")
-        methods.remove("learned")
+    if not model_available():
+        print("learned model missing (resources/models/itm.onnx): skipping learned and blend")
+        methods = [m for m in methods if m not in ("learned", "blend")]
     res = run(methods, not args.no_synth)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "lighting.json").write_text(json.dumps(res, indent=2) + "\n")

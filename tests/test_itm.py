@@ -155,11 +155,26 @@ def test_itm_file_writes_exr(tmp_path):
     assert np.allclose(load_ldr(src), ldr)
 
 
+@pytest.mark.skipif(not model_available(), reason=f"learned model not trained yet ({MODEL_PATH})")
+def test_blend_is_the_geometric_mean_of_learned_and_classical():
+    from lighting.itm.api import BLEND_WEIGHT
+
+    ldr = _ldr(_scene())
+    lrn, cls, out = learned_itm(ldr), classical_itm(ldr), recover_hdr(ldr, "blend")
+    unsat = ldr.max(-1) < 230
+    assert np.allclose(out[unsat], inverse_gamma(ldr)[unsat], rtol=1e-5, atol=1e-7)
+    sat = ldr.max(-1) >= 250
+    want = lrn[sat] ** BLEND_WEIGHT * cls[sat] ** (1 - BLEND_WEIGHT)
+    np.testing.assert_allclose(out[sat], want, rtol=1e-4)
+    lo, hi = np.minimum(lrn, cls), np.maximum(lrn, cls)
+    assert np.all(out >= lo * (1 - 1e-5) - 1e-7) and np.all(out <= hi * (1 + 1e-5) + 1e-7)
+
+
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(arrays(np.uint8, st.tuples(st.integers(16, 24), st.integers(32, 48), st.just(3))),
-       st.sampled_from(["gamma", "classical", "learned", "auto"]))
+       st.sampled_from(["gamma", "classical", "learned", "blend", "auto"]))
 def test_recover_hdr_never_nan(img, method):
-    if method == "learned" and not model_available():
+    if method in ("learned", "blend") and not model_available():
         method = "classical"
     try:
         out = recover_hdr(img, method)
@@ -174,6 +189,6 @@ def test_recover_hdr_never_nan(img, method):
 def test_pathological_saturation_patterns(fill):
     img = np.full((16, 32, 3), fill, np.uint8)
     img[::2, ::3] = 255 - fill
-    for m in ("gamma", "classical", "learned" if model_available() else "classical"):
+    for m in ("gamma", "classical", *(("learned", "blend") if model_available() else ())):
         out = recover_hdr(img, m)
         assert np.all(np.isfinite(out)) and out.min() >= 0

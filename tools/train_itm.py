@@ -64,11 +64,11 @@ CARD_PATH = ROOT / "resources" / "models" / "ITM_MODEL_CARD.md"
 
 
 # ------------------------------------------------------------------------------------------ data
-def load_maps(use_synth: bool, log) -> list[tuple[str, np.ndarray]]:
+def load_maps(use_synth: bool, log, exclude: tuple[str, ...] = ()) -> list[tuple[str, np.ndarray]]:
     maps = []
     files = sorted(p for p in HDR_DIR.glob("*") if p.suffix.lower() in (".hdr", ".exr"))
     for p in files:
-        if p.name in HOLDOUT:
+        if p.name in HOLDOUT or p.name in exclude:
             continue
         img = read_hdr_image(p)
         if img.shape[:2] != (512, 1024):
@@ -89,7 +89,7 @@ def load_maps(use_synth: bool, log) -> list[tuple[str, np.ndarray]]:
                                      samples=1, env_width=1024, crf=28)
                     for k, exr in enumerate(sorted((out / "env").glob("*.exr"))):
                         maps.append((f"synth_{light}_s{seed}_f{k}", read_hdr_image(exr)))
-            log(f"synthetic maps: {len(maps) - len(files) + len(HOLDOUT)}")
+            log(f"synthetic maps: {len(maps) - len(files) + len(HOLDOUT) + len(exclude)}")
     return maps
 
 
@@ -377,6 +377,8 @@ def main(argv=None) -> int:
     ap.add_argument("--val-maps", type=int, default=0, metavar="K",
                     help="early stopping: hold K real training maps out as validation maps and export the "
                          "step with the lowest loss on them (0: validate on samples of the training maps)")
+    ap.add_argument("--exclude", default="", metavar="MAP,MAP",
+                    help="training maps to leave out as well (cross-validation folds: tools/itm_blend_cv.py)")
     ap.add_argument("--out", type=Path, default=MODEL_PATH)
     ap.add_argument("--card", type=Path, default=CARD_PATH)
     ap.add_argument("--update-card", type=Path, default=None, metavar="BENCH_JSON",
@@ -410,7 +412,8 @@ def main(argv=None) -> int:
     if not HDR_DIR.is_dir():
         print(f"no HDR maps at {HDR_DIR}", file=sys.stderr)
         return 2
-    maps = load_maps(not args.no_synth, log)
+    exclude = tuple(x for x in args.exclude.split(",") if x)
+    maps = load_maps(not args.no_synth, log, exclude)
     if args.procedural:
         add_procedural(maps, args.procedural, args.seed, log)
     val_maps = []

@@ -326,7 +326,7 @@ class SceneObject:
         )
 
 
-ITM_METHODS = ("auto", "learned", "classical", "gamma")
+ITM_METHODS = ("auto", "blend", "learned", "classical", "gamma")
 LEVEL_MODES = ("auto", "ground", "vertical_lines", "camera")   # lighting/levelling.py
 """HDR recovery of the probe frames (lighting.itm): auto = the benchmark's winner."""
 MAX_LIGHTS = 8

@@ -1,7 +1,8 @@
 """HDR recovery (inverse tone mapping) of 8-bit 360° frames: ``recover_hdr``, ``load_ldr``, ``itm_file``.
 
 Methods: ``gamma`` (inverse sRGB only), ``classical`` (classical.py: inverse sRGB + saturated-blob
-expansion), ``learned`` (learned.py: ONNX model), ``auto`` = ``AUTO_METHOD``, the benchmark winner.
+expansion), ``learned`` (learned.py: ONNX model), ``blend`` (the two blended, ``blend_itm``),
+``auto`` = ``AUTO_METHOD``, the benchmark winner.
 Output is linear float32 RGB, scaled so that the LDR clip level is 1.0; always finite and ≥ 0.
 """
 from __future__ import annotations
@@ -15,7 +16,13 @@ import numpy as np
 from engine.errors import InputError
 from engine.io.image import HDR_EXTENSIONS
 
-METHODS = ("auto", "learned", "classical", "gamma")
+METHODS = ("auto", "blend", "learned", "classical", "gamma")
+# blend = learned^w · classical^(1−w) per pixel (the same inverse sRGB outside the saturated pixels);
+# w by 5-fold cross-validation on the training maps (tools/itm_blend_cv.py: models trained without
+# a fold's maps score those; median diffuse si-RMSE + median shadow-share error over the 10
+# out-of-fold maps: learned alone 0.369 + 0.196, classical 0.355 + 0.141, w = 0.5 0.252 + 0.091)
+# — never on the held-out maps.
+BLEND_WEIGHT = 0.5
 # Winner of bench/results/lighting.md (python bench/lighting.py, 2026-12-13): on the held-out real
 # maps learned / classical / gamma = diffuse si-RMSE 0.266 / 0.326 / 0.531, glossy 1.10 / 1.25 / 1.44,
 # shadow-share error 0.098 / 0.112 / 0.319 (held-out real + synthetic: diffuse 0.171 / 0.440 / 0.531).
@@ -61,17 +68,30 @@ def recover_hdr(ldr_uint8_rgb: np.ndarray, method: str = "auto") -> np.ndarray:
         from .classical import classical_itm
 
         out = classical_itm(ldr)
-    else:
+    elif method == "learned":
         from .learned import learned_itm
 
         out = learned_itm(ldr)
+    else:
+        out = blend_itm(ldr)
     out = np.nan_to_num(np.asarray(out, np.float32), nan=0.0, posinf=0.0, neginf=0.0)
     return np.ascontiguousarray(np.maximum(out, 0.0))
 
 
+def blend_itm(ldr: np.ndarray, weight: float = BLEND_WEIGHT) -> np.ndarray:
+    """The learned and the classical expansion, blended geometrically (see ``BLEND_WEIGHT``)."""
+    from .classical import classical_itm
+    from .learned import learned_itm
+
+    lrn = np.maximum(learned_itm(ldr), 1e-8)
+    cls = np.maximum(classical_itm(ldr), 1e-8)
+    out = np.exp(weight * np.log(lrn) + (1.0 - weight) * np.log(cls))
+    return np.where(out > 1e-7, out, 0.0).astype(np.float32)
+
+
 def resolve_auto() -> str:
     """``AUTO_METHOD``, or ``classical`` when the learned model file is missing."""
-    if AUTO_METHOD == "learned":
+    if AUTO_METHOD in ("learned", "blend"):
         from .learned import model_available
 
         if not model_available():
