@@ -147,7 +147,17 @@ def light_params(project) -> dict:
             "itm_method": s.itm_method,
             "level": s.level,
             "itm_available": _itm_available(),
+            "itm_resolved": _itm_resolved(s.itm_method),
             "ggx": [DEFAULT_LEVELS, DEFAULT_BASE_WIDTH]}
+
+
+def _itm_resolved(method: str) -> str | None:
+    """What ``auto`` runs now (the benchmark's winner changes with the model): part of the key."""
+    if method != "auto" or not _itm_available():
+        return method
+    from lighting.itm.api import resolve_auto
+
+    return resolve_auto()
 
 
 def _itm_available() -> bool:

@@ -24,9 +24,11 @@ METHODS = ("auto", "blend", "learned", "classical", "gamma")
 # — never on the held-out maps.
 BLEND_WEIGHT = 0.5
 # Winner of bench/results/lighting.md (python bench/lighting.py, 2026-12-13): on the held-out real
-# maps learned / classical / gamma = diffuse si-RMSE 0.266 / 0.326 / 0.531, glossy 1.10 / 1.25 / 1.44,
-# shadow-share error 0.098 / 0.112 / 0.319 (held-out real + synthetic: diffuse 0.171 / 0.440 / 0.531).
-AUTO_METHOD = "learned"
+# maps blend / learned / classical / gamma = diffuse si-RMSE 0.168 / 0.266 / 0.326 / 0.531, glossy
+# 0.88 / 1.10 / 1.25 / 1.44, shadow-share error 0.050 / 0.098 / 0.112 / 0.319, at 0.28 / 0.14 / 0.14
+# / 0.03 s per 1024×512 frame (on the two synthetic held-out rooms learned alone does better:
+# diffuse 0.144 and 0.171 against 0.225 and 0.297).
+AUTO_METHOD = "blend"
 
 
 def _as_rgb8(img: np.ndarray, path=None) -> np.ndarray:
