@@ -340,7 +340,7 @@ def estimate_key_light(image, max_lights: int = 1, rotation=None, margin_deg: fl
     if is_ldr:
         lights = _emitters_first(lights, any_kind=True)[:max_lights]
     sky = None
-    if is_ldr:      # outdoors the sky above 20° is blue; a room's ceiling is not (and rarely is dawn)
+    if is_ldr:      # outdoors the sky above 20° is blue; a room's ceiling is not (see _classify)
         high = (world[..., 1] > np.sin(np.deg2rad(20.0))) & (white < 0.5)
         if high.any():
             sky = _weighted_median((small[..., 2] - small[..., 0])[high], omega[high])

@@ -129,7 +129,8 @@ def itm_file(in_path, out_path, method: str = "auto") -> dict:
     from engine.io.image import equirect_aspect_warning
 
     aspect = equirect_aspect_warning(ldr.shape[1], ldr.shape[0])
-    return {"warnings": [aspect] if aspect else [],"input": str(in_path), "output": str(out_path), "method": used,
+    return {"input": str(in_path), "output": str(out_path), "method": used,
+            "warnings": [aspect] if aspect else [],
             "width": int(ldr.shape[1]), "height": int(ldr.shape[0]),
             "saturated_fraction": float((ldr.max(axis=-1) >= 250).mean()),
             "max": peak, "mean": float(hdr.mean()), "dynamic_range_over_clip": peak,
