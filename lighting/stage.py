@@ -49,7 +49,7 @@ from .levelling import level_and_ground
 
 TRACK_STAGE = "track"
 LIGHT_STAGE = "light"
-LIGHT_VERSION = 4            # bump when the light stage's outputs change meaning
+LIGHT_VERSION = 5            # bump when the light stage's outputs change meaning
 SCHEMA_VERSION = 1
 RUN_FIRST = "run `panocomp process PROJECT` first"
 NOMINAL_POINT_DISTANCE_M = 3.0   # probe spacing without a floor: a room's points are ~3 m away
@@ -308,14 +308,17 @@ def _refine_intensity(lights, probes_dir: Path, probes_doc: dict) -> None:
     from .key_light import energy_around, estimate_key_light
 
     maps = [read_hdr_image(probes_dir / pr["exr"]) for pr in probes_doc["probes"]]
+    where = [np.asarray(pr["position"], np.float64) for pr in probes_doc["probes"]]
     itm = ", ".join(probes_doc["itm"])
     for lt in lights:
         if not lt.saturated:
             continue
+        # a lamp is seen from each probe along its own ray (the sun along one direction)
+        dirs = [lt.direction if lt.position is None else _unit(lt.position - c) for c in where]
         found = []
-        for hdr in maps:
+        for hdr, d in zip(maps, dirs):
             for c in estimate_key_light(hdr, max_lights=3):
-                if angular_distance(c.direction, lt.direction) < np.deg2rad(3.0) and not c.saturated:
+                if angular_distance(c.direction, d) < np.deg2rad(3.0) and not c.saturated:
                     found.append(c.intensity)
                     break
         how = "the light found in"
@@ -323,7 +326,7 @@ def _refine_intensity(lights, probes_dir: Path, probes_doc: dict) -> None:
             # the recovered map holds the light's energy without a peak to detect (a small sun the
             # learned model expands over a 2.8° cell): measure it over the light's disc
             lower = float(np.mean(lt.intensity))       # what the clipped LDR blob alone holds
-            found = [e for e in (energy_around(m, lt.direction, lt.angular_radius) for m in maps)
+            found = [e for e in (energy_around(m, d, lt.angular_radius) for m, d in zip(maps, dirs))
                      if float(np.mean(e)) > lower]
             how = "the light's disc in"
         if found:
@@ -333,6 +336,11 @@ def _refine_intensity(lights, probes_dir: Path, probes_doc: dict) -> None:
                 lt.extra["intensity_source"] += ": inverse sRGB only, a lower bound"
         else:
             lt.extra["intensity_source"] = "clipped LDR: unknown (lower bound)"
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    n = float(np.linalg.norm(v))
+    return v / n if n > 0 else v
 
 
 def _write_json(path: Path, doc: dict) -> None:
