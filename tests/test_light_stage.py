@@ -286,3 +286,31 @@ def test_light_stage_on_a_synthetic_sunny_room(tmp_path):
           f"probes {rep['probes']} in {rep['timings_s']['probes_s']:.2f} s, light stage {rep['timings_s']['total_s']:.2f} s")
     assert up_err < 0.5 and height_err < 0.05
     assert sun_err < 5.0 and lights[0]["kind"] == "sun"
+
+
+def test_a_lamps_intensity_is_read_along_each_probes_own_ray(tmp_path):
+    """Probes 2 m apart see a lamp 1.5 m above the first one in directions 50° apart: each probe's
+    map is searched along its own ray to the triangulated lamp, not along one mean direction."""
+    from engine.io import write_exr
+    from lighting.key_light import Light
+    from lighting.sh import solid_angles
+
+    lamp = np.array([0.0, 1.5, 0.0])
+    probes, w, h = [], 512, 256
+    d_all = pixel_grid_bearings(w, h)
+    omega = np.broadcast_to(solid_angles(w, h)[:, None], (h, w))
+    for k, c in enumerate([np.zeros(3), np.array([2.0, 0.0, 0.0])]):
+        ray = (lamp - c) / np.linalg.norm(lamp - c)
+        disc = np.degrees(np.arccos(np.clip(d_all @ ray, -1, 1))) < 1.5
+        img = np.full((h, w, 3), 0.2, np.float32)
+        img[disc] = 400.0
+        write_exr(tmp_path / f"p{k}.exr", img, half=False)
+        probes.append({"exr": f"p{k}.exr", "position": c.tolist()})
+    truth = float((omega[disc] * (400.0 - 0.2)).sum())
+    mean_dir = (lamp - np.array([1.0, 0.0, 0.0])) / np.linalg.norm(lamp - np.array([1.0, 0.0, 0.0]))
+    lt = Light(kind="lamp", direction=mean_dir, pixel=(0.0, 0.0), intensity=np.full(3, 0.001),
+               angular_radius=np.deg2rad(1.5), solid_angle=2e-3, peak=1.0, background=0.2,
+               saturated=True, position=lamp, frame="world")
+    stage._refine_intensity([lt], tmp_path, {"probes": probes, "itm": ["lighting.itm:blend"]})
+    assert lt.extra["intensity_source"].endswith("2 probe(s)")
+    np.testing.assert_allclose(lt.intensity, truth, rtol=0.1)
