@@ -7,7 +7,7 @@ step count), and each scores the maps it never saw:
 
     python tools/train_itm.py --steps 1000 --samples 1200 --data-minutes 30 --seed 0 \
         --exclude <fold k maps> --out /tmp/cv5/fold<k>.onnx --card /tmp/cv5/f<k>.md   (k = 1 … 5)
-    python tools/itm_blend_cv.py --models /tmp/cv5/fold1.onnx … /tmp/cv5/fold5.onnx
+    python tools/itm_blend_cv.py --models /tmp/cv5/fold1.onnx … /tmp/cv5/fold5.onnx --json bench/results/itm_blend_cv.json
 
 For each weight w the blend is the pixelwise ``learned^w · classical^(1−w)`` (identical outside
 the saturated pixels, where both are inverse sRGB); the score is the median diffuse si-RMSE plus
@@ -56,6 +56,7 @@ def main(argv=None) -> int:
 
     from engine.io import read_hdr_image
     from lighting.hdr_metrics import lighting_errors
+    from lighting.itm.api import geometric_blend
     from lighting.itm.classical import classical_itm
     from lighting.itm.learned import learned_itm
 
@@ -68,11 +69,9 @@ def main(argv=None) -> int:
         for name in fold:
             gt = read_hdr_image(lb.HDR_DIR / name)
             ldr = lb.make_ldr(gt)
-            lrn = np.maximum(learned_itm(ldr, model), 1e-8)
-            cls = np.maximum(classical_itm(ldr), 1e-8)
+            lrn, cls = learned_itm(ldr, model), classical_itm(ldr)
             for w in WEIGHTS:
-                est = np.exp(w * np.log(lrn) + (1.0 - w) * np.log(cls)).astype(np.float32)
-                e = lighting_errors(est, gt)
+                e = lighting_errors(geometric_blend(lrn, cls, w), gt)
                 rows.append({"map": name, "w": w, "diffuse": e["diffuse_si_rmse"],
                              "share": e["shadow_share_error"]})
             print(name, " ".join(f"{r['w']:.2f}:{r['diffuse']:.3f}/{r['share']:.3f}"
@@ -88,7 +87,10 @@ def main(argv=None) -> int:
         mark = " **best**" if t is best else ""
         print(f"| {t['w']:.2f}{mark} | {t['diffuse_median']:.3f} | {t['share_median']:.3f} | {t['score']:.3f} |")
     if args.json:
-        args.json.write_text(json.dumps({"folds": folds, "rows": rows, "table": table,
+        sys.path.append(str(ROOT / "bench"))
+        from common import machine
+
+        args.json.write_text(json.dumps({"machine": machine(), "folds": folds, "rows": rows, "table": table,
                                          "best_w": best["w"]}, indent=1) + "\n")
     return 0
 

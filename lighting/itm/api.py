@@ -80,15 +80,20 @@ def recover_hdr(ldr_uint8_rgb: np.ndarray, method: str = "auto") -> np.ndarray:
     return np.ascontiguousarray(np.maximum(out, 0.0))
 
 
+def geometric_blend(learned: np.ndarray, classical: np.ndarray, weight: float = BLEND_WEIGHT) -> np.ndarray:
+    """learned^w · classical^(1−w) per pixel (zero where either is zero), float32."""
+    lrn = np.maximum(learned, 1e-8)
+    cls = np.maximum(classical, 1e-8)
+    out = np.exp(weight * np.log(lrn) + (1.0 - weight) * np.log(cls))
+    return np.where(out > 1e-7, out, 0.0).astype(np.float32)
+
+
 def blend_itm(ldr: np.ndarray, weight: float = BLEND_WEIGHT) -> np.ndarray:
     """The learned and the classical expansion, blended geometrically (see ``BLEND_WEIGHT``)."""
     from .classical import classical_itm
     from .learned import learned_itm
 
-    lrn = np.maximum(learned_itm(ldr), 1e-8)
-    cls = np.maximum(classical_itm(ldr), 1e-8)
-    out = np.exp(weight * np.log(lrn) + (1.0 - weight) * np.log(cls))
-    return np.where(out > 1e-7, out, 0.0).astype(np.float32)
+    return geometric_blend(learned_itm(ldr), classical_itm(ldr), weight)
 
 
 def resolve_auto() -> str:
