@@ -158,8 +158,11 @@ def _print_light_summary(res) -> None:
         lights = []
     for lt in lights:
         d = lt["direction"]
+        inten = ", ".join(f"{v:.3g}" for v in lt.get("intensity") or [])
+        source = lt.get("intensity_source") or ("set by the user" if lt.get("source") == "user" else "")
         print(f"  {lt['kind']}: direction ({d[0]:+.4f}, {d[1]:+.4f}, {d[2]:+.4f}) levelled world, "
-              f"elevation {lt['elevation_deg']:.1f}°")
+              f"elevation {lt['elevation_deg']:.1f}°; intensity (RGB) {inten}"
+              + (f" ({source})" if source else ""))
     for w in rep.get("warnings", []):
         print(f"warning: {w}")
 

@@ -89,7 +89,7 @@ def processed(tmp_path_factory):
     return project, res, rots, centres
 
 
-def test_light_stage_outputs_in_the_levelled_world(processed):
+def test_light_stage_outputs_in_the_levelled_world(processed, capsys):
     project, res, rots, centres = processed
     assert not res.skipped and res.path.parent.name == "light"
     for name in ("ground.json", "stabilisation.npz", "trajectory_levelled.tum", "lights.json",
@@ -128,6 +128,12 @@ def test_light_stage_outputs_in_the_levelled_world(processed):
     assert rep["probes"] == 2 and rep["lights"] == 1
     for path in res.path.rglob("*.json"):
         json.loads(path.read_text(), parse_constant=lambda c: pytest.fail(f"{path}: {c}"))
+    from app.cli_lighting import _print_light_summary
+
+    capsys.readouterr()
+    _print_light_summary(res)            # what `panocomp light` prints: direction and intensity
+    out = capsys.readouterr().out
+    assert "sun: direction" in out and "intensity (RGB)" in out
 
 
 def test_light_stage_is_cached_and_rekeyed_by_settings(processed):
