@@ -7,7 +7,9 @@ from pathlib import Path
 
 from .progress import Progress
 
-DEMO_SETTINGS = dict(path="circle_jitter", frames=90, width=512, seed=7, fps=30.0, light="sun",
+# a room lit by a lamp the camera sees: the light stage finds, triangulates and measures it (in the
+# sun variant the sun is seen only through the window's narrow cone, so no key light is found)
+DEMO_SETTINGS = dict(path="circle_jitter", frames=90, width=512, seed=7, fps=30.0, light="lamp",
                      samples=2, env_width=128)
 
 
