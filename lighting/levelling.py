@@ -64,9 +64,10 @@ def up_from_video_lines(video, traj: Trajectory, up_guess: np.ndarray):
     return up_from_vertical_lines(imgs, traj.rotations[idx], up_guess=up_guess)
 
 
-def level_and_ground(traj: Trajectory, points: np.ndarray, cams: dict, settings,
+def level_and_ground(traj: Trajectory, points: np.ndarray | None, cams: dict, settings,
                      video=None, where=None) -> tuple[np.ndarray, dict, list[str]]:
-    """(up in the SfM world, ground.json document, warnings). ``settings``: the project's
+    """(up in the SfM world, ground.json document, warnings). ``points``: the sparse points, or
+    None when there are none to level by. ``settings``: the project's
     (engine.project.Settings: level, ground_selection, camera_height_m); ``where``: the file its
     errors name (project.json)."""
     from .stabilise import fit_ground, levelling_rotation
@@ -80,7 +81,9 @@ def level_and_ground(traj: Trajectory, points: np.ndarray, cams: dict, settings,
     doc: dict = {"schema_version": 1, "level": mode}
 
     ground, trusted = None, False
-    if cams.get("scale") == "none":
+    if points is None:
+        pass                          # no points at all (a bare video): nothing to fit, nothing to say
+    elif cams.get("scale") == "none":
         warnings.append("rotation-only SfM result: no ground plane (no scale, no points)")
     elif mode != "camera" or selection is not None:
         try:

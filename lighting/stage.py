@@ -528,11 +528,8 @@ def stabilisation_for_video(video, trajectory: Trajectory, points=None, up=None)
     traj = _video_trajectory(trajectory, {"first_frame": 0}, info.frame_count, info.fps, video)
     if up is not None:
         return stabilising_rotations(traj.rotations, up), "--up", []
-    pts = np.zeros((0, 3)) if points is None else np.asarray(points, np.float64).reshape(-1, 3)
-    cams = {"scale": "relative"} if len(pts) else {"scale": "none"}
-    up, doc, warnings = level_and_ground(traj, pts, cams, Settings(), video)
-    if points is None:
-        warnings = [w for w in warnings if not w.startswith("rotation-only")]
+    pts = None if points is None else np.asarray(points, np.float64).reshape(-1, 3)
+    up, doc, warnings = level_and_ground(traj, pts, {"scale": "relative"}, Settings(), video)
     return stabilising_rotations(traj.rotations, up), doc["up_source"], warnings
 
 
