@@ -111,7 +111,8 @@ class Light:
             "image_size": [int(self.image_size[0]), int(self.image_size[1])],
             "intensity": [float(v) for v in self.intensity],
             "intensity_note": "∫(L − B) dω over the light, RGB, map units"
-                              + (" (clipped LDR: a lower bound)" if self.saturated else ""),
+                              + (" (clipped LDR: a lower bound)" if self.saturated
+                                 and not self.extra.get("intensity_measured") else ""),
             "angular_radius_deg": float(np.degrees(self.angular_radius)),
             "solid_angle_sr": float(self.solid_angle),
             "peak": float(self.peak), "background": float(self.background),

@@ -49,7 +49,7 @@ from .levelling import level_and_ground
 
 TRACK_STAGE = "track"
 LIGHT_STAGE = "light"
-LIGHT_VERSION = 5            # bump when the light stage's outputs change meaning
+LIGHT_VERSION = 6            # bump when the light stage's outputs change meaning
 SCHEMA_VERSION = 1
 RUN_FIRST = "run `panocomp process PROJECT` first"
 NOMINAL_POINT_DISTANCE_M = 3.0   # probe spacing without a floor: a room's points are ~3 m away
@@ -300,8 +300,10 @@ def _user_lights(project, frame_size: tuple[int, int]):
         raise InputError(exc.message, project.json_path) from None
 
 
-def _refine_intensity(lights, probes_dir: Path, probes_doc: dict) -> None:
-    """A light found as a clipped LDR blob has no intensity: measure it in the probes' HDR maps."""
+def _refine_intensity(lights, probes_dir: Path, probes_doc: dict, floor_y: float | None = None) -> None:
+    """A light found as a clipped LDR blob has no intensity: a lamp's is read from the falloff of
+    the light it casts on the floor (``floor_y``, levelled world); otherwise, and for the sun, it
+    is measured in the probes' HDR maps."""
     from engine.geometry import angular_distance
     from engine.io import read_hdr_image
 
@@ -312,6 +314,8 @@ def _refine_intensity(lights, probes_dir: Path, probes_doc: dict) -> None:
     itm = ", ".join(probes_doc["itm"])
     for lt in lights:
         if not lt.saturated:
+            continue
+        if _intensity_from_floor(lt, maps, where, floor_y, float(probes_doc.get("nadir_mask_deg", 20.0))):
             continue
         # a lamp is seen from each probe along its own ray (the sun along one direction)
         dirs = [lt.direction if lt.position is None else _unit(lt.position - c) for c in where]
@@ -334,8 +338,34 @@ def _refine_intensity(lights, probes_dir: Path, probes_doc: dict) -> None:
             lt.extra["intensity_source"] = f"{how} the probe HDR ({itm}), {len(found)} probe(s)"
             if all(m == "inverse_srgb_fallback" for m in probes_doc["itm"]):
                 lt.extra["intensity_source"] += ": inverse sRGB only, a lower bound"
+            else:
+                lt.extra["intensity_measured"] = True
         else:
             lt.extra["intensity_source"] = "clipped LDR: unknown (lower bound)"
+
+
+def _intensity_from_floor(lt, maps, where, floor_y, nadir_mask_deg: float) -> bool:
+    """A lamp's intensity from the floor under it (lighting.floor_falloff), when the floor is known
+    and its falloff beats the clipped blob's lower bound in at least one probe."""
+    from .floor_falloff import fit_floor_falloff
+
+    if lt.position is None or floor_y is None:
+        return False
+    fits = [(fit_floor_falloff(m, c, lt.position, floor_y, nadir_mask_deg), c) for m, c in zip(maps, where)]
+    fits = [(f, c) for f, c in fits if f is not None]
+    if not fits:
+        return False
+    radiant = np.median(np.array([f.radiant_intensity for f, _ in fits]), axis=0)
+    at_probes = np.median(np.array([radiant / float(np.sum((lt.position - c) ** 2)) for _, c in fits]), axis=0)
+    if float(np.mean(at_probes)) <= float(np.mean(lt.intensity)):
+        return False                          # below what the clipped blob alone holds: not the lamp
+    lt.intensity = at_probes
+    lt.extra["radiant_intensity"] = [float(v) for v in radiant]
+    lt.extra["radiant_intensity_note"] = ("I, RGB map units × (SfM units)²: the irradiance at distance "
+                                          "d from the lamp is I / d²")
+    lt.extra["intensity_source"] = f"the falloff of its light on the floor, {len(fits)} probe(s)"
+    lt.extra["intensity_measured"] = True
+    return True
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -431,7 +461,7 @@ def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress 
     else:
         lights = estimate_key_light_video(video, s_rot, centres, max_lights=project.settings.max_lights,
                                           progress=progress.sub("key light") if progress else None)
-        _refine_intensity(lights, probes_dir, probes_doc)
+        _refine_intensity(lights, probes_dir, probes_doc, ground_doc.get("floor_y_levelled"))
         source = "estimated" if lights else "none"
         if not lights:
             warnings.append("no dominant light visible in the video: place the light by hand")

@@ -320,3 +320,34 @@ def test_a_lamps_intensity_is_read_along_each_probes_own_ray(tmp_path):
     stage._refine_intensity([lt], tmp_path, {"probes": probes, "itm": ["lighting.itm:blend"]})
     assert lt.extra["intensity_source"].endswith("2 probe(s)")
     np.testing.assert_allclose(lt.intensity, truth, rtol=0.1)
+
+
+def test_light_stage_measures_a_lamp_by_the_floor_it_lights(tmp_path):
+    """A synthetic lamp room (SfM from ground truth, so the levelled world is the scene's, in
+    metres): the lamp is triangulated and its intensity read from the floor's falloff, within a
+    factor of 2 of the renderer's (the inverse tone mapped probes alone hold about 1 % of it:
+    bench/results/lamp_intensity.md)."""
+    from engine.io import read_ply
+    from engine.synth import render_synthetic
+
+    out = tmp_path / "l11"
+    render_synthetic(out, path="circle_jitter", frames=30, width=256, seed=11, light="lamp",
+                     samples=2, env_width=64)
+    doc = json.loads((out / "scene.json").read_text())
+    project = create_project(tmp_path / "proj", out / "video.mp4")
+    traj = read_tum(out / "groundtruth.tum")
+    pts, _ = read_ply(out / "points.ply")
+    write_track_entry(project, traj, pts)
+    res = stage.run_light(project)
+    lt = json.loads((res.path / "lights.json").read_text())["lights"][0]
+    probes = json.loads((res.path / "probes" / "probes.json").read_text())["probes"]
+    lamp = np.array(doc["light"]["lamp_position"])
+    truth = doc["tone"]["exposure"] * np.array(doc["light"]["lamp_intensity"])
+    at_probes = np.median([truth / np.sum((lamp - traj.centres[p["frame"]]) ** 2) for p in probes], axis=0)
+    ratio = float(np.mean(lt["intensity"]) / np.mean(at_probes))
+    radiant = float(np.mean(lt["radiant_intensity"]) / np.mean(truth))
+    print(f"lamp room: {lt['intensity_source']}; estimated / true: irradiance at the probes "
+          f"{ratio:.2f}, radiant intensity {radiant:.2f}")
+    assert lt["kind"] == "lamp" and np.linalg.norm(np.array(lt["position"]) - lamp) < 0.1
+    assert lt["intensity_source"].startswith("the falloff of its light on the floor")
+    assert 0.5 < ratio < 2.0 and 0.5 < radiant < 2.0

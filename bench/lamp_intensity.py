@@ -1,0 +1,129 @@
+"""Benchmark: a lamp's intensity as the light stage reports it, against the renderer's truth.
+
+For each seed a synthetic lamp-lit room (``panocomp synth --light lamp``, 90 frames, 512×256) is
+made into a project (camera height given, as a user who measured the rig) and processed. The
+key light is then refined twice from the same probes and lamp position:
+
+- ``probe HDR``: the lamp's energy in the inverse-tone-mapped probe maps (what the light stage did
+  before lighting.floor_falloff);
+- ``floor falloff``: the slope over intercept of the floor's radiance against cos θ / r².
+
+Reported: estimated / true irradiance from the lamp at the probes (luminance; median over the
+probes for the truth, exposure × I / d² with the renderer's exposure — its tone curve is close to
+linear below the clip), and the lamp's colour error (angle between RGB vectors). Run by hand:
+``python bench/lamp_intensity.py [--seeds 5 11 21 …]``; results go to bench/results/.
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.append(str(ROOT / "bench"))  # after ROOT: bench/lighting.py must not shadow lighting/
+
+from common import machine  # noqa: E402
+
+LUMA = np.array([0.2126, 0.7152, 0.0722])
+DEFAULT_SEEDS = [200, 201, 202, 203, 204, 205, 206, 207]   # not the rooms the thresholds were set on (5–96)
+
+
+def one_room(seed: int, tmp: Path) -> dict:
+    from engine.geometry import read_tum
+    from engine.io import load_npz
+    from engine.project import create_project, load_project, save_project
+    from engine.synth import render_synthetic
+    from engine.video import probe_video
+    from lighting.key_light import estimate_key_light_video
+    from lighting.probes import load_probes
+    from lighting.stage import _refine_intensity, light_result, run_process
+
+    root = tmp / f"room{seed}"
+    res = render_synthetic(root / "footage", path="circle_jitter", frames=90, width=512, seed=seed,
+                           light="lamp", samples=2, env_width=128)
+    project = create_project(root, res.video, video_info=probe_video(res.video).to_dict(), force=True)
+    project.settings.camera_height_m = float(res.scene["camera_height"])
+    save_project(project)
+    t = time.perf_counter()
+    run_process(load_project(root))
+    process_s = time.perf_counter() - t
+    entry = light_result(load_project(root))
+    ground = json.loads((entry / "ground.json").read_text())
+    stab = load_npz(entry / "stabilisation.npz")
+    levelled = read_tum(entry / "trajectory_levelled.tum")
+    found = estimate_key_light_video(res.video, stab["rotations"], levelled.centres, max_lights=1)
+    lamps = [lt for lt in found if lt.position is not None]
+    scene = res.scene
+    truth = scene["tone"]["exposure"] * np.asarray(scene["light"]["lamp_intensity"], np.float64)
+    gt_pos = np.asarray(scene["light"]["lamp_position"], np.float64)
+    gt_traj = read_tum(root / "footage" / "groundtruth.tum")
+    probes_doc = load_probes(entry / "probes")
+    d2 = np.array([np.sum((gt_pos - gt_traj.centres[pr["frame"]]) ** 2) for pr in probes_doc["probes"]])
+    true_at_probes = np.median(truth[None, :] / d2[:, None], axis=0)
+    row = {"seed": seed, "process_s": round(process_s, 1), "lamp_found": bool(lamps),
+           "true_at_probes": true_at_probes.tolist()}
+    if not lamps:
+        return row
+    for name, floor in (("probe_hdr", None), ("floor_falloff", ground.get("floor_y_levelled"))):
+        lights = copy.deepcopy(lamps[:1])
+        _refine_intensity(lights, entry / "probes", probes_doc, floor)
+        est = np.asarray(lights[0].intensity, np.float64)
+        cos = float(est @ true_at_probes / max(np.linalg.norm(est) * np.linalg.norm(true_at_probes), 1e-30))
+        row[name] = {"ratio": float(est @ LUMA / (true_at_probes @ LUMA)),
+                     "colour_error_deg": float(np.degrees(np.arccos(np.clip(cos, -1, 1)))),
+                     "source": lights[0].extra.get("intensity_source")}
+    return row
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, nargs="+", default=DEFAULT_SEEDS)
+    ap.add_argument("--out", default=str(ROOT / "bench" / "results"))
+    args = ap.parse_args(argv)
+    with tempfile.TemporaryDirectory() as tmp:
+        rows = []
+        for s in args.seeds:
+            rows.append(one_room(s, Path(tmp)))
+            print(json.dumps(rows[-1]), flush=True)
+    summary = {}
+    for name in ("probe_hdr", "floor_falloff"):
+        r = np.array([row[name]["ratio"] for row in rows if name in row])
+        c = np.array([row[name]["colour_error_deg"] for row in rows if name in row])
+        if len(r):
+            summary[name] = {"n": int(len(r)), "median_ratio": float(np.median(r)),
+                             "median_abs_log2_ratio": float(np.median(np.abs(np.log2(r)))),
+                             "worst_ratio": float(r[np.argmax(np.abs(np.log(r)))]),
+                             "median_colour_error_deg": float(np.median(c))}
+    doc = {"machine": machine(), "rows": rows, "summary": summary}
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "lamp_intensity.json").write_text(json.dumps(doc, indent=1) + "\n")
+    lines = ["# Lamp intensity in synthetic lamp rooms", "",
+             f"- machine: {doc['machine']['cpu']}, {doc['machine']['cores']} cores; "
+             f"{doc['machine']['date']}; `{doc['machine']['command']}`",
+             "- ratio: estimated / true irradiance from the lamp at the probes (luminance); "
+             "colour: angle between the RGB vectors", "",
+             "| method | rooms | median ratio | median abs log2 ratio | worst ratio | median colour error (°) |",
+             "|---|---|---|---|---|---|"]
+    for name, s in summary.items():
+        lines.append(f"| {name} | {s['n']} | {s['median_ratio']:.3f} | {s['median_abs_log2_ratio']:.2f} | "
+                     f"{s['worst_ratio']:.3f} | {s['median_colour_error_deg']:.1f} |")
+    lines += ["", "| seed | probe HDR ratio | floor falloff ratio | floor source |", "|---|---|---|---|"]
+    for row in rows:
+        a, b = row.get("probe_hdr"), row.get("floor_falloff")
+        lines.append(f"| {row['seed']} | {a['ratio']:.3f} | {b['ratio']:.3f} | {b['source']} |" if a and b
+                     else f"| {row['seed']} | no lamp found | | |")
+    (out / "lamp_intensity.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
