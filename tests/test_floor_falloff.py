@@ -91,3 +91,18 @@ def test_light_stage_prefers_the_floor_to_the_clipped_blob(tmp_path):
     stage._refine_intensity([lt], tmp_path, doc, None)
     assert not lt.extra["intensity_source"].startswith("the falloff")
     assert float(np.mean(lt.intensity)) < 0.2 * float(np.mean(truth))
+
+
+def test_a_glossy_floors_highlight_does_not_bias_the_fit():
+    """The lamp's mirror image in a semi-glossy floor lands in one or two bins of g: the per-bin
+    medians and the Theil–Sen line keep it out."""
+    lamp, c, inten = np.array([2.5, 1.0, -1.5]), np.zeros(3), np.array([20.0, 16.0, 11.0])
+    img = probe_map(c, lamp, inten)
+    d = pixel_grid_bearings(img.shape[1], img.shape[0])
+    mirror = np.array([lamp[0], 2 * FLOOR_Y - lamp[1], lamp[2]]) - c
+    lobe = d @ (mirror / np.linalg.norm(mirror))
+    k = np.cos(np.deg2rad(15.0))
+    img[lobe > k] += (0.5 * (lobe[lobe > k] - k) / (1 - k))[:, None].astype(np.float32)
+    fit = fit_floor_falloff(img, c, lamp, FLOOR_Y)
+    assert fit is not None
+    np.testing.assert_allclose(fit.radiant_intensity, inten, rtol=0.05)
