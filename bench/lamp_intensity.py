@@ -67,8 +67,10 @@ def one_room(seed: int, tmp: Path) -> dict:
     probes_doc = load_probes(entry / "probes")
     d2 = np.array([np.sum((gt_pos - gt_traj.centres[pr["frame"]]) ** 2) for pr in probes_doc["probes"]])
     true_at_probes = np.median(truth[None, :] / d2[:, None], axis=0)
+    written = json.loads((entry / "lights.json").read_text())["lights"]
     row = {"seed": seed, "process_s": round(process_s, 1), "lamp_found": bool(lamps),
-           "true_at_probes": true_at_probes.tolist()}
+           "true_at_probes": true_at_probes.tolist(),
+           "lights_json": [(lt["kind"], lt.get("found_by", "seen")) for lt in written]}
     if not lamps:
         return row
     for name, floor in (("probe_hdr", None), ("floor_falloff", ground.get("floor_y_levelled"))):
@@ -115,11 +117,13 @@ def main(argv=None) -> int:
     for name, s in summary.items():
         lines.append(f"| {name} | {s['n']} | {s['median_ratio']:.3f} | {s['median_abs_log2_ratio']:.2f} | "
                      f"{s['worst_ratio']:.3f} | {s['median_colour_error_deg']:.1f} |")
-    lines += ["", "| seed | probe HDR ratio | floor falloff ratio | floor source |", "|---|---|---|---|"]
+    lines += ["", "| seed | probe HDR ratio | floor falloff ratio | floor source | lights.json |",
+              "|---|---|---|---|---|"]
     for row in rows:
         a, b = row.get("probe_hdr"), row.get("floor_falloff")
-        lines.append(f"| {row['seed']} | {a['ratio']:.3f} | {b['ratio']:.3f} | {b['source']} |" if a and b
-                     else f"| {row['seed']} | no lamp found | | |")
+        kinds = ", ".join(k if how == "seen" else f"{k} ({how})" for k, how in row["lights_json"])
+        lines.append(f"| {row['seed']} | {a['ratio']:.3f} | {b['ratio']:.3f} | {b['source']} | {kinds} |" if a and b
+                     else f"| {row['seed']} | no lamp found | | | {kinds} |")
     (out / "lamp_intensity.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0

@@ -21,9 +21,9 @@ import numpy as np
 
 from engine.geometry import pixel_grid_bearings
 
+from .key_light import LUMA
 from .sh import solid_angles
 
-LUMA = np.array([0.2126, 0.7152, 0.0722])
 MIN_DEPRESSION_DEG = 15.0     # floor pixels at least this far below the horizon (grazing ones blur)
 NADIR_MARGIN_DEG = 5.0        # beyond the filled tripod hole
 MAX_REACH = 2.0               # floor points within this many camera heights (horizontally)

@@ -15,7 +15,10 @@
                                world direction by), ``levelling`` L, ``up`` (SfM world)
   ``trajectory_levelled.tum``  the camera path in the levelled world (L·R_wc, L·c)
   ``probes/``                  probes.json, probe_XX.exr, probe_XX_ggx.npz (lighting.probes)
-  ``lights.json``              key light(s), levelled world (estimated, or the user's)
+  ``lights.json``              key light(s), levelled world (estimated, or the user's): the
+                               video's lights (lighting.key_light); a sun never in view from its
+                               sunlit floor patch (lighting.sun_patch); a lamp's intensity from
+                               the floor it lights (lighting.floor_falloff)
   ``report.json``              timings, sources, warnings
   ===========================  =================================================================
 
@@ -49,7 +52,7 @@ from .levelling import level_and_ground
 
 TRACK_STAGE = "track"
 LIGHT_STAGE = "light"
-LIGHT_VERSION = 6            # bump when the light stage's outputs change meaning
+LIGHT_VERSION = 7            # bump when the light stage's outputs change meaning
 SCHEMA_VERSION = 1
 RUN_FIRST = "run `panocomp process PROJECT` first"
 NOMINAL_POINT_DISTANCE_M = 3.0   # probe spacing without a floor: a room's points are ~3 m away
@@ -300,20 +303,27 @@ def _user_lights(project, frame_size: tuple[int, int]):
         raise InputError(exc.message, project.json_path) from None
 
 
-def _refine_intensity(lights, probes_dir: Path, probes_doc: dict, floor_y: float | None = None) -> None:
+def _probe_maps(probes_dir: Path, probes_doc: dict) -> list[np.ndarray]:
+    from engine.io import read_hdr_image
+
+    return [read_hdr_image(probes_dir / pr["exr"]) for pr in probes_doc["probes"]]
+
+
+def _refine_intensity(lights, probes_dir: Path, probes_doc: dict, floor_y: float | None = None,
+                      maps: list[np.ndarray] | None = None) -> None:
     """A light found as a clipped LDR blob has no intensity: a lamp's is read from the falloff of
     the light it casts on the floor (``floor_y``, levelled world); otherwise, and for the sun, it
-    is measured in the probes' HDR maps."""
+    is measured in the probes' HDR maps (``maps``, read from ``probes_dir`` when not given).
+    Lights that already say where their intensity comes from are left alone."""
     from engine.geometry import angular_distance
-    from engine.io import read_hdr_image
 
     from .key_light import energy_around, estimate_key_light
 
-    maps = [read_hdr_image(probes_dir / pr["exr"]) for pr in probes_doc["probes"]]
+    maps = _probe_maps(probes_dir, probes_doc) if maps is None else maps
     where = [np.asarray(pr["position"], np.float64) for pr in probes_doc["probes"]]
     itm = ", ".join(probes_doc["itm"])
     for lt in lights:
-        if not lt.saturated:
+        if not lt.saturated or "intensity_source" in lt.extra:
             continue
         if _intensity_from_floor(lt, maps, where, floor_y, float(probes_doc.get("nadir_mask_deg", 20.0))):
             continue
@@ -387,6 +397,7 @@ def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress 
     from .key_light import estimate_key_light_video
     from .probes import DEFAULT_PROBE_WIDTH, DEFAULT_SPACING_M, build_probes
     from .stabilise import levelling_rotation, viewport_sampling_rotation
+    from .sun_patch import sun_through_window
 
     t0 = time.perf_counter()
     timings: dict[str, float] = {}
@@ -461,7 +472,20 @@ def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress 
     else:
         lights = estimate_key_light_video(video, s_rot, centres, max_lights=project.settings.max_lights,
                                           progress=progress.sub("key light") if progress else None)
-        _refine_intensity(lights, probes_dir, probes_doc, ground_doc.get("floor_y_levelled"))
+        maps = _probe_maps(probes_dir, probes_doc)
+        floor_y = ground_doc.get("floor_y_levelled")
+        if not any(lt.kind == "sun" for lt in lights):
+            # indoors the sun is seen, if at all, only from inside its beam: find its patch
+            ceiling = float(np.percentile(points @ lev[1], 98)) if len(points) >= 30 else None
+            sun = sun_through_window(maps, [pr["position"] for pr in probes_doc["probes"]], floor_y,
+                                     float(probes_doc.get("nadir_mask_deg", 20.0)), (info.width, info.height),
+                                     ceiling_y=ceiling)
+            if sun is not None:
+                lights = ([sun] + lights)[:project.settings.max_lights]
+                warnings.append("the sun is not in view: its direction comes from the sunlit patch on the "
+                                "floor and the window it comes through"
+                                + (" (the patch clips: its intensity is a lower bound)" if sun.saturated else ""))
+        _refine_intensity(lights, probes_dir, probes_doc, floor_y, maps)
         source = "estimated" if lights else "none"
         if not lights:
             warnings.append("no dominant light visible in the video: place the light by hand")

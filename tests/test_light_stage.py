@@ -351,3 +351,29 @@ def test_light_stage_measures_a_lamp_by_the_floor_it_lights(tmp_path):
     assert lt["kind"] == "lamp" and np.linalg.norm(np.array(lt["position"]) - lamp) < 0.1
     assert lt["intensity_source"].startswith("the falloff of its light on the floor")
     assert 0.5 < ratio < 2.0 and 0.5 < radiant < 2.0
+
+
+def test_light_stage_finds_the_sun_through_a_window_by_its_patch(tmp_path):
+    """A synthetic sun room whose camera never stands in the sun's beam (SfM from ground truth):
+    no frame shows the sun, but the sunlit patch on the floor and the window behind it give its
+    direction (bench/results/sun_rooms.md)."""
+    from engine.io import read_ply
+    from engine.synth import render_synthetic
+
+    out = tmp_path / "s22"
+    render_synthetic(out, path="circle_jitter", frames=30, width=384, seed=22, light="sun",
+                     samples=2, env_width=64)
+    doc = json.loads((out / "scene.json").read_text())
+    project = create_project(tmp_path / "proj", out / "video.mp4")
+    traj = read_tum(out / "groundtruth.tum")
+    pts, _ = read_ply(out / "points.ply")
+    write_track_entry(project, traj, pts)
+    res = stage.run_light(project)
+    lights = json.loads((res.path / "lights.json").read_text())["lights"]
+    rep = json.loads((res.path / "report.json").read_text())
+    assert lights and lights[0]["kind"] == "sun"
+    assert lights[0]["found_by"] == "the patch of floor it lights through a window"
+    err = np.degrees(angular_distance(np.array(lights[0]["direction"]), doc["light"]["sun_direction"]))
+    print(f"sun room: sun from its floor patch {err:.2f}° off; {rep['warnings']}")
+    assert err < 5.0
+    assert any("sunlit patch" in w for w in rep["warnings"])

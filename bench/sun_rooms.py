@@ -1,0 +1,116 @@
+"""Benchmark: the key light of synthetic sun rooms, where the sun shines in through a window.
+
+For each seed a sun-lit room (``panocomp synth --light sun``, 40 frames, 640×320) is made into a
+project and processed (tracking and SfM included). Reported per room: how many frames have the
+sun in view through the window (from the ground truth), what ``lights.json`` holds first and how
+it was found, and its direction error against the renderer's sun, after rotating the levelled
+world onto the scene's (the rotation that best maps the stabilising rotations onto the true
+camera rotations). Run by hand: ``python bench/sun_rooms.py [--seeds …]``; results go to
+bench/results/.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.append(str(ROOT / "bench"))  # after ROOT: bench/lighting.py must not shadow lighting/
+
+from common import machine  # noqa: E402
+
+DEFAULT_SEEDS = list(range(320, 330))   # not the rooms the method was developed on (11–28, 300–319)
+
+
+def frames_with_sun_in_view(scene: dict, centres: np.ndarray) -> int:
+    """Frames whose camera sees the sun through the window (boxes ignored)."""
+    win, sun = scene["scene"]["window"], np.asarray(scene["light"]["sun_direction"], np.float64)
+    ax, hax = {"x": 0, "z": 2}[win["axis"]], {"x": 0, "z": 2}[win["h_axis"]]
+    if abs(sun[ax]) < 1e-9:
+        return 0
+    t = (win["plane"] - centres[:, ax]) / sun[ax]
+    p = centres + t[:, None] * sun
+    inside = ((t > 0) & (p[:, hax] >= win["h_range"][0]) & (p[:, hax] <= win["h_range"][1])
+              & (p[:, 1] >= win["y_range"][0]) & (p[:, 1] <= win["y_range"][1]))
+    return int(inside.sum())
+
+
+def one_room(seed: int, tmp: Path) -> dict:
+    from engine.geometry import angular_distance, read_tum
+    from engine.io import load_npz
+    from engine.project import create_project, load_project, save_project
+    from engine.synth import render_synthetic
+    from engine.video import probe_video
+    from lighting.stage import light_result, run_process
+
+    root = tmp / f"room{seed}"
+    res = render_synthetic(root / "footage", path="circle_jitter", frames=40, width=640, seed=seed,
+                           light="sun", samples=2, env_width=64)
+    project = create_project(root, res.video, video_info=probe_video(res.video).to_dict(), force=True)
+    save_project(project)
+    t = time.perf_counter()
+    run_process(load_project(root))
+    process_s = time.perf_counter() - t
+    entry = light_result(load_project(root))
+    gt = read_tum(root / "footage" / "groundtruth.tum")
+    row = {"seed": seed, "process_s": round(process_s, 1),
+           "frames_with_sun_in_view": frames_with_sun_in_view(res.scene, gt.centres),
+           "sun_elevation_deg": float(res.scene["light"]["sun_elevation_deg"])}
+    lights = json.loads((entry / "lights.json").read_text())["lights"]
+    if not lights:
+        return {**row, "found": None}
+    stab = load_npz(entry / "stabilisation.npz")["rotations"]
+    u, _, vt = np.linalg.svd(np.einsum("nij,nkj->ik", gt.rotations, stab))
+    to_scene = u @ np.diag([1.0, 1.0, np.linalg.det(u @ vt)]) @ vt
+    first = lights[0]
+    err = float(np.degrees(angular_distance(to_scene @ np.asarray(first["direction"]),
+                                            np.asarray(res.scene["light"]["sun_direction"]))))
+    return {**row, "found": first["kind"], "found_by": first.get("found_by", "the sun itself, in view"),
+            "error_deg": err}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, nargs="+", default=DEFAULT_SEEDS)
+    ap.add_argument("--out", default=str(ROOT / "bench" / "results"))
+    args = ap.parse_args(argv)
+    with tempfile.TemporaryDirectory() as tmp:
+        rows = []
+        for s in args.seeds:
+            rows.append(one_room(s, Path(tmp)))
+            print(json.dumps(rows[-1]), flush=True)
+    suns = [r for r in rows if r.get("found") == "sun"]
+    errs = np.array([r["error_deg"] for r in suns]) if suns else np.zeros(0)
+    summary = {"rooms": len(rows), "sun_found": len(suns),
+               "median_error_deg": float(np.median(errs)) if len(errs) else None,
+               "share_within_5deg": float(np.mean(errs <= 5.0)) if len(errs) else None}
+    doc = {"machine": machine(), "rows": rows, "summary": summary}
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "sun_rooms.json").write_text(json.dumps(doc, indent=1) + "\n")
+    med = summary["median_error_deg"]
+    lines = ["# Key light of synthetic sun rooms", "",
+             f"- machine: {doc['machine']['cpu']}, {doc['machine']['cores']} cores; "
+             f"{doc['machine']['date']}; `{doc['machine']['command']}`",
+             f"- sun found in {summary['sun_found']} of {summary['rooms']} rooms; median direction error "
+             + (f"{med:.1f}°" if med is not None else "n/a")
+             + (f", {summary['share_within_5deg']:.0%} within 5°" if med is not None else ""), "",
+             "| seed | sun elevation (°) | frames with the sun in view | first light | found by | error (°) |",
+             "|---|---|---|---|---|---|"]
+    for r in rows:
+        e = f"{r['error_deg']:.1f}" if "error_deg" in r else ""
+        lines.append(f"| {r['seed']} | {r['sun_elevation_deg']:.1f} | {r['frames_with_sun_in_view']} | "
+                     f"{r.get('found') or 'none'} | {r.get('found_by', '')} | {e} |")
+    (out / "sun_rooms.md").write_text("\n".join(lines) + "\n")
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
