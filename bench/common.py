@@ -1,4 +1,5 @@
-"""What every benchmark result records: the machine, the command and the date."""
+"""What every benchmark result records (the machine, the command and the date), and the processed
+synthetic room the light benchmarks share."""
 from __future__ import annotations
 
 import os
@@ -20,3 +21,25 @@ def machine() -> dict:
     return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
             "platform": platform.platform(), "date": date.today().isoformat(),
             "command": " ".join(["python", Path(sys.argv[0]).as_posix()] + sys.argv[1:])}
+
+
+def processed_synthetic_room(root: Path, seed: int, light: str, frames: int, width: int,
+                             camera_height_known: bool = False, env_width: int = 64):
+    """``panocomp synth`` a room into ``root/footage``, make it a project and process it (tracking
+    and SfM included). Returns (render result, light cache entry, process seconds)."""
+    import time
+
+    from engine.project import create_project, load_project, save_project
+    from engine.synth import render_synthetic
+    from engine.video import probe_video
+    from lighting.stage import light_result, run_process
+
+    res = render_synthetic(root / "footage", path="circle_jitter", frames=frames, width=width, seed=seed,
+                           light=light, samples=2, env_width=env_width)
+    project = create_project(root, res.video, video_info=probe_video(res.video).to_dict(), force=True)
+    if camera_height_known:           # as a user who measured the rig
+        project.settings.camera_height_m = float(res.scene["camera_height"])
+    save_project(project)
+    t = time.perf_counter()
+    run_process(load_project(root))
+    return res, light_result(load_project(root)), time.perf_counter() - t

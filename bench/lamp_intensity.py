@@ -20,7 +20,6 @@ import copy
 import json
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.append(str(ROOT / "bench"))  # after ROOT: bench/lighting.py must not shadow lighting/
 
-from common import machine  # noqa: E402
+from common import machine, processed_synthetic_room  # noqa: E402
 
 LUMA = np.array([0.2126, 0.7152, 0.0722])
 DEFAULT_SEEDS = [200, 201, 202, 203, 204, 205, 206, 207]   # not the rooms the thresholds were set on (5–96)
@@ -38,23 +37,13 @@ DEFAULT_SEEDS = [200, 201, 202, 203, 204, 205, 206, 207]   # not the rooms the t
 def one_room(seed: int, tmp: Path) -> dict:
     from engine.geometry import read_tum
     from engine.io import load_npz
-    from engine.project import create_project, load_project, save_project
-    from engine.synth import render_synthetic
-    from engine.video import probe_video
     from lighting.key_light import estimate_key_light_video
     from lighting.probes import load_probes
-    from lighting.stage import _refine_intensity, light_result, run_process
+    from lighting.stage import _refine_intensity
 
     root = tmp / f"room{seed}"
-    res = render_synthetic(root / "footage", path="circle_jitter", frames=90, width=512, seed=seed,
-                           light="lamp", samples=2, env_width=128)
-    project = create_project(root, res.video, video_info=probe_video(res.video).to_dict(), force=True)
-    project.settings.camera_height_m = float(res.scene["camera_height"])
-    save_project(project)
-    t = time.perf_counter()
-    run_process(load_project(root))
-    process_s = time.perf_counter() - t
-    entry = light_result(load_project(root))
+    res, entry, process_s = processed_synthetic_room(root, seed, "lamp", frames=90, width=512,
+                                                     camera_height_known=True, env_width=128)
     ground = json.loads((entry / "ground.json").read_text())
     stab = load_npz(entry / "stabilisation.npz")
     levelled = read_tum(entry / "trajectory_levelled.tum")

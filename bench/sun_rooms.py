@@ -14,7 +14,6 @@ import argparse
 import json
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.append(str(ROOT / "bench"))  # after ROOT: bench/lighting.py must not shadow lighting/
 
-from common import machine  # noqa: E402
+from common import machine, processed_synthetic_room  # noqa: E402
 
 DEFAULT_SEEDS = list(range(320, 330))   # not the rooms the method was developed on (11–28, 300–319)
 
@@ -44,20 +43,9 @@ def frames_with_sun_in_view(scene: dict, centres: np.ndarray) -> int:
 def one_room(seed: int, tmp: Path) -> dict:
     from engine.geometry import angular_distance, read_tum
     from engine.io import load_npz
-    from engine.project import create_project, load_project, save_project
-    from engine.synth import render_synthetic
-    from engine.video import probe_video
-    from lighting.stage import light_result, run_process
 
     root = tmp / f"room{seed}"
-    res = render_synthetic(root / "footage", path="circle_jitter", frames=40, width=640, seed=seed,
-                           light="sun", samples=2, env_width=64)
-    project = create_project(root, res.video, video_info=probe_video(res.video).to_dict(), force=True)
-    save_project(project)
-    t = time.perf_counter()
-    run_process(load_project(root))
-    process_s = time.perf_counter() - t
-    entry = light_result(load_project(root))
+    res, entry, process_s = processed_synthetic_room(root, seed, "sun", frames=40, width=640)
     gt = read_tum(root / "footage" / "groundtruth.tum")
     row = {"seed": seed, "process_s": round(process_s, 1),
            "frames_with_sun_in_view": frames_with_sun_in_view(res.scene, gt.centres),

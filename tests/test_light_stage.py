@@ -266,21 +266,26 @@ def test_light_never_uses_the_tracking_of_a_video_that_has_changed(tmp_path):
 # the whole chain on a synthetic render (sun through a window, ground-truth SfM)
 
 
+def light_stage_on_synthetic_room(tmp_path, seed: int, light: str = "sun", width: int = 256):
+    """A 30-frame ``panocomp synth`` room with SfM results from its ground truth (so the levelled
+    world is the scene's, in metres), through the light stage: (scene.json, trajectory, result)."""
+    from engine.io import read_ply
+    from engine.synth import render_synthetic
+
+    out = tmp_path / f"{light}{seed}"
+    render_synthetic(out, path="circle_jitter", frames=30, width=width, seed=seed, light=light,
+                     samples=2, env_width=64)
+    project = create_project(tmp_path / "proj", out / "video.mp4")
+    traj = read_tum(out / "groundtruth.tum")
+    pts, _ = read_ply(out / "points.ply")
+    write_track_entry(project, traj, pts)
+    return json.loads((out / "scene.json").read_text()), traj, stage.run_light(project)
+
+
 @gl
 @pytest.mark.gl
 def test_light_stage_on_a_synthetic_sunny_room(tmp_path):
-    from engine.synth import render_synthetic
-
-    out = tmp_path / "s29"
-    render_synthetic(out, path="circle_jitter", frames=30, width=256, seed=29, samples=2, env_width=64)
-    doc = json.loads((out / "scene.json").read_text())
-    project = create_project(tmp_path / "proj", out / "video.mp4")
-    traj = read_tum(out / "groundtruth.tum")
-    from engine.io import read_ply
-
-    pts, _ = read_ply(out / "points.ply")
-    write_track_entry(project, traj, pts)
-    res = stage.run_light(project)
+    doc, traj, res = light_stage_on_synthetic_room(tmp_path, 29)
     ground = json.loads((res.path / "ground.json").read_text())
     lights = json.loads((res.path / "lights.json").read_text())["lights"]
     up_err = np.degrees(angular_distance(np.array(ground["up"]), [0, 1, 0]))
@@ -322,23 +327,13 @@ def test_a_lamps_intensity_is_read_along_each_probes_own_ray(tmp_path):
     np.testing.assert_allclose(lt.intensity, truth, rtol=0.1)
 
 
+@gl
+@pytest.mark.gl
 def test_light_stage_measures_a_lamp_by_the_floor_it_lights(tmp_path):
-    """A synthetic lamp room (SfM from ground truth, so the levelled world is the scene's, in
-    metres): the lamp is triangulated and its intensity read from the floor's falloff, within a
+    """A synthetic lamp room: the lamp is triangulated and its intensity read from the floor's falloff, within a
     factor of 2 of the renderer's (the inverse tone mapped probes alone hold about 1 % of it:
     bench/results/lamp_intensity.md)."""
-    from engine.io import read_ply
-    from engine.synth import render_synthetic
-
-    out = tmp_path / "l11"
-    render_synthetic(out, path="circle_jitter", frames=30, width=256, seed=11, light="lamp",
-                     samples=2, env_width=64)
-    doc = json.loads((out / "scene.json").read_text())
-    project = create_project(tmp_path / "proj", out / "video.mp4")
-    traj = read_tum(out / "groundtruth.tum")
-    pts, _ = read_ply(out / "points.ply")
-    write_track_entry(project, traj, pts)
-    res = stage.run_light(project)
+    doc, traj, res = light_stage_on_synthetic_room(tmp_path, 11, "lamp")
     lt = json.loads((res.path / "lights.json").read_text())["lights"][0]
     probes = json.loads((res.path / "probes" / "probes.json").read_text())["probes"]
     lamp = np.array(doc["light"]["lamp_position"])
@@ -353,22 +348,12 @@ def test_light_stage_measures_a_lamp_by_the_floor_it_lights(tmp_path):
     assert 0.5 < ratio < 2.0 and 0.5 < radiant < 2.0
 
 
+@gl
+@pytest.mark.gl
 def test_light_stage_finds_the_sun_through_a_window_by_its_patch(tmp_path):
-    """A synthetic sun room whose camera never stands in the sun's beam (SfM from ground truth):
-    no frame shows the sun, but the sunlit patch on the floor and the window behind it give its
+    """A synthetic sun room whose camera never stands in the sun's beam: no frame shows the sun, but the sunlit patch on the floor and the window behind it give its
     direction (bench/results/sun_rooms.md)."""
-    from engine.io import read_ply
-    from engine.synth import render_synthetic
-
-    out = tmp_path / "s22"
-    render_synthetic(out, path="circle_jitter", frames=30, width=384, seed=22, light="sun",
-                     samples=2, env_width=64)
-    doc = json.loads((out / "scene.json").read_text())
-    project = create_project(tmp_path / "proj", out / "video.mp4")
-    traj = read_tum(out / "groundtruth.tum")
-    pts, _ = read_ply(out / "points.ply")
-    write_track_entry(project, traj, pts)
-    res = stage.run_light(project)
+    doc, _, res = light_stage_on_synthetic_room(tmp_path, 22, "sun", width=384)
     lights = json.loads((res.path / "lights.json").read_text())["lights"]
     rep = json.loads((res.path / "report.json").read_text())
     assert lights and lights[0]["kind"] == "sun"
