@@ -29,6 +29,7 @@ NADIR_MARGIN_DEG = 5.0        # beyond the filled tripod hole
 MAX_REACH = 2.0               # floor points within this many camera heights (horizontally)
 LAMP_CUT_DEG = 6.0            # the lamp's clipped blob and its bloom, left out of E_amb
 BINS = 16
+BACKFIT_ROUNDS = 4           # several lamps on one floor: rounds of fitting each to the others' rest
 MIN_PIXELS_PER_BIN = 30
 MIN_G_SPREAD = 1.5            # the floor must see g vary by this factor
 MIN_INLIERS = 0.5             # share of the bins within INLIER_TOLERANCE of the line
@@ -70,18 +71,32 @@ def _binned_line(g: np.ndarray, val: np.ndarray, edges: np.ndarray) -> tuple[flo
     return float(intercept), float(slope), share
 
 
-def fit_floor_falloff(hdr: np.ndarray, probe_position, lamp_position, floor_y: float,
-                      nadir_mask_deg: float = 20.0) -> FloorFit | None:
-    """The lamp's radiant intensity from one world-aligned (levelled, y up) probe map, or None
-    when the floor seen from the probe does not show the lamp's falloff clearly enough."""
+def _backfit(gs: list[np.ndarray], y: np.ndarray, edges: list[np.ndarray], rounds: int):
+    """Per lamp (α, β, inlier share) of y = α + Σ β_k g_k: each lamp's line is fitted to what
+    the others leave (backfitting an additive model); None for a lamp whose line fails."""
+    slopes = np.zeros(len(gs))
+    fits: list[tuple[float, float, float] | None] = [None] * len(gs)
+    for _ in range(rounds):
+        for k, g in enumerate(gs):
+            others = sum(slopes[j] * gs[j] for j in range(len(gs)) if j != k) if len(gs) > 1 else 0.0
+            fits[k] = _binned_line(g, y - others, edges[k])
+            slopes[k] = fits[k][1] if fits[k] is not None and fits[k][1] > 0 else 0.0
+    return fits
+
+
+def fit_lamps_on_floor(hdr: np.ndarray, probe_position, lamp_positions, floor_y: float,
+                       nadir_mask_deg: float = 20.0) -> list[FloorFit | None]:
+    """Each lamp's radiant intensity from one world-aligned (levelled, y up) probe map — None for
+    a lamp whose falloff the floor seen from the probe does not show clearly enough. Lamps that
+    light the same floor are fitted together (each one's line to what the others leave)."""
     lin = np.asarray(hdr, np.float64)[..., :3]
     h, w = lin.shape[:2]
     c = np.asarray(probe_position, np.float64).reshape(3)
-    p = np.asarray(lamp_position, np.float64).reshape(3)
+    lamps = np.asarray(lamp_positions, np.float64).reshape(-1, 3)
+    out: list[FloorFit | None] = [None] * len(lamps)
     height = float(c[1] - floor_y)
-    lamp_height = float(p[1] - floor_y)
-    if not (np.isfinite(height) and np.isfinite(lamp_height)) or height <= 0 or lamp_height <= 0:
-        return None
+    if not np.isfinite(height) or height <= 0:
+        return out
     d = pixel_grid_bearings(w, h)
     omega = np.broadcast_to(solid_angles(w, h)[:, None], (h, w))
     down = (d[..., 1] < -np.sin(np.deg2rad(MIN_DEPRESSION_DEG))) & (
@@ -94,31 +109,53 @@ def fit_floor_falloff(hdr: np.ndarray, probe_position, lamp_position, floor_y: f
     keep = val.max(axis=1) < MAX_CLIP_LEVEL
     val, xs = val[keep], xs[keep]
     if len(val) < BINS * MIN_PIXELS_PER_BIN:
-        return None
-    r = np.linalg.norm(p[None, :] - xs, axis=1)
-    g = lamp_height / np.maximum(r, 1e-9) ** 3
-    lo, hi = np.percentile(g, [2, 98])
-    if not (lo > 0 and hi / lo >= MIN_G_SPREAD):
-        return None
-    edges = np.quantile(g, np.linspace(0, 1, BINS + 1))
-    lum = _binned_line(g, val @ LUMA, edges)
-    if lum is None or lum[0] <= 0 or lum[1] <= 0 or lum[2] < MIN_INLIERS:
-        return None
-    # per channel the floor's colour cancels, but a channel the floor barely reflects is noise:
-    # there the lamp is taken as coloured like the luminance ratio
-    ratio = np.full(3, lum[1] / lum[0])
-    for ch in range(3):
-        fit = _binned_line(g, val[:, ch], edges)
-        if fit is not None and fit[0] >= MIN_CHANNEL_SHARE * lum[0] and fit[1] > 0 and fit[2] >= MIN_INLIERS:
-            ratio[ch] = fit[1] / fit[0]
-    # E_amb: the probe's upper-hemisphere irradiance with the lamp (and its bloom) cut out
-    to_lamp = (p - c) / np.linalg.norm(p - c)
-    upper = (d[..., 1] > 0) & (d @ to_lamp < np.cos(np.deg2rad(LAMP_CUT_DEG)))
-    ambient = np.einsum("n,nc->c", (omega * np.maximum(d[..., 1], 0.0))[upper], lin[upper])
-    if not np.all(np.isfinite(ambient)) or np.any(ambient <= 0):
-        return None
-    return FloorFit(radiant_intensity=ratio * ambient, ambient=ambient, ratio=ratio, inliers=lum[2],
-                    pixels=int(len(val)), g_spread=float(hi / lo))
+        return out
+    # the lamps the floor can tell anything about: above it, their g spanning a useful range
+    usable, gs, spreads = [], [], []
+    for k, p in enumerate(lamps):
+        lamp_height = float(p[1] - floor_y)
+        if not np.isfinite(lamp_height) or lamp_height <= 0:
+            continue
+        g = lamp_height / np.maximum(np.linalg.norm(p[None, :] - xs, axis=1), 1e-9) ** 3
+        lo, hi = np.percentile(g, [2, 98])
+        if lo > 0 and hi / lo >= MIN_G_SPREAD:
+            usable.append(k)
+            gs.append(g)
+            spreads.append(float(hi / lo))
+    if not usable:
+        return out
+    edges = [np.quantile(g, np.linspace(0, 1, BINS + 1)) for g in gs]
+    rounds = 1 if len(gs) == 1 else BACKFIT_ROUNDS
+    lum = _backfit(gs, val @ LUMA, edges, rounds)
+    chans = [_backfit(gs, val[:, ch], edges, rounds) for ch in range(3)]
+    for i, k in enumerate(usable):
+        fl = lum[i]
+        if fl is None or fl[0] <= 0 or fl[1] <= 0 or fl[2] < MIN_INLIERS:
+            continue
+        # per channel the floor's colour cancels, but a channel the floor barely reflects is
+        # noise: there the lamp is taken as coloured like the luminance ratio
+        ratio = np.full(3, fl[1] / fl[0])
+        for ch in range(3):
+            fc = chans[ch][i]
+            if fc is not None and fc[0] >= MIN_CHANNEL_SHARE * fl[0] and fc[1] > 0 and fc[2] >= MIN_INLIERS:
+                ratio[ch] = fc[1] / fc[0]
+        # E_amb: the probe's upper-hemisphere irradiance with the lamps (and their bloom) cut out
+        upper = d[..., 1] > 0
+        for p in lamps:
+            to_lamp = (p - c) / np.linalg.norm(p - c)
+            upper &= d @ to_lamp < np.cos(np.deg2rad(LAMP_CUT_DEG))
+        ambient = np.einsum("n,nc->c", (omega * np.maximum(d[..., 1], 0.0))[upper], lin[upper])
+        if not np.all(np.isfinite(ambient)) or np.any(ambient <= 0):
+            continue
+        out[k] = FloorFit(radiant_intensity=ratio * ambient, ambient=ambient, ratio=ratio, inliers=fl[2],
+                          pixels=int(len(val)), g_spread=spreads[i])
+    return out
 
 
-__all__ = ["FloorFit", "fit_floor_falloff"]
+def fit_floor_falloff(hdr: np.ndarray, probe_position, lamp_position, floor_y: float,
+                      nadir_mask_deg: float = 20.0) -> FloorFit | None:
+    """One lamp's radiant intensity from one probe map (:func:`fit_lamps_on_floor`)."""
+    return fit_lamps_on_floor(hdr, probe_position, [lamp_position], floor_y, nadir_mask_deg)[0]
+
+
+__all__ = ["FloorFit", "fit_floor_falloff", "fit_lamps_on_floor"]

@@ -322,10 +322,9 @@ def _refine_intensity(lights, probes_dir: Path, probes_doc: dict, floor_y: float
     maps = _probe_maps(probes_dir, probes_doc) if maps is None else maps
     where = [np.asarray(pr["position"], np.float64) for pr in probes_doc["probes"]]
     itm = ", ".join(probes_doc["itm"])
+    _intensities_from_floor(lights, maps, where, floor_y, float(probes_doc.get("nadir_mask_deg", 20.0)))
     for lt in lights:
         if not lt.saturated or "intensity_source" in lt.extra:
-            continue
-        if _intensity_from_floor(lt, maps, where, floor_y, float(probes_doc.get("nadir_mask_deg", 20.0))):
             continue
         # a lamp is seen from each probe along its own ray (the sun along one direction)
         dirs = [lt.direction if lt.position is None else _unit(lt.position - c) for c in where]
@@ -354,28 +353,33 @@ def _refine_intensity(lights, probes_dir: Path, probes_doc: dict, floor_y: float
             lt.extra["intensity_source"] = "clipped LDR: unknown (lower bound)"
 
 
-def _intensity_from_floor(lt, maps, where, floor_y, nadir_mask_deg: float) -> bool:
-    """A lamp's intensity from the floor under it (lighting.floor_falloff), when the floor is known
-    and its falloff beats the clipped blob's lower bound in at least one probe."""
-    from .floor_falloff import fit_floor_falloff
+def _intensities_from_floor(lights, maps, where, floor_y, nadir_mask_deg: float) -> None:
+    """Clipped lamps' intensities from the floor they light (lighting.floor_falloff; all the
+    triangulated lamps are fitted together), where the floor is known and a lamp's falloff beats
+    its clipped blob's lower bound in at least one probe."""
+    from .floor_falloff import fit_lamps_on_floor
 
-    if lt.position is None or floor_y is None:
-        return False
-    fits = [(fit_floor_falloff(m, c, lt.position, floor_y, nadir_mask_deg), c) for m, c in zip(maps, where)]
-    fits = [(f, c) for f, c in fits if f is not None]
-    if not fits:
-        return False
-    radiant = np.median(np.array([f.radiant_intensity for f, _ in fits]), axis=0)
-    at_probes = np.median(np.array([radiant / float(np.sum((lt.position - c) ** 2)) for _, c in fits]), axis=0)
-    if float(np.mean(at_probes)) <= float(np.mean(lt.intensity)):
-        return False                          # below what the clipped blob alone holds: not the lamp
-    lt.intensity = at_probes
-    lt.extra["radiant_intensity"] = [float(v) for v in radiant]
-    lt.extra["radiant_intensity_note"] = ("I, RGB map units × (SfM units)²: the irradiance at distance "
-                                          "d from the lamp is I / d²")
-    lt.extra["intensity_source"] = f"the falloff of its light on the floor, {len(fits)} probe(s)"
-    lt.extra["intensity_measured"] = True
-    return True
+    lamps = [lt for lt in lights if lt.position is not None]
+    if not lamps or floor_y is None:
+        return
+    positions = np.array([lt.position for lt in lamps])
+    per_probe = [fit_lamps_on_floor(m, c, positions, floor_y, nadir_mask_deg) for m, c in zip(maps, where)]
+    for k, lt in enumerate(lamps):
+        if not lt.saturated or "intensity_source" in lt.extra:
+            continue
+        fits = [(fits[k], c) for fits, c in zip(per_probe, where) if fits[k] is not None]
+        if not fits:
+            continue
+        radiant = np.median(np.array([f.radiant_intensity for f, _ in fits]), axis=0)
+        at_probes = np.median(np.array([radiant / float(np.sum((lt.position - c) ** 2)) for _, c in fits]), axis=0)
+        if float(np.mean(at_probes)) <= float(np.mean(lt.intensity)):
+            continue                          # below what the clipped blob alone holds: not the lamp
+        lt.intensity = at_probes
+        lt.extra["radiant_intensity"] = [float(v) for v in radiant]
+        lt.extra["radiant_intensity_note"] = ("I, RGB map units × (SfM units)²: the irradiance at distance "
+                                              "d from the lamp is I / d²")
+        lt.extra["intensity_source"] = f"the falloff of its light on the floor, {len(fits)} probe(s)"
+        lt.extra["intensity_measured"] = True
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

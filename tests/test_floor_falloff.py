@@ -106,3 +106,30 @@ def test_a_glossy_floors_highlight_does_not_bias_the_fit():
     fit = fit_floor_falloff(img, c, lamp, FLOOR_Y)
     assert fit is not None
     np.testing.assert_allclose(fit.radiant_intensity, inten, rtol=0.05)
+
+
+def test_two_lamps_on_one_floor_are_fitted_together(tmp_path):
+    """A second lamp's light raises the floor's intercept: fitted alone, the first lamp comes out
+    at a sixth of its intensity; fitted together, both within a few per cent."""
+    from engine.io import write_exr
+    from lighting.floor_falloff import fit_lamps_on_floor
+
+    c = np.zeros(3)
+    lamps = [np.array([0.4, 1.3, -0.8]), np.array([-1.2, 1.0, 1.0])]
+    inten = [np.array([20.0, 16.0, 11.0]), np.full(3, 12.0)]
+    img = probe_map(c, lamps[0], inten[0]) + probe_map(c, lamps[1], inten[1]) - probe_map(c, lamps[0], np.zeros(3))
+    alone = fit_floor_falloff(img, c, lamps[0], FLOOR_Y)
+    assert alone is None or np.mean(alone.radiant_intensity / inten[0]) < 0.5
+    both = fit_lamps_on_floor(img, c, lamps, FLOOR_Y)
+    for fit, truth in zip(both, inten):
+        assert fit is not None
+        np.testing.assert_allclose(fit.radiant_intensity, truth, rtol=0.05)
+    # the light stage fits every triangulated lamp at once
+    write_exr(tmp_path / "p0.exr", img, half=False)
+    doc = {"probes": [{"exr": "p0.exr", "position": c.tolist()}], "itm": ["lighting.itm:blend"], "nadir_mask_deg": 20.0}
+    lights = [Light(kind="lamp", direction=p / np.linalg.norm(p), pixel=(0.0, 0.0), intensity=np.full(3, 0.01),
+                    angular_radius=np.deg2rad(1.5), solid_angle=2e-3, peak=1.0, background=0.2, saturated=True,
+                    position=p, frame="world") for p in lamps]
+    stage._refine_intensity(lights, tmp_path, doc, FLOOR_Y)
+    for lt, p, truth in zip(lights, lamps, inten):
+        np.testing.assert_allclose(lt.intensity, truth / np.sum(p ** 2), rtol=0.05)
