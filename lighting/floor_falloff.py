@@ -12,6 +12,9 @@ so over the floor seen from a probe, L is a straight line in g whose slope over 
 the floor receives from everything else, is the probe's upper-hemisphere irradiance with the lamp
 cut out. The line is fitted to the medians of L in bins of g (furniture, shadows and texture are
 outliers there) and only trusted when g spans a useful range and the fit explains the bins.
+Several lamps lighting the same floor are fitted together, L = α + Σ β_k g_k, each lamp's line
+fitted to what the others leave, round after round (backfitting): fitted alone, a lamp would take
+the other's light for ambient.
 """
 from __future__ import annotations
 
