@@ -43,3 +43,25 @@ def processed_synthetic_room(root: Path, seed: int, light: str, frames: int, wid
     t = time.perf_counter()
     run_process(load_project(root))
     return res, light_result(load_project(root)), time.perf_counter() - t
+
+
+def run_rooms(description: str, one_room, default_seeds: list[int], argv=None) -> tuple[list[dict], Path]:
+    """The light benchmarks' command line (``--seeds``, ``--out``): ``one_room(seed, tmp)`` for
+    each seed in a temporary folder, each row printed as it comes. Returns (rows, results folder)."""
+    import argparse
+    import json
+    import tempfile
+
+    root = Path(__file__).resolve().parents[1]
+    ap = argparse.ArgumentParser(description=description.splitlines()[0])
+    ap.add_argument("--seeds", type=int, nargs="+", default=default_seeds)
+    ap.add_argument("--out", default=str(root / "bench" / "results"))
+    args = ap.parse_args(argv)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for s in args.seeds:
+            rows.append(one_room(s, Path(tmp)))
+            print(json.dumps(rows[-1]), flush=True)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    return rows, out

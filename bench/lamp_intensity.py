@@ -15,11 +15,9 @@ linear below the clip), and the lamp's colour error (angle between RGB vectors).
 """
 from __future__ import annotations
 
-import argparse
 import copy
 import json
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.append(str(ROOT / "bench"))  # after ROOT: bench/lighting.py must not shadow lighting/
 
-from common import machine, processed_synthetic_room  # noqa: E402
+from common import machine, processed_synthetic_room, run_rooms  # noqa: E402
 
 LUMA = np.array([0.2126, 0.7152, 0.0722])
 DEFAULT_SEEDS = [200, 201, 202, 203, 204, 205, 206, 207]   # not the rooms the thresholds were set on (5–96)
@@ -74,15 +72,7 @@ def one_room(seed: int, tmp: Path) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, nargs="+", default=DEFAULT_SEEDS)
-    ap.add_argument("--out", default=str(ROOT / "bench" / "results"))
-    args = ap.parse_args(argv)
-    with tempfile.TemporaryDirectory() as tmp:
-        rows = []
-        for s in args.seeds:
-            rows.append(one_room(s, Path(tmp)))
-            print(json.dumps(rows[-1]), flush=True)
+    rows, out = run_rooms(__doc__, one_room, DEFAULT_SEEDS, argv)
     summary = {}
     for name in ("probe_hdr", "floor_falloff"):
         r = np.array([row[name]["ratio"] for row in rows if name in row])
@@ -93,8 +83,6 @@ def main(argv=None) -> int:
                              "worst_ratio": float(r[np.argmax(np.abs(np.log(r)))]),
                              "median_colour_error_deg": float(np.median(c))}
     doc = {"machine": machine(), "rows": rows, "summary": summary}
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     (out / "lamp_intensity.json").write_text(json.dumps(doc, indent=1) + "\n")
     lines = ["# Lamp intensity in synthetic lamp rooms", "",
              f"- machine: {doc['machine']['cpu']}, {doc['machine']['cores']} cores; "

@@ -10,10 +10,8 @@ bench/results/.
 """
 from __future__ import annotations
 
-import argparse
 import json
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +20,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.append(str(ROOT / "bench"))  # after ROOT: bench/lighting.py must not shadow lighting/
 
-from common import machine, processed_synthetic_room  # noqa: E402
+from common import machine, processed_synthetic_room, run_rooms  # noqa: E402
 
 DEFAULT_SEEDS = list(range(320, 330))   # not the rooms the method was developed on (11–28, 300–319)
 
@@ -64,23 +62,13 @@ def one_room(seed: int, tmp: Path) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, nargs="+", default=DEFAULT_SEEDS)
-    ap.add_argument("--out", default=str(ROOT / "bench" / "results"))
-    args = ap.parse_args(argv)
-    with tempfile.TemporaryDirectory() as tmp:
-        rows = []
-        for s in args.seeds:
-            rows.append(one_room(s, Path(tmp)))
-            print(json.dumps(rows[-1]), flush=True)
+    rows, out = run_rooms(__doc__, one_room, DEFAULT_SEEDS, argv)
     suns = [r for r in rows if r.get("found") == "sun"]
     errs = np.array([r["error_deg"] for r in suns]) if suns else np.zeros(0)
     summary = {"rooms": len(rows), "sun_found": len(suns),
                "median_error_deg": float(np.median(errs)) if len(errs) else None,
                "share_within_5deg": float(np.mean(errs <= 5.0)) if len(errs) else None}
     doc = {"machine": machine(), "rows": rows, "summary": summary}
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     (out / "sun_rooms.json").write_text(json.dumps(doc, indent=1) + "\n")
     med = summary["median_error_deg"]
     lines = ["# Key light of synthetic sun rooms", "",
