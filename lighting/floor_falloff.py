@@ -87,6 +87,20 @@ def _backfit(gs: list[np.ndarray], y: np.ndarray, edges: list[np.ndarray], round
     return fits
 
 
+def upward_irradiance(hdr: np.ndarray, cut_directions=(), cut_deg: float = LAMP_CUT_DEG) -> np.ndarray | None:
+    """RGB irradiance on an upward-facing surface from a world-aligned map's upper hemisphere,
+    with cones of ``cut_deg`` around ``cut_directions`` left out; None if not positive."""
+    lin = np.asarray(hdr, np.float64)[..., :3]
+    h, w = lin.shape[:2]
+    d = pixel_grid_bearings(w, h)
+    upper = d[..., 1] > 0
+    for u in cut_directions:
+        upper &= d @ np.asarray(u, np.float64) < np.cos(np.deg2rad(cut_deg))
+    weight = np.maximum(d[..., 1], 0.0) * solid_angles(w, h)[:, None]
+    e = np.einsum("n,nc->c", weight[upper], lin[upper])
+    return e if np.all(np.isfinite(e)) and np.all(e > 0) else None
+
+
 def fit_lamps_on_floor(hdr: np.ndarray, probe_position, lamp_positions, floor_y: float,
                        nadir_mask_deg: float = 20.0) -> list[FloorFit | None]:
     """Each lamp's radiant intensity from one world-aligned (levelled, y up) probe map — None for
@@ -101,7 +115,6 @@ def fit_lamps_on_floor(hdr: np.ndarray, probe_position, lamp_positions, floor_y:
     if not np.isfinite(height) or height <= 0:
         return out
     d = pixel_grid_bearings(w, h)
-    omega = np.broadcast_to(solid_angles(w, h)[:, None], (h, w))
     down = (d[..., 1] < -np.sin(np.deg2rad(MIN_DEPRESSION_DEG))) & (
         d[..., 1] > -np.cos(np.deg2rad(nadir_mask_deg + NADIR_MARGIN_DEG)))
     t = np.where(down, height / np.maximum(-d[..., 1], 1e-9), 0.0)
@@ -128,6 +141,8 @@ def fit_lamps_on_floor(hdr: np.ndarray, probe_position, lamp_positions, floor_y:
     if not usable:
         return out
     edges = [np.quantile(g, np.linspace(0, 1, BINS + 1)) for g in gs]
+    # E_amb: the probe's upper-hemisphere irradiance with the lamps (and their bloom) cut out
+    ambient = upward_irradiance(lin, [(p - c) / np.linalg.norm(p - c) for p in lamps])
     rounds = 1 if len(gs) == 1 else BACKFIT_ROUNDS
     lum = _backfit(gs, val @ LUMA, edges, rounds)
     chans = [_backfit(gs, val[:, ch], edges, rounds) for ch in range(3)]
@@ -142,13 +157,7 @@ def fit_lamps_on_floor(hdr: np.ndarray, probe_position, lamp_positions, floor_y:
             fc = chans[ch][i]
             if fc is not None and fc[0] >= MIN_CHANNEL_SHARE * fl[0] and fc[1] > 0 and fc[2] >= MIN_INLIERS:
                 ratio[ch] = fc[1] / fc[0]
-        # E_amb: the probe's upper-hemisphere irradiance with the lamps (and their bloom) cut out
-        upper = d[..., 1] > 0
-        for p in lamps:
-            to_lamp = (p - c) / np.linalg.norm(p - c)
-            upper &= d @ to_lamp < np.cos(np.deg2rad(LAMP_CUT_DEG))
-        ambient = np.einsum("n,nc->c", (omega * np.maximum(d[..., 1], 0.0))[upper], lin[upper])
-        if not np.all(np.isfinite(ambient)) or np.any(ambient <= 0):
+        if ambient is None:
             continue
         out[k] = FloorFit(radiant_intensity=ratio * ambient, ambient=ambient, ratio=ratio, inliers=fl[2],
                           pixels=int(len(val)), g_spread=spreads[i])
@@ -161,4 +170,4 @@ def fit_floor_falloff(hdr: np.ndarray, probe_position, lamp_position, floor_y: f
     return fit_lamps_on_floor(hdr, probe_position, [lamp_position], floor_y, nadir_mask_deg)[0]
 
 
-__all__ = ["FloorFit", "fit_floor_falloff", "fit_lamps_on_floor"]
+__all__ = ["FloorFit", "fit_floor_falloff", "fit_lamps_on_floor", "upward_irradiance"]

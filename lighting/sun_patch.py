@@ -27,6 +27,7 @@ import numpy as np
 
 from engine.geometry import bearing_to_pixel, pixel_grid_bearings
 
+from .floor_falloff import upward_irradiance
 from .key_light import LUMA, Light, triangulate_rays
 from .sh import solid_angles
 
@@ -256,13 +257,9 @@ def sun_through_window(maps, positions, floor_y: float | None, nadir_mask_deg: f
     run = float((win - patch.centroid)[[0, 2]] @ side)
     elev = np.arctan2(float(win[1] - patch.centroid[1]), run)
     s = np.array([np.cos(elev) * side[0], np.sin(elev), np.cos(elev) * side[1]])
-    ambient = []
-    for m in maps:
-        lin = np.asarray(m, np.float64)[..., :3]
-        h, w = lin.shape[:2]
-        d = pixel_grid_bearings(w, h)
-        cosw = np.maximum(d[..., 1], 0.0) * solid_angles(w, h)[:, None]
-        ambient.append(np.einsum("hw,hwc->c", cosw, lin))
+    ambient = [e for e in (upward_irradiance(m) for m in maps) if e is not None]
+    if not ambient:
+        return None
     e_sun = np.median(ambient, axis=0) * (patch.ratio - 1.0) / s[1]
     iw, ih = int(image_size[0]), int(image_size[1])
     pixel = tuple(float(v) for v in bearing_to_pixel(s, iw, ih)) if iw > 0 and ih > 0 else (float("nan"),) * 2
