@@ -61,6 +61,7 @@ MIN_RELATIVE_ENERGY = 0.1
 MARGIN_DEG = 5.0
 UNRESOLVED_PIXELS = 6
 SUN_MAX_RADIUS_DEG = 10.0
+WIDE_GLARE_DEG = 15.0         # LDR: a clipped core wider than this hides where in it the light is
 SUN_MIN_CONTRAST = 50.0       # peak / background of a sun (a lamp indoors may be dimmer)
 LDR_SKY_BLUE = 0.06           # one LDR image: a sun needs a sky this blue (see _classify)
 CLUSTER_DEG = 4.0
@@ -102,6 +103,15 @@ class Light:
         """Longitude of the direction in degrees (0 = −z forward, +90 = +x right)."""
         return float(np.degrees(np.arctan2(self.direction[0], -self.direction[2])))
 
+    def direction_note(self) -> str | None:
+        """Why the direction may be off, when a clipped glare hides where in it the light is."""
+        radius = float(np.degrees(self.angular_radius))
+        if not self.saturated or self.source == "user" or "found_by" in self.extra or radius <= WIDE_GLARE_DEG:
+            return None
+        return (f"it is hidden in a clipped glare as large as a disc {2 * radius:.0f}° across, whose deepest point is taken "
+                "for it: its direction may be several degrees off; check the shadows, or set it by hand "
+                "(settings.lights)")
+
     def to_dict(self) -> dict:
         d = {
             "kind": self.kind, "frame": self.frame, "source": self.source,
@@ -124,6 +134,8 @@ class Light:
             d["camera_direction"] = [float(v) for v in self.camera_direction]
         if self.position is not None:
             d["position"] = [float(v) for v in self.position]
+        if self.direction_note():
+            d["direction_note"] = self.direction_note()
         d.update(self.extra)
         return _json_safe(d)
 
@@ -219,7 +231,7 @@ def linear_from_image(img) -> tuple[np.ndarray, bool]:
 # components on the sphere
 
 
-def _sphere_components(mask: np.ndarray) -> tuple[np.ndarray, int]:
+def sphere_components(mask: np.ndarray) -> tuple[np.ndarray, int]:
     """8-connected labels of a mask on the sphere: wrapped at the seam and across both poles."""
     import cv2
     from scipy.sparse import coo_matrix
@@ -310,7 +322,7 @@ def estimate_key_light(image, max_lights: int = 1, rotation=None, margin_deg: fl
         if peak <= max(min_contrast * bg, 1e-30):
             return []
         cand = upper & (y > bg + CANDIDATE_FRACTION * (peak - bg))
-    labels, n = _sphere_components(cand)
+    labels, n = sphere_components(cand)
     if n == 0:
         return []
     excess = np.maximum(y - bg, 0.0) * omega
@@ -323,6 +335,7 @@ def estimate_key_light(image, max_lights: int = 1, rotation=None, margin_deg: fl
         white_omega = omega * (white >= 0.5)
         energy = np.bincount(flat, weights=white_omega.ravel(), minlength=n + 1)[1:]
     order = np.argsort(-energy)
+    white_labels = None
     lights: list[Light] = []
     first = None
     wanted = max_lights + 1 if is_ldr else max_lights     # LDR: a spare, a lit spot may hide a lamp
@@ -334,7 +347,15 @@ def estimate_key_light(image, max_lights: int = 1, rotation=None, margin_deg: fl
         comp = labels == (k + 1)
         if is_ldr and white_omega[comp].sum() > LDR_MAX_BLOB_SR:
             continue                  # an overexposed region (sky, window), not a light's blob
-        light = _measure(small, y, dirs, omega, comp, bg, bg_rgb, white, (w0, h0), (w, h), r)
+        glare = None
+        if is_ldr:
+            # the glare's depth over all of its white, the part below the horizon margin included
+            # (a low sun over snow, sand or water: cut at the margin, its deepest point would rise)
+            if white_labels is None:
+                white_labels, _ = sphere_components(white >= 0.5)
+            ids = np.unique(white_labels[comp & (white >= 0.5)])
+            glare = np.isin(white_labels, ids[ids > 0])
+        light = _measure(small, y, dirs, omega, comp, bg, bg_rgb, white, (w0, h0), (w, h), r, glare)
         if light is not None:
             lights.append(light)
             first = energy[k] if first is None else first
@@ -368,8 +389,9 @@ def energy_around(hdr: np.ndarray, direction, radius: float, ring_deg: float = 5
     return np.einsum("n,nc->c", omega[disc], np.maximum(lin[disc] - bg, 0.0)).astype(np.float64)
 
 
-def _measure(img, y, dirs, omega, comp, bg, bg_rgb, white, size0, size, rotation) -> Light | None:
-    """One light from its component; ``white`` (LDR only, else None): share of white pixels."""
+def _measure(img, y, dirs, omega, comp, bg, bg_rgb, white, size0, size, rotation, glare=None) -> Light | None:
+    """One light from its component; ``white`` (LDR only, else None): share of white pixels;
+    ``glare`` (LDR): the white region the component belongs to, whose deepest point is the light."""
     is_ldr = white is not None
     w0, h0 = size0
     w, h = size
@@ -388,7 +410,7 @@ def _measure(img, y, dirs, omega, comp, bg, bg_rgb, white, size0, size, rotation
         return None
     d_cam = v / norm
     if is_ldr:
-        d_cam = _deepest_point(core, dirs, d_cam)
+        d_cam = _deepest_point(core if glare is None or not glare.any() else glare, dirs, d_cam)
     # intensity over the component grown by 2 pixels (its blur), seam-wrapped
     grown = _dilate_seam(comp, 2)
     ex = np.maximum(img - bg_rgb[None, None, :].astype(np.float32), 0.0)

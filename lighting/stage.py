@@ -490,6 +490,7 @@ def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress 
                                 "floor and the window it comes through"
                                 + (" (the patch clips: its intensity is a lower bound)" if sun.saturated else ""))
         _refine_intensity(lights, probes_dir, probes_doc, floor_y, maps)
+        warnings += [f"the {lt.kind}: {lt.direction_note()}" for lt in lights if lt.direction_note()]
         source = "estimated" if lights else "none"
         if not lights:
             warnings.append("no dominant light visible in the video: place the light by hand")

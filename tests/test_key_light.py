@@ -138,6 +138,38 @@ def test_ldr_sun_glare_with_a_lit_cloud_streak():
     assert lt.kind == "sun" and not lt.resolved       # the glare's size is only an upper bound
 
 
+def test_a_sun_hidden_in_a_wide_glare_comes_with_a_note():
+    """Overexposed far enough, the aureole clips white over tens of degrees: the direction is the
+    glare's deepest point, and the user is told it may be off (and how to set it by hand)."""
+    sd = lonlat_to_bearing(0.5, 0.5)
+    img, _ = sky_map(w=1024, h=512)
+    d = pixel_grid_bearings(1024, 512)
+    theta = np.degrees(angular_distance(d, sd[None, None, :]))
+    aureole = (np.maximum(theta, 0.3) ** -1.5)[..., None].astype(np.float32)
+    narrow = estimate_key_light(to_ldr(img + 40.0 * aureole, exposure=0.35))[0]
+    wide = estimate_key_light(to_ldr(img + 600.0 * aureole, exposure=0.35))[0]
+    assert np.degrees(narrow.angular_radius) < 15.0 and narrow.direction_note() is None
+    assert np.degrees(wide.angular_radius) > 15.0 and "settings.lights" in wide.direction_note()
+    assert wide.to_dict()["direction_note"] == wide.direction_note()
+    assert "direction_note" not in narrow.to_dict()
+
+
+def test_ldr_low_sun_whose_glare_runs_on_below_the_horizon():
+    """A low sun over bright ground (snow, sand, water): the white glare goes on below the horizon
+    margin the sun is looked for in. Cut there, its deepest point would rise (3.3° here); the
+    glare's depth is measured over all of it."""
+    sd = lonlat_to_bearing(0.5, np.deg2rad(8.0))
+    d = pixel_grid_bearings(1024, 512)
+    ground = np.array([1.0, 1.0, 1.0]) * 0.5
+    img = np.where(d[..., 1:2] > 0, np.array([0.35, 0.42, 0.6]), ground)
+    theta = np.degrees(angular_distance(d, sd[None, None, :]))
+    img = (img + 200.0 * np.maximum(theta, 0.3)[..., None] ** -1.5).astype(np.float32)
+    ldr = to_ldr(img, exposure=0.35)
+    assert ((ldr.min(-1) >= 250) & (d[..., 1] < -np.sin(np.deg2rad(8.0)))).any()    # white below −8°
+    (lt,) = estimate_key_light(ldr)
+    assert deg(lt.direction, sd) < 1.5 and lt.kind == "sun"
+
+
 def test_ldr_sun_in_a_sky_whose_blue_channel_clips():
     """A deep-blue sky under auto exposure clips in blue almost everywhere; only the sun's glare clips
     white. The clipped blob is then the whole sky (far over the overexposure cap), but the light is
