@@ -22,7 +22,8 @@ sys.path.append(str(ROOT / "bench"))  # after ROOT: bench/lighting.py must not s
 
 from common import machine, processed_synthetic_room, run_rooms  # noqa: E402
 
-DEFAULT_SEEDS = list(range(320, 330))   # not the rooms the method was developed on (11–28, 300–319)
+DEFAULT_SEEDS = list(range(320, 390))
+DEVELOPED_ON = set(range(11, 29)) | set(range(300, 380))   # rooms looked into while tuning lighting.sun_patch
 
 
 def frames_with_sun_in_view(scene: dict, centres: np.ndarray) -> int:
@@ -61,28 +62,41 @@ def one_room(seed: int, tmp: Path) -> dict:
             "error_deg": err}
 
 
-def main(argv=None) -> int:
-    rows, out = run_rooms(__doc__, one_room, DEFAULT_SEEDS, argv)
+def summarise(rows: list[dict]) -> dict:
     suns = [r for r in rows if r.get("found") == "sun"]
     errs = np.array([r["error_deg"] for r in suns]) if suns else np.zeros(0)
-    summary = {"rooms": len(rows), "sun_found": len(suns),
-               "median_error_deg": float(np.median(errs)) if len(errs) else None,
-               "share_within_5deg": float(np.mean(errs <= 5.0)) if len(errs) else None}
-    doc = {"machine": machine(), "rows": rows, "summary": summary}
+    return {"rooms": len(rows), "sun_found": len(suns),
+            "median_error_deg": float(np.median(errs)) if len(errs) else None,
+            "max_error_deg": float(np.max(errs)) if len(errs) else None,
+            "share_within_5deg": float(np.mean(errs <= 5.0)) if len(errs) else None}
+
+
+def summary_line(label: str, s: dict) -> str:
+    med = s["median_error_deg"]
+    return (f"- {label}: sun found in {s['sun_found']} of {s['rooms']} rooms"
+            + (f"; direction error median {med:.1f}°, max {s['max_error_deg']:.1f}°, "
+               f"{s['share_within_5deg']:.0%} within 5°" if med is not None else ""))
+
+
+def main(argv=None) -> int:
+    rows, out = run_rooms(__doc__, one_room, DEFAULT_SEEDS, argv)
+    for r in rows:
+        r["developed_on"] = r["seed"] in DEVELOPED_ON
+    summary = summarise(rows)
+    fresh = summarise([r for r in rows if not r["developed_on"]])
+    doc = {"machine": machine(), "rows": rows, "summary": summary, "summary_fresh": fresh}
     (out / "sun_rooms.json").write_text(json.dumps(doc, indent=1) + "\n")
-    med = summary["median_error_deg"]
     lines = ["# Key light of synthetic sun rooms", "",
              f"- machine: {doc['machine']['cpu']}, {doc['machine']['cores']} cores; "
              f"{doc['machine']['date']}; `{doc['machine']['command']}`",
-             f"- sun found in {summary['sun_found']} of {summary['rooms']} rooms; median direction error "
-             + (f"{med:.1f}°" if med is not None else "n/a")
-             + (f", {summary['share_within_5deg']:.0%} within 5°" if med is not None else ""), "",
-             "| seed | sun elevation (°) | frames with the sun in view | first light | found by | error (°) |",
-             "|---|---|---|---|---|---|"]
+             summary_line("all rooms", summary),
+             summary_line("rooms not looked into while developing", fresh), "",
+             "| seed | developed on | sun elevation (°) | frames with the sun in view | first light | found by | error (°) |",
+             "|---|---|---|---|---|---|---|"]
     for r in rows:
         e = f"{r['error_deg']:.1f}" if "error_deg" in r else ""
-        lines.append(f"| {r['seed']} | {r['sun_elevation_deg']:.1f} | {r['frames_with_sun_in_view']} | "
-                     f"{r.get('found') or 'none'} | {r.get('found_by', '')} | {e} |")
+        lines.append(f"| {r['seed']} | {'yes' if r['developed_on'] else ''} | {r['sun_elevation_deg']:.1f} | "
+                     f"{r['frames_with_sun_in_view']} | {r.get('found') or 'none'} | {r.get('found_by', '')} | {e} |")
     (out / "sun_rooms.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0
