@@ -352,7 +352,7 @@ def estimate_key_light(image, max_lights: int = 1, rotation=None, margin_deg: fl
             # the glare's depth over all of its white, the part below the horizon margin included
             # (a low sun over snow, sand or water: cut at the margin, its deepest point would rise)
             if white_labels is None:
-                white_labels, _ = sphere_components(white >= 0.5)
+                white_labels, _ = sphere_components((white >= 0.5) & (clipped >= 0.5))
             ids = np.unique(white_labels[comp & (white >= 0.5)])
             glare = np.isin(white_labels, ids[ids > 0])
         light = _measure(small, y, dirs, omega, comp, bg, bg_rgb, white, (w0, h0), (w, h), r, glare)

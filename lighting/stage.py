@@ -52,7 +52,7 @@ from .levelling import level_and_ground
 
 TRACK_STAGE = "track"
 LIGHT_STAGE = "light"
-LIGHT_VERSION = 7            # bump when the light stage's outputs change meaning
+LIGHT_VERSION = 8            # bump when the light stage's outputs change meaning
 SCHEMA_VERSION = 1
 RUN_FIRST = "run `panocomp process PROJECT` first"
 NOMINAL_POINT_DISTANCE_M = 3.0   # probe spacing without a floor: a room's points are ~3 m away
