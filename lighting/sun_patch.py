@@ -83,7 +83,7 @@ class Patch:
     centroid: np.ndarray     # levelled world, on the floor
     edges: np.ndarray        # (k, 2) unit (x, z) directions of the hull's long edges
     outline: np.ndarray      # (m, 2) the hull's simplified outline, (x, z) world units
-    hull: np.ndarray         # (n, 2) the hull's cells' corners, (x, z) world units
+    hull: np.ndarray         # (n, 2) the hull of its cells' outer corners, (x, z) world units
     ratio: float             # patch / rest of the floor
     edge_level: float
     area: float              # in camera heights²
@@ -184,6 +184,7 @@ def find_patch(fm: FloorMap) -> Patch | None:
     edges = _long_side_directions(outline, patch)
     cx, cz = (mom["m10"] / mom["m00"], mom["m01"] / mom["m00"]) if mom["m00"] > 0 else (xs.mean(), zs.mean())
     centroid = np.array([fm.origin[0] + (cx + 0.5) * fm.cell, fm.floor_y, fm.origin[1] + (cz + 0.5) * fm.cell])
+    # its extents are those of its cells' outer corners, not of their centres
     corners = (np.c_[xs, zs][:, None, :] + np.array([[0, 0], [1, 0], [0, 1], [1, 1]])).reshape(-1, 2)
     hull_pts = cv2.convexHull(corners.astype(np.int32)).reshape(-1, 2)
     return Patch(centroid=centroid, edges=edges, outline=fm.origin + (outline + 0.5) * fm.cell,
