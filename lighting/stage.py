@@ -488,7 +488,8 @@ def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress 
                 lights = ([sun] + lights)[:project.settings.max_lights]
                 warnings.append("the sun is not in view: its direction comes from the sunlit patch on the "
                                 "floor and the window it comes through"
-                                + (" (the patch clips: its intensity is a lower bound)" if sun.saturated else ""))
+                                + (" (the patch is in the camera's highlights: its intensity is a lower bound)"
+                                   if sun.saturated else ""))
         _refine_intensity(lights, probes_dir, probes_doc, floor_y, maps)
         warnings += [f"the {lt.kind}: {lt.direction_note()}" for lt in lights if lt.direction_note()]
         source = "estimated" if lights else "none"

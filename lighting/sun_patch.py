@@ -26,7 +26,8 @@ the window's top over its run from the far side:
    (a low wall outside) leaves the sides and the far side in place, so the answer holds; a
    patch that fails the checks gives no sun, rather than a wrong one;
 5. the sun's irradiance from the patch's contrast, E_sun = E_amb · (ratio − 1) / sin(elevation),
-   with E_amb the probes' upper-hemisphere irradiance — a lower bound when the patch clips.
+   with E_amb the probes' upper-hemisphere irradiance — a lower bound when the patch lies in the
+   camera's highlights, which its tone curve compresses or clips (in synthetic rooms, all of them).
 """
 from __future__ import annotations
 
@@ -66,7 +67,7 @@ MAX_HEIGHT_RATIO = 2.0      # bottom may be too dim to count, its frame may coun
 GRAZING_COS = 0.25          # a window seen this obliquely is not measured
 MIN_CORNER_DEG = 30.0       # the patch's sides along the wall meet those along the sun at least this
 MIN_SIDE_SHARE = 0.05       # of the patch's perimeter: shorter sides of its outline are corners
-CLIP_LEVEL = 0.95           # map units: a patch mostly above it clipped in the LDR frames
+HIGHLIGHT_LEVEL = 0.5       # map units: above it a camera's tone curve compresses (a shoulder) or clips
 
 
 @dataclass
@@ -87,7 +88,7 @@ class Patch:
     ratio: float             # patch / rest of the floor
     edge_level: float
     area: float              # in camera heights²
-    clipped: bool
+    in_highlights: bool      # mostly above HIGHLIGHT_LEVEL: its contrast is compressed or clipped
 
 
 def floor_map(maps, positions, floor_y: float, nadir_mask_deg: float = 20.0) -> FloorMap | None:
@@ -178,7 +179,7 @@ def find_patch(fm: FloorMap) -> Patch | None:
     area = float(patch.sum()) * CELL ** 2
     if ratio < MIN_PATCH_RATIO or edge > MAX_EDGE_LEVEL or area < MIN_PATCH_AREA:
         return None
-    clipped = bool(np.mean(fm.lum[patch] >= CLIP_LEVEL) > 0.5)
+    in_highlights = bool(np.mean(fm.lum[patch] >= HIGHLIGHT_LEVEL) > 0.5)
     mom = cv2.moments(hull.astype(np.float32))
     outline = cv2.approxPolyDP(hull, 0.04 * cv2.arcLength(hull, True), True).reshape(-1, 2).astype(np.float64)
     edges = _long_side_directions(outline, patch)
@@ -189,7 +190,7 @@ def find_patch(fm: FloorMap) -> Patch | None:
     hull_pts = cv2.convexHull(corners.astype(np.int32)).reshape(-1, 2)
     return Patch(centroid=centroid, edges=edges, outline=fm.origin + (outline + 0.5) * fm.cell,
                  hull=fm.origin + hull_pts * fm.cell, ratio=ratio, edge_level=edge, area=area,
-                 clipped=clipped)
+                 in_highlights=in_highlights)
 
 
 def _long_side_directions(outline: np.ndarray, patch: np.ndarray) -> np.ndarray:
@@ -460,14 +461,15 @@ def sun_through_window(maps, positions, floor_y: float | None, nadir_mask_deg: f
     radius = np.deg2rad(0.27)
     return Light(kind="sun", direction=s, pixel=pixel, intensity=e_sun, angular_radius=radius,
                  solid_angle=2 * np.pi * (1 - np.cos(radius)), peak=float("nan"), background=float("nan"),
-                 saturated=patch.clipped, resolved=False, frame="world", frames=0, image_size=(iw, ih),
+                 saturated=patch.in_highlights, resolved=False, frame="world", frames=0, image_size=(iw, ih),
                  extra={"found_by": "the patch of floor it lights through a window",
                         "patch_centroid": [float(v) for v in patch.centroid],
                         "window_position": [float(v) for v in win],
                         "patch_ratio": float(patch.ratio), "patch_edge_level": float(patch.edge_level),
                         "intensity_source": "the sunlit patch's contrast with the floor"
-                                            + (" (the patch clips: a lower bound)" if patch.clipped else ""),
-                        "intensity_measured": not patch.clipped})
+                                            + (" (the patch is in the highlights, compressed or clipped: a lower"
+                                               " bound)" if patch.in_highlights else ""),
+                        "intensity_measured": not patch.in_highlights})
 
 
 __all__ = ["FloorMap", "Patch", "floor_map", "find_patch", "window_regions", "sun_through_window"]

@@ -74,7 +74,7 @@ def test_sun_from_the_patch_and_the_window(elev_deg, az_deg):
     maps = [room_probe(c, sun) for c in PROBES]
     fm = floor_map(maps, PROBES, FLOOR_Y)
     patch = find_patch(fm)
-    assert patch is not None and patch.ratio > 10 and patch.clipped
+    assert patch is not None and patch.ratio > 10 and patch.in_highlights
     lt = sun_through_window(maps, PROBES, FLOOR_Y, image_size=(512, 256))
     assert lt is not None and lt.kind == "sun" and lt.frame == "world"
     assert np.degrees(angular_distance(lt.direction, sun)) < 5.0     # the window: its pixels' mean direction
