@@ -120,8 +120,8 @@ def cmd_sun(args) -> int:
               f"elevation {lt.elevation_deg:.1f}°, azimuth {lt.azimuth_deg:.1f}°; "
               f"angular radius {rtext}; intensity (RGB) {inten}"
               + (" (clipped LDR: lower bound)" if lt.saturated else ""))
-        if lt.direction_note():
-            print(f"  note: {lt.direction_note()}")
+        if note := lt.direction_note():
+            print(f"  note: {note}")
     return 0
 
 

@@ -134,8 +134,8 @@ class Light:
             d["camera_direction"] = [float(v) for v in self.camera_direction]
         if self.position is not None:
             d["position"] = [float(v) for v in self.position]
-        if self.direction_note():
-            d["direction_note"] = self.direction_note()
+        if note := self.direction_note():
+            d["direction_note"] = note
         d.update(self.extra)
         return _json_safe(d)
 

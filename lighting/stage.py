@@ -491,7 +491,7 @@ def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress 
                                 + (" (the patch is in the camera's highlights: its intensity is a lower bound)"
                                    if sun.saturated else ""))
         _refine_intensity(lights, probes_dir, probes_doc, floor_y, maps)
-        warnings += [f"the {lt.kind}: {lt.direction_note()}" for lt in lights if lt.direction_note()]
+        warnings += [f"the {lt.kind}: {note}" for lt in lights if (note := lt.direction_note())]
         source = "estimated" if lights else "none"
         if not lights:
             warnings.append("no dominant light visible in the video: place the light by hand")
