@@ -23,8 +23,6 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.append(str(ROOT / "bench"))  # after ROOT: bench/lighting.py must not shadow lighting/
 
 from common import machine, processed_synthetic_room, run_rooms  # noqa: E402
 
@@ -33,11 +31,11 @@ DEFAULT_SEEDS = [200, 201, 202, 203, 204, 205, 206, 207]   # not the rooms the t
 
 
 def one_room(seed: int, tmp: Path) -> dict:
-    from engine.geometry import read_tum
-    from engine.io import load_npz
-    from lighting.key_light import estimate_key_light_video
-    from lighting.probes import load_probes
-    from lighting.stage import _refine_intensity
+    from panocomp.engine.geometry import read_tum
+    from panocomp.engine.io import load_npz
+    from panocomp.lighting.key_light import estimate_key_light_video
+    from panocomp.lighting.probes import load_probes
+    from panocomp.lighting.stage import _refine_intensity
 
     root = tmp / f"room{seed}"
     res, entry, process_s = processed_synthetic_room(root, seed, "lamp", frames=90, width=512,

@@ -25,14 +25,12 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.append(str(ROOT / "bench"))  # after ROOT: bench/lighting.py must not shadow lighting/
 
 from common import machine  # noqa: E402
 
-from engine.io import read_hdr_image  # noqa: E402
-from engine.synth.tone import srgb_oetf  # noqa: E402
-from lighting.hdr_metrics import LUMA, lighting_errors  # noqa: E402
+from panocomp.engine.io import read_hdr_image  # noqa: E402
+from panocomp.engine.synth.tone import srgb_oetf  # noqa: E402
+from panocomp.lighting.hdr_metrics import LUMA, lighting_errors  # noqa: E402
 
 HDR_DIR = ROOT.parent / "shared" / "assets" / "hdr"
 RESULTS = ROOT / "bench" / "results"
@@ -58,7 +56,7 @@ def make_ldr(hdr: np.ndarray, key: float = 0.18) -> np.ndarray:
 
 
 def synth_maps() -> list[tuple[str, np.ndarray]]:
-    from engine.synth import gl_unavailable_reason, render_synthetic
+    from panocomp.engine.synth import gl_unavailable_reason, render_synthetic
 
     if gl_unavailable_reason():
         return []
@@ -83,7 +81,7 @@ def procedural_sun_errors(fn) -> dict:
     sys.path.insert(0, str(ROOT / "tools"))
     from procedural_env import outdoor_with_sun
 
-    from engine.geometry import angular_distance, bearing_to_pixel
+    from panocomp.engine.geometry import angular_distance, bearing_to_pixel
 
     errs, missed = [], 0
     for seed in PROCEDURAL_SUN_SEEDS:
@@ -105,7 +103,7 @@ def procedural_sun_errors(fn) -> dict:
 
 def key_light_fn():
     try:
-        from lighting.key_light import estimate_key_light  # another engineer's module
+        from panocomp.lighting.key_light import estimate_key_light  # another engineer's module
     except Exception:
         return None
     return estimate_key_light
@@ -113,7 +111,7 @@ def key_light_fn():
 
 def sun_dir_gt(hdr: np.ndarray) -> np.ndarray:
     """Ground-truth sun direction: luminance-weighted centroid of the brightest 0.01 % of pixels."""
-    from engine.geometry import pixel_grid_bearings
+    from panocomp.engine.geometry import pixel_grid_bearings
 
     h, w = hdr.shape[:2]
     lum = hdr @ LUMA.astype(np.float32)
@@ -145,7 +143,7 @@ def sun_error(fn, est: np.ndarray, gt: np.ndarray):
             d = np.asarray(res, float)
         d = d.reshape(-1)[:3]
         g = sun_dir_gt(gt)
-        from engine.geometry import angular_distance
+        from panocomp.engine.geometry import angular_distance
 
         return float(np.degrees(angular_distance(d / np.linalg.norm(d), g)))
     except Exception:
@@ -153,7 +151,7 @@ def sun_error(fn, est: np.ndarray, gt: np.ndarray):
 
 
 def run(methods: list[str], use_synth: bool) -> dict:
-    from lighting.itm.api import recover_hdr
+    from panocomp.lighting.itm.api import recover_hdr
 
     files = sorted(p for p in HDR_DIR.glob("*") if p.suffix.lower() in (".hdr", ".exr"))
     maps = [(p.name, read_hdr_image(p)) for p in files]
@@ -275,7 +273,7 @@ def main(argv=None) -> int:
         print(f"skipped: no HDR maps at {HDR_DIR}")
         return 0
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    from lighting.itm.learned import model_available
+    from panocomp.lighting.itm.learned import model_available
 
     if not model_available():
         print("learned model missing (resources/models/itm.onnx): skipping learned and blend")

@@ -23,12 +23,10 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.append(str(ROOT / "bench"))  # after ROOT: bench/lighting.py must not shadow lighting/
 
 from common import machine  # noqa: E402
 
-from engine.geometry import read_tum, rotation_angle, umeyama  # noqa: E402
+from panocomp.engine.geometry import read_tum, rotation_angle, umeyama  # noqa: E402
 
 SHARED_TUM = ROOT.parent / "shared" / "assets" / "trajectories" / "tum_fr1_xyz_groundtruth.txt"
 PATHS = ["line", "line_jitter", "circle", "circle_jitter", "tum", "tumble"]
@@ -40,7 +38,7 @@ def ensure_sequence(data: Path, name: str, frames: int, width: int, seed: int) -
     out = data / f"{name}_{width}_{frames}_s{seed}"
     if (out / "video.mp4").is_file() and (out / "groundtruth.tum").is_file():
         return out
-    from engine.synth import render_synthetic
+    from panocomp.engine.synth import render_synthetic
 
     path = f"tum:{SHARED_TUM}" if name == "tum" else name
     if name == "tum" and not SHARED_TUM.is_file():
@@ -79,7 +77,7 @@ def evaluate(gt, frame_ids, centres, rotations) -> dict:
 
 def decode_floor(video: Path, size=None) -> float:
     """Seconds to merely decode every frame to an RGB array (at ``size``, default the video's)."""
-    from engine.video import VideoReader
+    from panocomp.engine.video import VideoReader
 
     t = time.perf_counter()
     with VideoReader(video, size=size) as reader:
@@ -103,8 +101,8 @@ def run_ours(seq: Path, out: Path, working_width=None, features=None, parallax=N
              reuse: bool = False) -> dict:
     """Track ``seq``'s video into ``out`` and score it; ``reuse``: score a finished earlier run
     in ``out`` (its report's own wall time) instead of running again."""
-    from sfm.pipeline import TrackOptions, track_video, working_size
-    from engine.video import probe_video
+    from panocomp.sfm.pipeline import TrackOptions, track_video, working_size
+    from panocomp.engine.video import probe_video
 
     opts = TrackOptions()
     if working_width is not None:
@@ -149,7 +147,7 @@ def run_colmap(seq: Path, out: Path, step: int) -> dict:
     import cv2
     from pycolmap import panorama
 
-    from engine.video import VideoReader
+    from panocomp.engine.video import VideoReader
 
     images = out / "images"
     if out.exists():
@@ -272,8 +270,8 @@ def plot_sweep(rows, path: Path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from sfm.params import DEFAULT_WORKING_WIDTH
-    from sfm.tracking import TrackingParams
+    from panocomp.sfm.params import DEFAULT_WORKING_WIDTH
+    from panocomp.sfm.tracking import TrackingParams
 
     default = (DEFAULT_WORKING_WIDTH, TrackingParams().max_features)
     fig, ax = plt.subplots(figsize=(8, 5))
@@ -316,7 +314,7 @@ def cmd_real(args):
     """The real handheld clip (no ground truth): frames registered, reprojection error in the
     video's pixels, and how smooth the path is (largest step and median change of step, each
     over the median step), at the default settings and at ``--working-width`` values given."""
-    from sfm.pipeline import TrackOptions, track_video
+    from panocomp.sfm.pipeline import TrackOptions, track_video
 
     if not REAL_CLIP.is_file():
         raise SystemExit(f"{REAL_CLIP} is missing")

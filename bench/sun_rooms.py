@@ -17,8 +17,6 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.append(str(ROOT / "bench"))  # after ROOT: bench/lighting.py must not shadow lighting/
 
 from common import machine, processed_synthetic_room, run_rooms  # noqa: E402
 
@@ -40,8 +38,8 @@ def frames_with_sun_in_view(scene: dict, centres: np.ndarray) -> int:
 
 
 def one_room(seed: int, tmp: Path) -> dict:
-    from engine.geometry import angular_distance, read_tum
-    from engine.io import load_npz
+    from panocomp.engine.geometry import angular_distance, read_tum
+    from panocomp.engine.io import load_npz
 
     root = tmp / f"room{seed}"
     res, entry, process_s = processed_synthetic_room(root, seed, "sun", frames=40, width=640)

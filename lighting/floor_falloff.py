@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from engine.geometry import pixel_grid_bearings
+from panocomp.engine.geometry import pixel_grid_bearings
 
 from .key_light import LUMA
 from .sh import solid_angles

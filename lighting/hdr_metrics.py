@@ -30,7 +30,7 @@ import functools
 
 import numpy as np
 
-from engine.geometry import pixel_grid_bearings
+from panocomp.engine.geometry import pixel_grid_bearings
 
 LUMA = np.array([0.2126, 0.7152, 0.0722])
 TOP_FRACTION = 0.005

@@ -39,10 +39,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from engine.errors import InputError
-from engine.geometry import angular_distance, bearing_to_pixel, pixel_grid_bearings
-from engine.io.image import check_equirect_size, check_ldr_frame
-from engine.progress import Progress, report
+from panocomp.engine.errors import InputError
+from panocomp.engine.geometry import angular_distance, bearing_to_pixel, pixel_grid_bearings
+from panocomp.engine.io.image import check_equirect_size, check_ldr_frame
+from panocomp.engine.progress import Progress, report
 
 from .sh import solid_angles
 
@@ -541,7 +541,7 @@ def estimate_key_light_video(video, stabilising_rotations, centres=None, max_lig
             per_frame.append((i, lt))
 
     if isinstance(video, (str, os.PathLike)):
-        from engine.video import VideoReader
+        from panocomp.engine.video import VideoReader
 
         with VideoReader(video) as probe:
             vw, vh = probe.width, probe.height

@@ -19,10 +19,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from engine.errors import InputError
-from engine.geometry import Trajectory
-from engine.project.project_file import LEVEL_MODES
-from sfm.ground_plane import MIN_FLOOR_POINTS
+from panocomp.engine.errors import InputError
+from panocomp.engine.geometry import Trajectory
+from panocomp.engine.project.project_file import LEVEL_MODES
+from panocomp.sfm.ground_plane import MIN_FLOOR_POINTS
 
 AGREE_DEG = 2.0
 TUMBLE_CONCENTRATION = 0.9     # |mean of the cameras' up axes| below this: the camera tumbles
@@ -50,7 +50,7 @@ def camera_up_prior(rotations: np.ndarray) -> tuple[np.ndarray, str | None]:
 
 def up_from_video_lines(video, traj: Trajectory, up_guess: np.ndarray):
     """Vertical vanishing direction from ``LINE_FRAMES`` frames spread over the clip."""
-    from engine.video import VideoReader
+    from panocomp.engine.video import VideoReader
 
     from .stabilise import up_from_vertical_lines
 

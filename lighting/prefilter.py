@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from engine.io import load_npz, save_npz
+from panocomp.engine.io import load_npz, save_npz
 
 from .sh import solid_angles
 

@@ -32,9 +32,9 @@ from pathlib import Path
 
 import numpy as np
 
-from engine.errors import InputError
-from engine.geometry import Trajectory, pixel_grid_bearings, rotate_equirect, rotation_from_rotvec
-from engine.progress import Progress, report
+from panocomp.engine.errors import InputError
+from panocomp.engine.geometry import Trajectory, pixel_grid_bearings, rotate_equirect, rotation_from_rotvec
+from panocomp.engine.progress import Progress, report
 
 from .prefilter import DEFAULT_BASE_WIDTH, DEFAULT_LEVELS, prefilter_ggx
 from .sh import project_sh9
@@ -64,7 +64,7 @@ def recover_hdr_or_fallback(ldr: np.ndarray, method: str = "auto") -> tuple[np.n
     Uses ``lighting.itm.api.recover_hdr(ldr, method)`` when that module can be imported.
     """
     try:
-        from lighting.itm.api import recover_hdr, resolve_auto
+        from panocomp.lighting.itm.api import recover_hdr, resolve_auto
     except ImportError:
         recover_hdr = None
     if recover_hdr is not None:
@@ -140,7 +140,7 @@ def frame_quality(video: str | os.PathLike, width: int = QUALITY_WIDTH, step: in
     """
     import cv2
 
-    from engine.video import VideoReader
+    from panocomp.engine.video import VideoReader
 
     with VideoReader(video) as probe:
         w0, h0, n, fps = probe.width, probe.height, probe.frame_count, probe.fps
@@ -328,7 +328,7 @@ def _levelled(trajectory: Trajectory, up) -> tuple[np.ndarray, Trajectory]:
 
 
 def _write_probe_exr(path: Path, hdr: np.ndarray) -> None:
-    from engine.io import write_exr
+    from panocomp.engine.io import write_exr
 
     write_exr(path, hdr, half=float(hdr.max()) < 60000.0)
 
@@ -348,7 +348,7 @@ def build_probes(video: str | os.PathLike, trajectory: Trajectory, out_dir: str 
     True/white = usable, False/black = fill. ``quality``: precomputed :func:`frame_quality`.
     ``metres_per_unit``: (scale, where it comes from), recorded with each probe's ``position_m``.
     """
-    from engine.video import VideoReader
+    from panocomp.engine.video import VideoReader
 
     t0 = time.perf_counter()
     out = Path(out_dir)
@@ -430,7 +430,7 @@ def build_probes(video: str | os.PathLike, trajectory: Trajectory, out_dir: str 
         "build_time_s": round(time.perf_counter() - t0, 3),
         "probes": probes,
     }
-    from engine.atomic import atomic_write_text
+    from panocomp.engine.atomic import atomic_write_text
 
     atomic_write_text(out / "probes.json", json.dumps(doc, indent=1) + "\n")
     return doc

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from engine.geometry import pixel_grid_bearings
+from panocomp.engine.geometry import pixel_grid_bearings
 
 #: Cosine-lobe convolution constants Â_l per coefficient (Ramamoorthi–Hanrahan eq. 8).
 COSINE_LOBE = np.array([np.pi] + [2.0 * np.pi / 3.0] * 3 + [np.pi / 4.0] * 5)

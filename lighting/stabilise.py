@@ -34,9 +34,9 @@ from pathlib import Path
 
 import numpy as np
 
-from engine.errors import InputError
-from engine.geometry import Trajectory, pixel_grid_bearings, pixel_to_bearing, rotate_equirect, sample_equirect
-from engine.progress import Progress, report
+from panocomp.engine.errors import InputError
+from panocomp.engine.geometry import Trajectory, pixel_grid_bearings, pixel_to_bearing, rotate_equirect, sample_equirect
+from panocomp.engine.progress import Progress, report
 
 #: Up candidates from vertical lines must lie within this angle of the initial guess.
 MAX_UP_CORRECTION_DEG = 30.0
@@ -170,7 +170,7 @@ def stabilise_video(video: str | os.PathLike, trajectory: Trajectory | np.ndarra
     rotations ``S_i``. Streams ``chunk`` frames at a time (never the whole video in memory); the
     output appears atomically when complete.
     """
-    from engine.video import VideoReader, VideoWriter
+    from panocomp.engine.video import VideoReader, VideoWriter
 
     with VideoReader(video, size=size) as reader:
         n = reader.frame_count
@@ -257,7 +257,7 @@ def fit_ground(points, camera_centres, camera_up=None, selection=None,
     ``metres_per_unit = camera_height_m / camera_height``. ``metric=True`` says the SfM result is
     already in metres (it was tracked with --camera-height).
     """
-    from sfm.ground_plane import fit_ground_plane, fit_plane
+    from panocomp.sfm.ground_plane import fit_ground_plane, fit_plane
 
     p = np.asarray(points, np.float64).reshape(-1, 3)
     cams = np.asarray(camera_centres, np.float64).reshape(-1, 3)
@@ -415,7 +415,7 @@ def measure_rotation(reference: np.ndarray, image: np.ndarray, max_lat_deg: floa
     """
     import cv2
 
-    from sfm.two_view import rotation_from_bearings
+    from panocomp.sfm.two_view import rotation_from_bearings
 
     def grey(x):
         x = np.asarray(x)

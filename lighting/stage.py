@@ -43,10 +43,10 @@ from pathlib import Path
 
 import numpy as np
 
-from engine.atomic import atomic_write_text
-from engine.errors import InputError
-from engine.geometry import Trajectory, read_tum, write_tum
-from engine.progress import Progress, report
+from panocomp.engine.atomic import atomic_write_text
+from panocomp.engine.errors import InputError
+from panocomp.engine.geometry import Trajectory, read_tum, write_tum
+from panocomp.engine.progress import Progress, report
 
 from .levelling import level_and_ground
 
@@ -91,7 +91,7 @@ def _probe_nadir_deg(project) -> float:
 
 def track_options(project):
     """The sfm.pipeline.TrackOptions ``panocomp process`` tracks the project's video with."""
-    from sfm.pipeline import DEFAULT_WORKING_WIDTH, TrackOptions
+    from panocomp.sfm.pipeline import DEFAULT_WORKING_WIDTH, TrackOptions
 
     s = project.settings
     mask = _mask_path(project)
@@ -115,7 +115,7 @@ def _track_inputs(project) -> list[Path]:
 
 
 def _cache(project):
-    from engine.project import StageCache
+    from panocomp.engine.project import StageCache
 
     return StageCache(project.cache_dir)
 
@@ -158,14 +158,14 @@ def _itm_resolved(method: str) -> str | None:
     """What ``auto`` runs now (the benchmark's winner changes with the model): part of the key."""
     if method != "auto" or not _itm_available():
         return method
-    from lighting.itm.api import resolve_auto
+    from panocomp.lighting.itm.api import resolve_auto
 
     return resolve_auto()
 
 
 def _itm_available() -> bool:
     try:
-        import lighting.itm.api  # noqa: F401
+        import panocomp.lighting.itm.api  # noqa: F401
     except ImportError:
         return False
     return True
@@ -218,7 +218,7 @@ def _reuse_probes(cache, key: str, dest: Path) -> Path | None:
 
 def run_track(project, progress: Progress | None = None) -> StageResult:
     """Tracking + SfM into ``cache/track/<key>/`` (skipped when the entry exists)."""
-    from sfm.pipeline import track_video
+    from panocomp.sfm.pipeline import track_video
 
     video = _check_video(project)
     cache = _cache(project)
@@ -267,7 +267,7 @@ def find_track_result(project) -> tuple[str, Path]:
 
 
 def _load_track(path: Path):
-    from engine.io import read_ply
+    from panocomp.engine.io import read_ply
 
     for name in ("trajectory.tum", "cameras.json", "points.ply"):
         if not (path / name).is_file():
@@ -304,7 +304,7 @@ def _user_lights(project, frame_size: tuple[int, int]):
 
 
 def _probe_maps(probes_dir: Path, probes_doc: dict) -> list[np.ndarray]:
-    from engine.io import read_hdr_image
+    from panocomp.engine.io import read_hdr_image
 
     return [read_hdr_image(probes_dir / pr["exr"]) for pr in probes_doc["probes"]]
 
@@ -315,7 +315,7 @@ def _refine_intensity(lights, probes_dir: Path, probes_doc: dict, floor_y: float
     the light it casts on the floor (``floor_y``, levelled world); otherwise, and for the sun, it
     is measured in the probes' HDR maps (``maps``, read from ``probes_dir`` when not given).
     Lights that already say where their intensity comes from are left alone."""
-    from engine.geometry import angular_distance
+    from panocomp.engine.geometry import angular_distance
 
     from .key_light import energy_around, estimate_key_light
 
@@ -395,8 +395,8 @@ def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress 
                         probes_key: str | None = None) -> dict:
     """Everything of the light stage into ``out`` (a fresh folder); returns the report.
     ``probes_key``: reuse the probes of an entry that has it (only the lights differ)."""
-    from engine.io import save_npz
-    from engine.video import probe_video
+    from panocomp.engine.io import save_npz
+    from panocomp.engine.video import probe_video
 
     from .key_light import estimate_key_light_video
     from .probes import DEFAULT_PROBE_WIDTH, DEFAULT_SPACING_M, build_probes
@@ -513,7 +513,7 @@ def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress 
 def run_light(project, progress: Progress | None = None, track: tuple[str, Path] | None = None) -> StageResult:
     """The light stage into ``cache/light/<key>/``; skipped when that entry exists."""
     if isinstance(project, (str, os.PathLike)):
-        from engine.project import load_project
+        from panocomp.engine.project import load_project
 
         project = load_project(project)
     tkey, tpath = track if track is not None else find_track_result(project)
@@ -537,7 +537,7 @@ def _read_report(path: Path) -> dict:
 def run_process(project, progress: Progress | None = None) -> list[StageResult]:
     """Every preprocessing stage in order (track, light), each skipped when its inputs are unchanged."""
     if isinstance(project, (str, os.PathLike)):
-        from engine.project import load_project
+        from panocomp.engine.project import load_project
 
         project = load_project(project)
     tr = run_track(project, progress.sub("track") if progress else None)
@@ -557,8 +557,8 @@ def light_result(project) -> Path | None:
 def stabilisation_for_project(project) -> np.ndarray:
     """(N, 3, 3) stabilising rotations of the project's video: from the light entry when there is
     one, else computed from the SfM results (ground plane → up). InputError without SfM results."""
-    from engine.io import load_npz
-    from engine.video import probe_video
+    from panocomp.engine.io import load_npz
+    from panocomp.engine.video import probe_video
 
     entry = light_result(project)
     if entry is not None:
@@ -579,8 +579,8 @@ def stabilisation_for_video(video, trajectory: Trajectory, points=None, up=None)
     up was chosen, and warnings. ``up`` (SfM world) levels as given; else the project's levelling
     policy (lighting/levelling.py) runs on ``points`` (PLY points, may be None) and the video's
     vertical lines, so a plane on a few points never tilts the horizon here either."""
-    from engine.project.project_file import Settings
-    from engine.video import probe_video
+    from panocomp.engine.project.project_file import Settings
+    from panocomp.engine.video import probe_video
 
     from .stabilise import stabilising_rotations
 

@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from engine.geometry import bearing_to_pixel, pixel_grid_bearings
+from panocomp.engine.geometry import bearing_to_pixel, pixel_grid_bearings
 
 from .floor_falloff import upward_irradiance
 from .key_light import LUMA, Light, sphere_components, triangulate_rays

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-from engine.geometry import rotation_from_rotvec
+from panocomp.engine.geometry import rotation_from_rotvec
 
 from .params import BundleParams
 

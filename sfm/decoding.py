@@ -12,8 +12,8 @@ import threading
 
 import numpy as np
 
-from engine.errors import InputError
-from engine.progress import Progress
+from panocomp.engine.errors import InputError
+from panocomp.engine.progress import Progress
 
 COLOUR_DOWNSAMPLE = 4
 """Point colours come from a copy of every frame at 1/4 of the working size."""
@@ -24,7 +24,7 @@ class DecodingFrames:
 
     def __init__(self, video, size: tuple[int, int], start: int = 0, stop: int | None = None,
                  progress: Progress | None = None):
-        from engine.video import VideoReader
+        from panocomp.engine.video import VideoReader
 
         self._reader = VideoReader(video, size=size)
         total = self._reader.frame_count

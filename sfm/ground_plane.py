@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from engine.errors import InputError
+from panocomp.engine.errors import InputError
 
 MAX_TILT_DEG = 45.0
 ITERATIONS = 2000

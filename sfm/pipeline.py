@@ -15,11 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from engine.atomic import atomic_write_text
-from engine.errors import InputError
-from engine.geometry import write_tum
-from engine.io import write_ply
-from engine.progress import Progress
+from panocomp.engine.atomic import atomic_write_text
+from panocomp.engine.errors import InputError
+from panocomp.engine.geometry import write_tum
+from panocomp.engine.io import write_ply
+from panocomp.engine.progress import Progress
 
 from .decoding import COLOUR_DOWNSAMPLE, DecodingFrames
 from .ground_plane import MIN_FLOOR_POINTS, fit_ground_plane
@@ -120,7 +120,7 @@ def apply_metric_scale(rec: Reconstruction, camera_height: float | None, camera_
 def track_video(video: str | os.PathLike, out_dir: str | os.PathLike, options: TrackOptions | None = None,
                 progress: Progress | None = None) -> Reconstruction:
     """Run tracking and SfM on ``video`` and write the results into ``out_dir``."""
-    from engine.video import check_projection, probe_video
+    from panocomp.engine.video import check_projection, probe_video
 
     opts = options or TrackOptions()
     out = Path(out_dir)

@@ -18,9 +18,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from engine.geometry import (Trajectory, angular_distance, matrix_to_quat, quat_to_matrix, rotation_angle,
+from panocomp.engine.geometry import (Trajectory, angular_distance, matrix_to_quat, quat_to_matrix, rotation_angle,
                              slerp)
-from engine.progress import Progress, report
+from panocomp.engine.progress import Progress, report
 
 from .bundle import bundle_adjust, observation_errors, robust_bundle_adjust
 from .params import SfmParams

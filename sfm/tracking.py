@@ -58,15 +58,15 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 from scipy.spatial import cKDTree
 
-from engine.errors import InputError
-from engine.geometry import (
+from panocomp.engine.errors import InputError
+from panocomp.engine.geometry import (
     bearing_to_pixel,
     pixel_grid_bearings,
     pixel_to_bearing,
     rotation_from_rotvec,
 )
-from engine.io import load_npz, save_npz
-from engine.progress import Progress, report
+from panocomp.engine.io import load_npz, save_npz
+from panocomp.engine.progress import Progress, report
 
 __all__ = ["TrackingParams", "Tracks", "track_frames", "POLE_ROTATION"]
 
@@ -1258,7 +1258,7 @@ def track_frames(frames, params: TrackingParams | None = None, mask=None,
 
 def _bench_frames(width: int, height: int, n: int, seed: int = 0) -> np.ndarray:
     """A band-limited noise sphere seen by a camera that yaws and pitches (synthetic)."""
-    from engine.geometry import rotate_equirect
+    from panocomp.engine.geometry import rotate_equirect
 
     rng = np.random.default_rng(seed)
     bw, bh = width, height

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from engine.geometry import chord_error
+from panocomp.engine.geometry import chord_error
 
 MIN_RAY_ANGLE = 1e-6
 """Rays closer to parallel than this (radians) meet at infinity: no finite point."""

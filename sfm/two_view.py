@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from engine.geometry import angular_distance
+from panocomp.engine.geometry import angular_distance
 
 from .params import TwoViewParams
 from .triangulation import chord_errors_two_view, midpoint_two_view

@@ -11,7 +11,7 @@ import pytest  # noqa: E402
 @pytest.fixture(scope="module")
 def mp4(tmp_path_factory) -> Path:
     """A 40-frame 128×64 H.264 clip whose frames carry their index (test_video.pattern)."""
-    from engine.video import VideoWriter
+    from panocomp.engine.video import VideoWriter
     from test_video import pattern
 
     path = tmp_path_factory.mktemp("v") / "clip.mp4"

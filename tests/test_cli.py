@@ -14,12 +14,12 @@ ALCATRAZ = ROOT.parent / "shared" / "assets" / "video" / "alcatraz_walk_ricoh_64
 
 def panocomp(*args, cwd=None):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    return subprocess.run([sys.executable, "-m", "app.cli", *map(str, args)], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "panocomp.app", *map(str, args)], capture_output=True,
                           text=True, cwd=cwd or ROOT, env=env, timeout=300)
 
 
 def write_video(path, w=128, h=64, n=12, fps=30):
-    from engine.video import VideoWriter
+    from panocomp.engine.video import VideoWriter
 
     with VideoWriter(path, w, h, fps) as vw:
         for i in range(n):
@@ -105,7 +105,7 @@ def test_synth_command_writes_everything(tmp_path):
 def test_demo_builds_a_loadable_project(tmp_path):
     r = panocomp("demo", tmp_path / "demo", "--quiet", "--no-process")
     assert r.returncode == 0, r.stderr
-    from engine.project import load_project
+    from panocomp.engine.project import load_project
 
     project = load_project(tmp_path / "demo")
     assert project.video_path.is_file() and project.video_info["frame_count"] > 0
@@ -117,7 +117,7 @@ def test_track_degenerate_videos(tmp_path):
     """Black video: one-line error; a static camera: a clear 'rotation only' result, no NaN."""
     import cv2
 
-    from engine.video import VideoWriter
+    from panocomp.engine.video import VideoWriter
 
     black = tmp_path / "black.mp4"
     with VideoWriter(black, 256, 128, 30) as w:
@@ -132,7 +132,7 @@ def test_track_degenerate_videos(tmp_path):
             w.write(img)
     r = panocomp("track", static, "--out", tmp_path / "t_static", "--quiet")
     assert r.returncode == 0 and "rotation only" in r.stdout, r.stderr
-    from engine.geometry import read_tum
+    from panocomp.engine.geometry import read_tum
 
     traj = read_tum(tmp_path / "t_static" / "trajectory.tum")
     assert len(traj) == 12 and np.all(traj.centres == 0)

@@ -7,10 +7,10 @@ import cv2
 import numpy as np
 import pytest
 
-from engine.errors import Cancelled, InputError
-from engine.progress import Progress
-from engine.video import VideoReader
-from sfm.decoding import DecodingFrames
+from panocomp.engine.errors import Cancelled, InputError
+from panocomp.engine.progress import Progress
+from panocomp.engine.video import VideoReader
+from panocomp.sfm.decoding import DecodingFrames
 
 
 def test_frames_match_sequential_decoding(mp4):

@@ -7,10 +7,10 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from engine.geometry import pixel_grid_bearings
-from lighting import stage
-from lighting.floor_falloff import fit_floor_falloff
-from lighting.key_light import Light
+from panocomp.engine.geometry import pixel_grid_bearings
+from panocomp.lighting import stage
+from panocomp.lighting.floor_falloff import fit_floor_falloff
+from panocomp.lighting.key_light import Light
 
 FLOOR_Y = -1.5
 
@@ -65,7 +65,7 @@ def test_no_answer_when_the_floor_says_nothing():
 
 
 def test_light_stage_prefers_the_floor_to_the_clipped_blob(tmp_path):
-    from engine.io import write_exr
+    from panocomp.engine.io import write_exr
 
     lamp, inten = np.array([0.4, 1.3, -0.8]), np.array([20.0, 16.0, 11.0])
     probes = []
@@ -111,8 +111,8 @@ def test_a_glossy_floors_highlight_does_not_bias_the_fit():
 def test_two_lamps_on_one_floor_are_fitted_together(tmp_path):
     """A second lamp's light raises the floor's intercept: fitted alone, the first lamp comes out
     at a sixth of its intensity; fitted together, both within a few per cent."""
-    from engine.io import write_exr
-    from lighting.floor_falloff import fit_lamps_on_floor
+    from panocomp.engine.io import write_exr
+    from panocomp.lighting.floor_falloff import fit_lamps_on_floor
 
     c = np.zeros(3)
     lamps = [np.array([0.4, 1.3, -0.8]), np.array([-1.2, 1.0, 1.0])]

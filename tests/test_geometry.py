@@ -4,13 +4,13 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from hypothesis.extra.numpy import arrays
 
-from engine.geometry import (
+from panocomp.engine.geometry import (
     Trajectory, angular_distance, bearing_to_lonlat, bearing_to_pixel, chord_error, lonlat_to_bearing,
     matrix_to_quat, pixel_grid_bearings, pixel_to_bearing, quat_canonical, quat_multiply, quat_to_matrix,
     read_tum, rotate_equirect, rotation_angle, rotation_from_rotvec, rotation_to_rotvec, sample_equirect,
     slerp, tangential_error, umeyama, write_tum,
 )
-from engine.errors import InputError
+from panocomp.engine.errors import InputError
 
 sizes = st.sampled_from([(8, 4), (64, 32), (640, 322), (1920, 960), (7, 5)])
 unit_floats = st.floats(0.0, 1.0, allow_nan=False, exclude_max=True)

@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from engine.errors import InputError
-from sfm.ground_plane import fit_ground_plane, fit_plane
+from panocomp.engine.errors import InputError
+from panocomp.sfm.ground_plane import fit_ground_plane, fit_plane
 
 
 def scene(rng, tilt=0.0):

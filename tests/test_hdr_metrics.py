@@ -4,8 +4,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from engine.geometry import bearing_to_pixel, pixel_grid_bearings
-from lighting.hdr_metrics import (downsample_env, lighting_errors, render_spheres, shadow_share,
+from panocomp.engine.geometry import bearing_to_pixel, pixel_grid_bearings
+from panocomp.lighting.hdr_metrics import (downsample_env, lighting_errors, render_spheres, shadow_share,
                                   si_rmse, solid_angle_weights)
 
 

@@ -7,11 +7,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from engine.errors import InputError
-from engine.synth.tone import srgb_eotf, srgb_oetf
-from lighting.itm import itm_file, load_ldr, recover_hdr
-from lighting.itm.classical import classical_itm, inverse_gamma
-from lighting.itm.learned import MODEL_PATH, learned_itm, model_available
+from panocomp.engine.errors import InputError
+from panocomp.engine.synth.tone import srgb_eotf, srgb_oetf
+from panocomp.lighting.itm import itm_file, load_ldr, recover_hdr
+from panocomp.lighting.itm.classical import classical_itm, inverse_gamma
+from panocomp.lighting.itm.learned import MODEL_PATH, learned_itm, model_available
 
 
 def _scene(w=256, seed=0):
@@ -61,8 +61,8 @@ def test_methods_give_finite_nonnegative_hdr():
 @pytest.mark.parametrize("size", [(128, 256), (125, 250)])
 def test_expand_keeps_each_cells_energy(size):
     """The learned model predicts each cell's saturated energy; the full-resolution map must carry it."""
-    from lighting.hdr_metrics import solid_angle_weights
-    from lighting.itm import features as F
+    from panocomp.lighting.hdr_metrics import solid_angle_weights
+    from panocomp.lighting.itm import features as F
 
     h, w = size
     ldr = _ldr(_scene(w))[:h]
@@ -123,7 +123,7 @@ def test_bad_inputs_raise_input_error(tmp_path):
     with pytest.raises(InputError, match="too small") as e:
         load_ldr(tiny)
     assert "4" in e.value.message and e.value.path == str(tiny)
-    from engine.io import write_exr
+    from panocomp.engine.io import write_exr
 
     exr = tmp_path / "env.exr"
     write_exr(exr, np.ones((8, 16, 3), np.float32))
@@ -143,7 +143,7 @@ def test_bad_inputs_raise_input_error(tmp_path):
 def test_itm_file_writes_exr(tmp_path):
     import cv2
 
-    from engine.io import read_hdr_image
+    from panocomp.engine.io import read_hdr_image
 
     ldr = _ldr(_scene())
     src = tmp_path / "frame.png"
@@ -157,7 +157,7 @@ def test_itm_file_writes_exr(tmp_path):
 
 @pytest.mark.skipif(not model_available(), reason=f"learned model not trained yet ({MODEL_PATH})")
 def test_blend_is_the_geometric_mean_of_learned_and_classical():
-    from lighting.itm.api import BLEND_WEIGHT
+    from panocomp.lighting.itm.api import BLEND_WEIGHT
 
     ldr = _ldr(_scene())
     lrn, cls, out = learned_itm(ldr), classical_itm(ldr), recover_hdr(ldr, "blend")

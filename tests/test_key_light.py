@@ -12,13 +12,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from engine.errors import InputError
-from engine.geometry import (angular_distance, bearing_to_lonlat, bearing_to_pixel, lonlat_to_bearing, pixel_grid_bearings,
+from panocomp.engine.errors import InputError
+from panocomp.engine.geometry import (angular_distance, bearing_to_lonlat, bearing_to_pixel, lonlat_to_bearing, pixel_grid_bearings,
                              pixel_to_bearing, read_tum, rotate_equirect, rotation_from_rotvec)
-from lighting.key_light import (Light, estimate_key_light, estimate_key_light_video, median_direction,
+from panocomp.lighting.key_light import (Light, estimate_key_light, estimate_key_light_video, median_direction,
                                 triangulate_rays)
-from lighting.sh import solid_angles
-from lighting.stabilise import stabilise_frame
+from panocomp.lighting.sh import solid_angles
+from panocomp.lighting.stabilise import stabilise_frame
 
 ROOT = Path(__file__).resolve().parents[1]
 HDR_DIR = next((p for p in (ROOT.parent / "shared/assets/hdr", Path("/work/shared/assets/hdr"))
@@ -318,7 +318,7 @@ def test_video_median_and_lamp_parallax():
 def _real(name):
     if HDR_DIR is None or not (HDR_DIR / name).is_file():
         pytest.skip(f"{name} not present in ../shared/assets/hdr")
-    from engine.io import read_hdr_image
+    from panocomp.engine.io import read_hdr_image
 
     return read_hdr_image(HDR_DIR / name)
 
@@ -363,7 +363,7 @@ def test_dawn_glow_on_real_map():
 def sunny_render(tmp_path_factory):
     if _GL_REASON is not None:
         pytest.skip(f"no headless OpenGL 3.3 context: {_GL_REASON}")
-    from engine.synth import render_synthetic
+    from panocomp.engine.synth import render_synthetic
 
     out = tmp_path_factory.mktemp("sun") / "s29"
     # seed 29's window lets the camera see the sun from part of the jittered circle
@@ -374,7 +374,7 @@ def sunny_render(tmp_path_factory):
 @gl
 @pytest.mark.gl
 def test_synthetic_sun_in_world_coordinates(sunny_render):
-    from engine.io import read_hdr_image
+    from panocomp.engine.io import read_hdr_image
 
     out = sunny_render
     doc = json.loads((out / "scene.json").read_text())
@@ -403,14 +403,14 @@ def test_synthetic_sun_in_world_coordinates(sunny_render):
 
 def _panocomp(*args):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    return subprocess.run([sys.executable, "-m", "app.cli", *map(str, args)], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "panocomp.app", *map(str, args)], capture_output=True,
                           text=True, env=env, timeout=120)
 
 
 def test_cli_sun(tmp_path):
     import cv2
 
-    from engine.io import write_exr
+    from panocomp.engine.io import write_exr
 
     sd = lonlat_to_bearing(1.2, 0.5)
     img, _ = sky_map(suns=[(sd, np.deg2rad(1.0), [5000.0] * 3)])
@@ -446,7 +446,7 @@ def test_grey_16_bit_and_rgba_images_are_read_as_rgb(tmp_path):
     """`panocomp sun` crashed on a single-channel PNG ("not enough values to unpack")."""
     import cv2
 
-    from engine.io import read_image
+    from panocomp.engine.io import read_image
 
     grey = np.tile(np.arange(64, dtype=np.uint8)[None] * 4, (32, 1))
     for name, data in [("grey.png", grey), ("grey16.png", grey.astype(np.uint16) * 257)]:
@@ -463,7 +463,7 @@ def test_grey_16_bit_and_rgba_images_are_read_as_rgb(tmp_path):
 def test_energy_around_a_light_measures_its_disc():
     """A recovered map may hold a small sun's energy without a peak to detect: the light stage then
     measures it over the disc the LDR blob gave (lighting.stage._refine_intensity)."""
-    from lighting.key_light import energy_around
+    from panocomp.lighting.key_light import energy_around
 
     sd = lonlat_to_bearing(0.7, 0.6)
     rad = np.deg2rad(0.8)
@@ -476,7 +476,7 @@ def test_energy_around_a_light_measures_its_disc():
 
 
 def test_video_light_seen_in_one_frame_is_not_a_light():
-    from lighting.key_light import estimate_key_light_video
+    from panocomp.lighting.key_light import estimate_key_light_video
 
     sd = lonlat_to_bearing(0.4, 0.7)
     sunny = to_ldr(sky_map(w=256, h=128, suns=[(sd, np.deg2rad(1.5), [3000.0] * 3)])[0], 0.5)

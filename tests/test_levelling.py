@@ -4,10 +4,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import lighting.levelling as L
-from engine.errors import InputError
-from engine.geometry import Trajectory, rotation_from_rotvec
-from engine.project.project_file import Settings
+import panocomp.lighting.levelling as L
+from panocomp.engine.errors import InputError
+from panocomp.engine.geometry import Trajectory, rotation_from_rotvec
+from panocomp.engine.project.project_file import Settings
 
 
 def room(rng, floor_points=200, tilt_deg=0.0):

@@ -13,13 +13,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from engine.errors import InputError
-from engine.geometry import (Trajectory, angular_distance, lonlat_to_bearing, pixel_grid_bearings, read_tum,
+from panocomp.engine.errors import InputError
+from panocomp.engine.geometry import (Trajectory, angular_distance, lonlat_to_bearing, pixel_grid_bearings, read_tum,
                              rotate_equirect, rotation_angle, rotation_from_rotvec, write_tum)
-from engine.io import load_npz, write_ply
-from engine.project import StageCache, create_project, load_project, save_project
-from lighting import stage
-from lighting.stabilise import levelling_rotation
+from panocomp.engine.io import load_npz, write_ply
+from panocomp.engine.project import StageCache, create_project, load_project, save_project
+from panocomp.lighting import stage
+from panocomp.lighting.stabilise import levelling_rotation
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -48,7 +48,7 @@ def world_ldr(w=256, h=128):
 def make_case(tmp_path, n=12):
     """A project whose video is the world seen by rotated cameras along a line, plus SfM results
     in a tilted world (T maps true up to TILT_UP) with floor points at y = 0."""
-    from engine.video import VideoWriter
+    from panocomp.engine.video import VideoWriter
 
     rng = np.random.default_rng(5)
     rots = np.stack([rotation_from_rotvec(rng.normal(size=3) * 0.3) for _ in range(n)])
@@ -128,7 +128,7 @@ def test_light_stage_outputs_in_the_levelled_world(processed, capsys):
     assert rep["probes"] == 2 and rep["lights"] == 1
     for path in res.path.rglob("*.json"):
         json.loads(path.read_text(), parse_constant=lambda c: pytest.fail(f"{path}: {c}"))
-    from app.cli_lighting import _print_light_summary
+    from panocomp.app.cli.lighting import _print_light_summary
 
     capsys.readouterr()
     _print_light_summary(res)            # what `panocomp light` prints: direction and intensity
@@ -188,7 +188,7 @@ def test_light_without_sfm_results_says_run_process(tmp_path):
     with pytest.raises(InputError, match="panocomp process"):
         stage.run_light(project)
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    r = subprocess.run([sys.executable, "-m", "app.cli", "light", str(project.root)], capture_output=True,
+    r = subprocess.run([sys.executable, "-m", "panocomp.app", "light", str(project.root)], capture_output=True,
                        text=True, env=env, timeout=120)
     assert r.returncode == 2 and "panocomp process" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
@@ -196,7 +196,7 @@ def test_light_without_sfm_results_says_run_process(tmp_path):
 
 
 def test_process_runs_track_then_light_and_skips_unchanged(tmp_path, monkeypatch):
-    import sfm.pipeline
+    import panocomp.sfm.pipeline as sfm_pipeline
 
     project, sfm_traj, points, _, _ = make_case(tmp_path, n=8)
     calls = []
@@ -213,7 +213,7 @@ def test_process_runs_track_then_light_and_skips_unchanged(tmp_path, monkeypatch
                                                       "frames": 8, "scale": "first_baseline"}))
         return _Rec()
 
-    monkeypatch.setattr(sfm.pipeline, "track_video", fake_track)
+    monkeypatch.setattr(sfm_pipeline, "track_video", fake_track)
     first = stage.run_process(project)
     assert [r.stage for r in first] == ["track", "light"] and not any(r.skipped for r in first)
     assert first[0].path == project.cache_dir / "track" / first[0].key
@@ -248,7 +248,7 @@ def test_a_barely_moving_camera_without_a_floor_gets_one_probe(tmp_path):
 def test_light_never_uses_the_tracking_of_a_video_that_has_changed(tmp_path):
     """A track entry made with other settings serves the light stage only while the video's
     content is the one it was tracked from; after the file is replaced, "run process" again."""
-    from engine.video import VideoWriter
+    from panocomp.engine.video import VideoWriter
 
     project, sfm_traj, points, _, _ = make_case(tmp_path, n=6)
     write_track_entry(project, sfm_traj, points)
@@ -269,8 +269,8 @@ def test_light_never_uses_the_tracking_of_a_video_that_has_changed(tmp_path):
 def light_stage_on_synthetic_room(tmp_path, seed: int, light: str = "sun", width: int = 256):
     """A 30-frame ``panocomp synth`` room with SfM results from its ground truth (so the levelled
     world is the scene's, in metres), through the light stage: (scene.json, trajectory, result)."""
-    from engine.io import read_ply
-    from engine.synth import render_synthetic
+    from panocomp.engine.io import read_ply
+    from panocomp.engine.synth import render_synthetic
 
     out = tmp_path / f"{light}{seed}"
     render_synthetic(out, path="circle_jitter", frames=30, width=width, seed=seed, light=light,
@@ -302,9 +302,9 @@ def test_light_stage_on_a_synthetic_sunny_room(tmp_path):
 def test_a_lamps_intensity_is_read_along_each_probes_own_ray(tmp_path):
     """Probes 2 m apart see a lamp 1.5 m above the first one in directions 50° apart: each probe's
     map is searched along its own ray to the triangulated lamp, not along one mean direction."""
-    from engine.io import write_exr
-    from lighting.key_light import Light
-    from lighting.sh import solid_angles
+    from panocomp.engine.io import write_exr
+    from panocomp.lighting.key_light import Light
+    from panocomp.lighting.sh import solid_angles
 
     lamp = np.array([0.0, 1.5, 0.0])
     probes, w, h = [], 512, 256

@@ -10,12 +10,12 @@ import time
 import numpy as np
 import pytest
 
-from engine.errors import InputError
-from engine.geometry import (Trajectory, pixel_grid_bearings, rotate_equirect, rotation_from_rotvec)
-from lighting.prefilter import GGXChain, ggx_d, prefilter_ggx, prefilter_level
-from lighting.probes import (build_probes, choose_probe_frames, default_segments, fill_hole, load_probes,
+from panocomp.engine.errors import InputError
+from panocomp.engine.geometry import (Trajectory, pixel_grid_bearings, rotate_equirect, rotation_from_rotvec)
+from panocomp.lighting.prefilter import GGXChain, ggx_d, prefilter_ggx, prefilter_level
+from panocomp.lighting.probes import (build_probes, choose_probe_frames, default_segments, fill_hole, load_probes,
                              nadir_mask, nearest_probe, recover_hdr_or_fallback, segment_bounds)
-from lighting.sh import (COSINE_LOBE, irradiance_map, irradiance_sh9, project_sh9, radiance_sh9, rotate_sh9,
+from panocomp.lighting.sh import (COSINE_LOBE, irradiance_map, irradiance_sh9, project_sh9, radiance_sh9, rotate_sh9,
                          sh_basis, solid_angles)
 
 
@@ -200,7 +200,7 @@ def test_fill_hole_only_changes_the_hole_and_blends_the_ring():
 @pytest.fixture(scope="module")
 def rotating_video(tmp_path_factory):
     """A video whose frames are the analytic world seen by rotated cameras along a 3 m line."""
-    from engine.video import VideoWriter
+    from panocomp.engine.video import VideoWriter
 
     base = tmp_path_factory.mktemp("probes")
     world = (np.clip(smooth_map(256, 128, 5) * 0.45, 0, 1) * 255).astype(np.uint8)
@@ -216,7 +216,7 @@ def rotating_video(tmp_path_factory):
 
 
 def test_build_probes_outputs_world_aligned_hdr(rotating_video, tmp_path):
-    from engine.io import read_hdr_image
+    from panocomp.engine.io import read_hdr_image
 
     video, traj, world = rotating_video
     t = time.perf_counter()
@@ -246,8 +246,8 @@ def test_build_probes_outputs_world_aligned_hdr(rotating_video, tmp_path):
 def test_occluded_frames_are_measured_and_avoided(tmp_path):
     """A dark shape passing the rotating camera in frames 9–12: those frames score as occluded
     (the static world is found through stabilisation) and the probe avoids them."""
-    from engine.video import VideoWriter
-    from lighting.probes import frame_quality
+    from panocomp.engine.video import VideoWriter
+    from panocomp.lighting.probes import frame_quality
 
     world = (np.clip(smooth_map(256, 128, 7) * 0.45, 0, 1) * 255).astype(np.uint8)
     rng = np.random.default_rng(2)
@@ -276,7 +276,7 @@ def test_occluded_frames_are_measured_and_avoided(tmp_path):
 def test_itm_fallback_when_module_missing(monkeypatch):
     ldr = np.full((8, 16, 3), 128, np.uint8)
     ldr[0, 0] = 255
-    monkeypatch.setitem(sys.modules, "lighting.itm.api", None)     # import → ImportError
+    monkeypatch.setitem(sys.modules, "panocomp.lighting.itm.api", None)     # import → ImportError
     hdr, method = recover_hdr_or_fallback(ldr)
     assert method == "inverse_srgb_fallback"
     np.testing.assert_allclose(hdr[1, 1], (128 / 255) ** 2.2, rtol=1e-5)

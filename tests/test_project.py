@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 
-import engine.project.project_file as pf
-from engine.errors import InputError
-from engine.project import (
+import panocomp.engine.project.project_file as pf
+from panocomp.engine.errors import InputError
+from panocomp.engine.project import (
     SCHEMA_VERSION,
     Keyframe,
     Project,
@@ -509,7 +509,7 @@ def test_create_rejects_nan_video_info(tmp_path):
 
 def test_import_pulls_in_neither_video_nor_qt():
     code = ("import sys, engine.project; "
-            "bad = [m for m in sys.modules if m.startswith(('engine.video', 'PySide6', 'app'))]; print(bad); sys.exit(1 if bad else 0)")
+            "bad = [m for m in sys.modules if m.startswith(('panocomp.engine.video', 'PySide6', 'panocomp.app'))]; print(bad); sys.exit(1 if bad else 0)")
     r = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
 

@@ -12,10 +12,10 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-import engine.project.cache as cache_mod
-from engine.errors import Cancelled, InputError
-from engine.progress import Progress
-from engine.project import StageCache, cache_key, fingerprint_file
+import panocomp.engine.project.cache as cache_mod
+from panocomp.engine.errors import Cancelled, InputError
+from panocomp.engine.progress import Progress
+from panocomp.engine.project import StageCache, cache_key, fingerprint_file
 
 OLD_NS = 1_600_000_000 * 10**9  # 2020: far outside the "recently modified" window
 
@@ -411,7 +411,7 @@ def test_atomic_writes_give_ordinary_file_modes(tmp_path):
     (0666 less the umask), and a rewrite keeps the mode the file already had."""
     import os
 
-    from engine.atomic import atomic_write_text
+    from panocomp.engine.atomic import atomic_write_text
 
     mask = os.umask(0o022)
     os.umask(mask)

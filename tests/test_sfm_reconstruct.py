@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from engine.geometry import rotation_angle, rotation_from_rotvec, umeyama
-from sfm.reconstruct import reconstruct
+from panocomp.engine.geometry import rotation_angle, rotation_from_rotvec, umeyama
+from panocomp.sfm.reconstruct import reconstruct
 
 
 def synthetic_tracks(kind, n=60, n_pts=1500, noise_px=0.3, width=1920, seed=0, sliding=0.0):
@@ -86,7 +86,7 @@ def test_reconstruct_cut_and_empty():
 def test_drifting_tracks_are_cut_into_consistent_pieces():
     """Features that slide over their objects (T-junctions, highlights) are cut into consistent
     pieces, which makes the path and the fit better; clean tracks are left alone."""
-    from sfm.params import SfmParams
+    from panocomp.sfm.params import SfmParams
 
     def path_error(rec, cen):
         est = rec.trajectory.centres

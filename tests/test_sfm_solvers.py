@@ -3,11 +3,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from engine.geometry import angular_distance, rotation_angle, rotation_from_rotvec
-from sfm.bundle import bundle_adjust, robust_bundle_adjust, tangent_bases
-from sfm.params import BundleParams, TwoViewParams
-from sfm.triangulation import midpoint_two_view, triangulate_rays
-from sfm.two_view import decompose_essential, essential_from_bearings, estimate_relative_pose
+from panocomp.engine.geometry import angular_distance, rotation_angle, rotation_from_rotvec
+from panocomp.sfm.bundle import bundle_adjust, robust_bundle_adjust, tangent_bases
+from panocomp.sfm.params import BundleParams, TwoViewParams
+from panocomp.sfm.triangulation import midpoint_two_view, triangulate_rays
+from panocomp.sfm.two_view import decompose_essential, essential_from_bearings, estimate_relative_pose
 
 
 def room_points(n, rng):

@@ -1,9 +1,9 @@
 """Stress cases of issue 3: float32 input, heavy noise, poles, long sequences — finite, sensible results."""
 import numpy as np
 
-from engine.geometry import rotation_angle, rotation_from_rotvec, umeyama
-from sfm.reconstruct import reconstruct
-from sfm.two_view import estimate_relative_pose
+from panocomp.engine.geometry import rotation_angle, rotation_from_rotvec, umeyama
+from panocomp.sfm.reconstruct import reconstruct
+from panocomp.sfm.two_view import estimate_relative_pose
 
 from test_sfm_reconstruct import synthetic_tracks
 from test_sfm_solvers import two_views
@@ -48,7 +48,7 @@ def test_pole_and_antipodal_bearings():
 def test_long_sequence():
     """1000 frames of short tracks (median 46 frames) with the dense joint pass: no drift beyond 3 mm
     (2.6 mm; 2.9 mm without the dense pass)."""
-    from sfm.params import SfmParams
+    from panocomp.sfm.params import SfmParams
 
     fr, tr, b, rot, cen = synthetic_tracks("circle", n=1000, n_pts=2500, seed=3)
     params = SfmParams()

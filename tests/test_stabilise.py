@@ -14,11 +14,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from engine.errors import InputError
-from engine.io import write_ply
-from engine.geometry import (Trajectory, bearing_to_pixel, pixel_grid_bearings, read_tum, rotate_equirect, rotation_angle,
+from panocomp.engine.errors import InputError
+from panocomp.engine.io import write_ply
+from panocomp.engine.geometry import (Trajectory, bearing_to_pixel, pixel_grid_bearings, read_tum, rotate_equirect, rotation_angle,
                              rotation_from_rotvec, write_tum)
-from lighting.stabilise import (fit_ground, frame_rotations, levelling_rotation, mean_camera_up,
+from panocomp.lighting.stabilise import (fit_ground, frame_rotations, levelling_rotation, mean_camera_up,
                                 measure_rotation, sample_raw_frame, stabilise_frame, stabilise_video,
                                 stabilising_rotations, up_from_vertical_lines, viewport_sampling_rotation)
 
@@ -128,7 +128,7 @@ def test_frame_rotations_interpolates_and_refuses_a_short_trajectory():
 
 
 def _write_rotated_video(path, world_u8, rots, fps=10.0):
-    from engine.video import VideoWriter
+    from panocomp.engine.video import VideoWriter
 
     h, w = world_u8.shape[:2]
     with VideoWriter(path, w, h, fps, crf=12) as vw:
@@ -137,7 +137,7 @@ def _write_rotated_video(path, world_u8, rots, fps=10.0):
 
 
 def test_stabilise_video_streams_and_tags_360(tmp_path):
-    from engine.video import VideoReader, read_spherical_metadata
+    from panocomp.engine.video import VideoReader, read_spherical_metadata
 
     world = (world_texture(128, 64, 7) * 255).astype(np.uint8)
     rots = random_rotations(6, 8, 0.5)
@@ -164,7 +164,7 @@ def test_cli_stabilise_bare_video(tmp_path):
     tum = tmp_path / "t.tum"
     write_tum(tum, Trajectory(np.arange(4) / 10.0, rots, np.zeros((4, 3))))
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    run = lambda *a: subprocess.run([sys.executable, "-m", "app.cli", *map(str, a)],  # noqa: E731
+    run = lambda *a: subprocess.run([sys.executable, "-m", "panocomp.app", *map(str, a)],  # noqa: E731
                                     capture_output=True, text=True, env=env, timeout=120)
     r = run("stabilise", src, tmp_path / "o.mp4")
     assert r.returncode == 2 and "--trajectory" in r.stderr and len(r.stderr.strip().splitlines()) == 1
@@ -187,7 +187,7 @@ def test_cli_stabilise_bare_video(tmp_path):
 def tumble_render(tmp_path_factory):
     if _GL_REASON is not None:
         pytest.skip(f"no headless OpenGL 3.3 context: {_GL_REASON}")
-    from engine.synth import render_synthetic
+    from panocomp.engine.synth import render_synthetic
 
     out = tmp_path_factory.mktemp("stab") / "tumble"
     render_synthetic(out, path="tumble", frames=24, width=256, seed=1, samples=2, env_width=64)
@@ -196,7 +196,7 @@ def tumble_render(tmp_path_factory):
 
 def _reference_frames(out, indices):
     """Renders of the world-aligned camera (R = I) at the same centres, tone-mapped like the video."""
-    from engine.synth import SynthRenderer, ToneCurve, make_scene
+    from panocomp.engine.synth import SynthRenderer, ToneCurve, make_scene
 
     doc = json.loads((out / "scene.json").read_text())
     traj = read_tum(out / "groundtruth.tum")
@@ -211,7 +211,7 @@ def _reference_frames(out, indices):
 @gl
 @pytest.mark.gl
 def test_residual_rotation_after_stabilising_a_tumble(tumble_render, tmp_path):
-    from engine.video import VideoReader
+    from panocomp.engine.video import VideoReader
 
     out = tumble_render
     traj = read_tum(out / "groundtruth.tum")
@@ -243,7 +243,7 @@ def test_residual_rotation_after_stabilising_a_tumble(tumble_render, tmp_path):
 @gl
 @pytest.mark.gl
 def test_up_from_vertical_lines_of_a_tilted_world(tumble_render):
-    from engine.video import VideoReader
+    from panocomp.engine.video import VideoReader
 
     traj = read_tum(tumble_render / "groundtruth.tum")
     tilt = rotation_from_rotvec([0.12, 0.0, -0.08])          # ≈ 8° tilt of the "SfM world"
@@ -267,7 +267,7 @@ def test_up_from_vertical_lines_of_a_tilted_world(tumble_render):
 @gl
 @pytest.mark.gl
 def test_glsl_snippet_matches_numpy_reference():
-    from engine.synth.renderer import create_context
+    from panocomp.engine.synth.renderer import create_context
 
     snippet = (ROOT / "resources" / "shaders" / "stabilise_sample.glsl").read_text(encoding="utf-8")
     vert = """#version 330 core

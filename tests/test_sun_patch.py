@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from engine.geometry import angular_distance, lonlat_to_bearing, pixel_grid_bearings
-from lighting.sun_patch import _vertical_edges, find_patch, floor_map, sun_through_window
+from panocomp.engine.geometry import angular_distance, lonlat_to_bearing, pixel_grid_bearings
+from panocomp.lighting.sun_patch import _vertical_edges, find_patch, floor_map, sun_through_window
 
 FLOOR_Y = -1.5
 WALL_X = 3.0

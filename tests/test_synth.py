@@ -10,13 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from engine.errors import Cancelled, InputError
-from engine.geometry import (angular_distance, bearing_to_pixel, lonlat_to_bearing, pixel_grid_bearings,
+from panocomp.engine.errors import Cancelled, InputError
+from panocomp.engine.geometry import (angular_distance, bearing_to_pixel, lonlat_to_bearing, pixel_grid_bearings,
                              read_tum, rotation_angle, rotation_from_rotvec)
-from engine.progress import Progress
-from engine.synth import (PATH_NAMES, SynthRenderer, make_path, make_path_info, make_scene,
+from panocomp.engine.progress import Progress
+from panocomp.engine.synth import (PATH_NAMES, SynthRenderer, make_path, make_path_info, make_scene,
                           render_frame_hdr, render_synthetic)
-from engine.synth.renderer import gl_unavailable_reason
+from panocomp.engine.synth.renderer import gl_unavailable_reason
 
 _GL_REASON = gl_unavailable_reason()
 gl = pytest.mark.skipif(_GL_REASON is not None, reason=f"no headless OpenGL 3.3 context: {_GL_REASON}")
@@ -50,7 +50,7 @@ def small_render(tmp_path_factory):
 @gl
 @pytest.mark.gl
 def test_outputs_exist_and_are_consistent(small_render):
-    from engine.video import VideoReader
+    from panocomp.engine.video import VideoReader
 
     base, res = small_render
     out = res.out_dir
@@ -93,7 +93,7 @@ def test_outputs_exist_and_are_consistent(small_render):
 @gl
 @pytest.mark.gl
 def test_determinism(small_render, tmp_path):
-    from engine.video import VideoReader
+    from panocomp.engine.video import VideoReader
 
     _, res = small_render
     again = render_synthetic(tmp_path / "b", path="circle", frames=4, width=128, seed=3, samples=1,
@@ -124,7 +124,7 @@ def test_cancel_leaves_nothing(tmp_path):
 @gl
 @pytest.mark.gl
 def test_lamp_video_with_env_larger_than_video(tmp_path):
-    from engine.io import read_hdr_image
+    from panocomp.engine.io import read_hdr_image
 
     res = render_synthetic(tmp_path / "lamp", path="tumble", frames=1, width=64, seed=6, light="lamp",
                            samples=1, env_width=128)
@@ -238,8 +238,8 @@ def test_mirror_guard():
 @gl
 @pytest.mark.gl
 def test_points_on_surfaces_and_coloured(small_render):
-    from engine.io import read_ply
-    from engine.video import VideoReader
+    from panocomp.engine.io import read_ply
+    from panocomp.engine.video import VideoReader
 
     _, res = small_render
     scene = make_scene(3)
@@ -274,7 +274,7 @@ def test_points_on_surfaces_and_coloured(small_render):
 def test_texture_gives_trackable_corners_at_low_resolution():
     import cv2
 
-    from engine.synth import ToneCurve
+    from panocomp.engine.synth import ToneCurve
 
     scene = make_scene(2)
     tr = make_path("line", 300, 30.0, 2)
@@ -298,7 +298,7 @@ def test_texture_gives_trackable_corners_at_low_resolution():
 
 
 def test_tone_curve():
-    from engine.synth import ToneCurve
+    from panocomp.engine.synth import ToneCurve
 
     rng = np.random.default_rng(1)
     hdr = np.exp(rng.normal(-1.0, 2.0, (64, 128, 3))).astype(np.float32)
@@ -415,7 +415,7 @@ def test_path_errors():
 @gl
 @pytest.mark.gl
 def test_env_maps_finite(small_render):
-    from engine.io import read_hdr_image
+    from panocomp.engine.io import read_hdr_image
 
     _, res = small_render
     for p in sorted((res.out_dir / "env").glob("*.exr")):

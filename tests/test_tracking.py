@@ -16,16 +16,16 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from engine.errors import Cancelled, InputError
-from engine.geometry import (
+from panocomp.engine.errors import Cancelled, InputError
+from panocomp.engine.geometry import (
     angular_distance,
     pixel_grid_bearings,
     pixel_to_bearing,
     rotate_equirect,
     rotation_from_rotvec,
 )
-from engine.progress import Progress
-from sfm.tracking import POLE_ROTATION, Tracks, TrackingParams, track_frames
+from panocomp.engine.progress import Progress
+from panocomp.sfm.tracking import POLE_ROTATION, Tracks, TrackingParams, track_frames
 
 W, H = 512, 256          # working size of the test videos
 BASE = (1024, 512)       # the world texture is rendered finer than the frames
@@ -174,7 +174,7 @@ def test_tracks_survive_the_pole_region_under_pitch():
 
 
 def test_pole_copy_is_what_rotate_equirect_gives():
-    from sfm.tracking import _Sphere
+    from panocomp.sfm.tracking import _Sphere
 
     frames, _ = video("pitch", 60, 3.0)
     params = TrackingParams()

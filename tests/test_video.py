@@ -12,8 +12,8 @@ import cv2
 import numpy as np
 import pytest
 
-from engine.errors import InputError
-from engine.video import (ProjectionGuess, VideoInfo, VideoReader, VideoWriter, check_projection,
+from panocomp.engine.errors import InputError
+from panocomp.engine.video import (ProjectionGuess, VideoInfo, VideoReader, VideoWriter, check_projection,
                           format_info, probe_video)
 
 ALCATRAZ = Path("/work/shared/assets/video/alcatraz_walk_ricoh_640x322.mp4")
@@ -167,7 +167,7 @@ def test_first_pts_not_zero(tmp_path, ext):
 
 def test_edit_list_skipping_frames(tmp_path):
     """An MP4 edit list that starts 5 frames in (a stream-copied cut): those frames do not exist."""
-    from engine.video.spherical_metadata import _read_moov
+    from panocomp.engine.video.spherical_metadata import _read_moov
 
     src = make_video(tmp_path / "e.mp4", n=30, gop=8)
     parsed = _read_moov(src)
@@ -407,7 +407,7 @@ def _audio_only(path: Path, codec: str) -> Path:
 
 def _zero_sample_mp4(src: Path, dst: Path) -> Path:
     """A real MP4 whose video track lists no samples (a stream with zero frames)."""
-    from engine.video.spherical_metadata import _read_moov
+    from panocomp.engine.video.spherical_metadata import _read_moov
 
     parsed = _read_moov(src)
     stbl = parsed.tree.first(b"trak").first(b"mdia").first(b"minf").first(b"stbl")
@@ -481,7 +481,7 @@ def test_truncated_with_moov_first_reports_decodable_frames(tmp_path):
     # ... and the user is told the rest is missing (the complete file gets no warning)
     assert len(info.warnings) == 1 and f"only {info.frame_count} of the 40 frames" in info.warnings[0]
     assert probe_video(full).warnings == []
-    from engine.video import format_info
+    from panocomp.engine.video import format_info
 
     assert "truncated" in format_info(info)
     seq = sequential(cut)
@@ -502,7 +502,7 @@ def test_truncated_with_moov_first_reports_decodable_frames(tmp_path):
 
 
 def _info(w: int, h: int, spherical: dict | None = None) -> VideoInfo:
-    from engine.video.probe import guess_projection
+    from panocomp.engine.video.probe import guess_projection
 
     return VideoInfo(path="/x/v.mp4", width=w, height=h, fps=30.0, frame_count=10, duration_s=1 / 3,
                      codec="h264", pix_fmt="yuv420p", bit_rate=None, container="mp4",

@@ -10,10 +10,10 @@ import av.logging
 import numpy as np
 import pytest
 
-from engine.errors import InputError
-from engine.video import (VideoReader, VideoWriter, inject_spherical_metadata, probe_video,
+from panocomp.engine.errors import InputError
+from panocomp.engine.video import (VideoReader, VideoWriter, inject_spherical_metadata, probe_video,
                           read_spherical_metadata)
-from engine.video.spherical_metadata import SPHERICAL_UUID, Box, _read_moov, _shift_offsets
+from panocomp.engine.video.spherical_metadata import SPHERICAL_UUID, Box, _read_moov, _shift_offsets
 
 ALCATRAZ = Path("/work/shared/assets/video/alcatraz_walk_ricoh_640x322.mp4")
 V1_EXPECTED = {"Spherical": "true", "Stitched": "true", "StitchingSoftware": "panocomp",

@@ -27,7 +27,6 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 FOLDS = [["StageEnvLatLong.exr", "sky.hdr"], ["studio_small_03_1k.hdr", "kiara_1_dawn_1k.hdr"],
          ["lab.hdr", "sunset.hdr"], ["adams_place_bridge_1k.hdr", "dikhololo_night_1k.hdr"],
@@ -54,11 +53,11 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path, default=None, help="also write the table as JSON")
     args = ap.parse_args(argv)
 
-    from engine.io import read_hdr_image
-    from lighting.hdr_metrics import lighting_errors
-    from lighting.itm.api import geometric_blend
-    from lighting.itm.classical import classical_itm
-    from lighting.itm.learned import learned_itm
+    from panocomp.engine.io import read_hdr_image
+    from panocomp.lighting.hdr_metrics import lighting_errors
+    from panocomp.lighting.itm.api import geometric_blend
+    from panocomp.lighting.itm.classical import classical_itm
+    from panocomp.lighting.itm.learned import learned_itm
 
     folds = FOLDS if args.folds == 5 else FOLDS_2
     if len(args.models) != len(folds):

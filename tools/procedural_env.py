@@ -19,7 +19,7 @@ import math
 
 import numpy as np
 
-from engine.geometry import pixel_grid_bearings
+from panocomp.engine.geometry import pixel_grid_bearings
 
 SUN_RADIUS_DEG = 0.27
 

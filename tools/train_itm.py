@@ -46,13 +46,12 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
-from engine.geometry import rotate_equirect, rotation_from_rotvec  # noqa: E402
-from engine.io import read_hdr_image  # noqa: E402
-from lighting.hdr_metrics import (DEFAULT_VIEWS, LUMA, _kernels, downsample_env,  # noqa: E402
+from panocomp.engine.geometry import rotate_equirect, rotation_from_rotvec  # noqa: E402
+from panocomp.engine.io import read_hdr_image  # noqa: E402
+from panocomp.lighting.hdr_metrics import (DEFAULT_VIEWS, LUMA, _kernels, downsample_env,  # noqa: E402
                                   solid_angle_weights)
-from lighting.itm import features as F  # noqa: E402
+from panocomp.lighting.itm import features as F  # noqa: E402
 
 HDR_DIR = ROOT.parent / "shared" / "assets" / "hdr"
 # Never read by this script: the benchmark's "never seen in training" maps.
@@ -76,7 +75,7 @@ def load_maps(use_synth: bool, log, exclude: tuple[str, ...] = ()) -> list[tuple
         maps.append((p.name, img))
     log(f"real training maps: {[n for n, _ in maps]}")
     if use_synth:
-        from engine.synth import gl_unavailable_reason, render_synthetic
+        from panocomp.engine.synth import gl_unavailable_reason, render_synthetic
 
         why = gl_unavailable_reason()
         if why:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from engine.errors import InputError
+from panocomp.engine.errors import InputError
 
 HDR_EXTENSIONS = (".exr", ".hdr", ".pic")
 

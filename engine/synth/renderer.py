@@ -12,7 +12,7 @@ from importlib import resources as _res
 
 import numpy as np
 
-from engine.errors import UsageError
+from panocomp.engine.errors import UsageError
 
 from .scene import MAX_BOXES, N_ROOM_SURFACES, Scene, sky_radiance_np
 
@@ -20,7 +20,7 @@ _GLSL_VERSION = "#version 330 core\n"
 
 
 def _shader_source(name: str) -> str:
-    return (_res.files("resources") / "shaders" / name).read_text(encoding="utf-8")
+    return (_res.files("panocomp.resources") / "shaders" / name).read_text(encoding="utf-8")
 
 
 def create_context():

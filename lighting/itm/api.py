@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from engine.errors import InputError
-from engine.io.image import HDR_EXTENSIONS
+from panocomp.engine.errors import InputError
+from panocomp.engine.io.image import HDR_EXTENSIONS
 
 METHODS = ("auto", "blend", "learned", "classical", "gamma")
 # blend = learned^w · classical^(1−w) per pixel (the same inverse sRGB outside the saturated pixels);
@@ -32,7 +32,7 @@ AUTO_METHOD = "blend"
 
 
 def _as_rgb8(img: np.ndarray, path=None) -> np.ndarray:
-    from engine.io.image import rgb_channels
+    from panocomp.engine.io.image import rgb_channels
 
     a = np.asarray(img)
     if a.ndim not in (2, 3) or a.shape[0] < 2 or a.shape[1] < 2 or (a.ndim == 3 and a.shape[2] > 4):
@@ -48,7 +48,7 @@ def _as_rgb8(img: np.ndarray, path=None) -> np.ndarray:
 
 def validate_ldr(ldr: np.ndarray, path=None) -> np.ndarray:
     """uint8 (H, W, 3) or an InputError for images with nothing to recover."""
-    from engine.io.image import check_ldr_frame
+    from panocomp.engine.io.image import check_ldr_frame
 
     a = _as_rgb8(ldr, path)
     check_ldr_frame(a, path, "recover HDR from")
@@ -108,7 +108,7 @@ def resolve_auto() -> str:
 
 def load_ldr(path: str | os.PathLike) -> np.ndarray:
     """Read an 8-bit PNG/JPEG (etc.) as uint8 RGB; InputError for HDR files and unusable images."""
-    from engine.io import read_image
+    from panocomp.engine.io import read_image
 
     path = Path(path)
     if path.suffix.lower() in HDR_EXTENSIONS:
@@ -123,7 +123,7 @@ def load_ldr(path: str | os.PathLike) -> np.ndarray:
 
 def itm_file(in_path, out_path, method: str = "auto") -> dict:
     """Read an LDR image, recover HDR, write an EXR atomically; returns stats for the CLI."""
-    from engine.io import write_exr
+    from panocomp.engine.io import write_exr
 
     t0 = time.perf_counter()
     ldr = load_ldr(in_path)
@@ -131,7 +131,7 @@ def itm_file(in_path, out_path, method: str = "auto") -> dict:
     hdr = recover_hdr(ldr, used)
     peak = float(hdr.max())
     write_exr(out_path, hdr, half=peak < 60000.0)
-    from engine.io.image import equirect_aspect_warning
+    from panocomp.engine.io.image import equirect_aspect_warning
 
     aspect = equirect_aspect_warning(ldr.shape[1], ldr.shape[0])
     return {"input": str(in_path), "output": str(out_path), "method": used,

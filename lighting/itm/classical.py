@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from lighting.hdr_metrics import solid_angle_weights
+from panocomp.lighting.hdr_metrics import solid_angle_weights
 
 from .features import linearise, soft_mask, white_mask
 

@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from engine.synth.tone import srgb_eotf
-from lighting.hdr_metrics import downsample_env, solid_angle_weights
+from panocomp.engine.synth.tone import srgb_eotf
+from panocomp.lighting.hdr_metrics import downsample_env, solid_angle_weights
 
 MODEL_W, MODEL_H = 128, 64
 N_IN = 6

@@ -8,15 +8,16 @@ tens of milliseconds on 2 cores. Nothing is downloaded: a missing model is an In
 from __future__ import annotations
 
 import functools
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
-from engine.errors import InputError
+from panocomp.engine.errors import InputError
 
 from . import features as F
 
-MODEL_DIR = Path(__file__).resolve().parents[2] / "resources" / "models"
+MODEL_DIR = Path(str(resources.files("panocomp.resources") / "models"))
 MODEL_PATH = MODEL_DIR / "itm.onnx"
 
 

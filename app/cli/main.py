@@ -14,15 +14,15 @@ import tempfile
 import traceback
 from pathlib import Path
 
-from engine.errors import Cancelled, PanocompError
-from sfm.params import DEFAULT_WORKING_WIDTH
+from panocomp.engine.errors import Cancelled, PanocompError
+from panocomp.sfm.params import DEFAULT_WORKING_WIDTH
 
 PATH_CHOICES = "line | line_jitter | circle | circle_jitter | tumble | tum:FILE"
 
 
 def _progress(args):
     """A Progress wired to a tqdm bar (silent with --quiet); returns (progress, listener)."""
-    from engine.progress import Progress, TqdmListener
+    from panocomp.engine.progress import Progress, TqdmListener
 
     listener = TqdmListener(disable=getattr(args, "quiet", False))
     return Progress(listener), listener
@@ -31,7 +31,7 @@ def _progress(args):
 # --- subcommands ---------------------------------------------------------------------------------
 
 def cmd_info(args) -> int:
-    from engine.video import format_info, probe_video
+    from panocomp.engine.video import format_info, probe_video
 
     info = probe_video(args.video)
     if args.json:
@@ -42,8 +42,8 @@ def cmd_info(args) -> int:
 
 
 def cmd_new(args) -> int:
-    from engine.project import create_project
-    from engine.video import check_projection, probe_video
+    from panocomp.engine.project import create_project
+    from panocomp.engine.video import check_projection, probe_video
 
     info = probe_video(args.video)
     check_projection(info, force=args.force)
@@ -57,7 +57,7 @@ def cmd_new(args) -> int:
 
 
 def cmd_synth(args) -> int:
-    from engine.synth import render_synthetic
+    from panocomp.engine.synth import render_synthetic
 
     progress, listener = _progress(args)
     try:
@@ -72,7 +72,7 @@ def cmd_synth(args) -> int:
 
 
 def cmd_track(args) -> int:
-    from sfm.pipeline import TrackOptions, track_video
+    from panocomp.sfm.pipeline import TrackOptions, track_video
 
     opts = TrackOptions(working_width=None if args.working_width == 0 else args.working_width,
                         camera_height=args.camera_height, nadir_mask_deg=args.nadir_mask,
@@ -96,7 +96,7 @@ def cmd_track(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    from engine.demo import make_demo_project
+    from panocomp.engine.demo import make_demo_project
 
     progress, listener = _progress(args)
     try:
@@ -109,7 +109,7 @@ def cmd_demo(args) -> int:
         # until the editor exists, the demo runs the whole headless pipeline on its project
         from argparse import Namespace
 
-        from .cli_lighting import cmd_process
+        from .lighting import cmd_process
 
         cmd_process(Namespace(project=str(project.root), quiet=args.quiet))
     print(f"  inspect it: panocomp info {project.video_path}; results in {project.root / 'cache'}")
@@ -180,7 +180,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--quiet", action="store_true")
     s.set_defaults(func=cmd_demo)
 
-    from . import cli_lighting
+    from . import lighting as cli_lighting
 
     cli_lighting.register(sub)
     return p

@@ -8,7 +8,7 @@ PROJECT_FILE = "project.json"
 
 
 def _progress(args):
-    from app.cli import _progress as progress
+    from .main import _progress as progress
 
     return progress(args)
 
@@ -19,8 +19,8 @@ def _is_project(path: str) -> bool:
 
 
 def _load_project(path: str):
-    from engine.errors import InputError
-    from engine.project import load_project
+    from panocomp.engine.errors import InputError
+    from panocomp.engine.project import load_project
 
     if not _is_project(path):
         p = Path(path)
@@ -39,11 +39,11 @@ def _fmt_vec(v) -> str:
 def cmd_stabilise(args) -> int:
     import numpy as np
 
-    from engine.errors import InputError
-    from lighting.stabilise import stabilise_video
+    from panocomp.engine.errors import InputError
+    from panocomp.lighting.stabilise import stabilise_video
 
     if _is_project(args.input):
-        from lighting.stage import stabilisation_for_project
+        from panocomp.lighting.stage import stabilisation_for_project
 
         if args.trajectory or args.up or args.points:
             raise InputError("--trajectory, --up and --points are for a bare video; a project "
@@ -52,9 +52,9 @@ def cmd_stabilise(args) -> int:
         rotations = stabilisation_for_project(project)
         video, up_text = project.video_path, "from the project's ground plane / light stage"
     else:
-        from engine.geometry import read_tum
-        from engine.io import read_ply
-        from lighting.stage import stabilisation_for_video
+        from panocomp.engine.geometry import read_tum
+        from panocomp.engine.io import read_ply
+        from panocomp.lighting.stage import stabilisation_for_video
 
         video = Path(args.input)
         if not video.is_file():
@@ -80,10 +80,10 @@ def cmd_stabilise(args) -> int:
 def cmd_sun(args) -> int:
     import numpy as np
 
-    from engine.io import read_image
-    from lighting.key_light import estimate_key_light
+    from panocomp.engine.io import read_image
+    from panocomp.lighting.key_light import estimate_key_light
 
-    from engine.errors import InputError
+    from panocomp.engine.errors import InputError
 
     img = read_image(args.image)
     h, w = img.shape[:2]
@@ -94,7 +94,7 @@ def cmd_sun(args) -> int:
             raise
         raise InputError(exc.message, args.image) from None
     kind = "LDR" if img.dtype == np.uint8 else "HDR"
-    from engine.io.image import equirect_aspect_warning
+    from panocomp.engine.io.image import equirect_aspect_warning
 
     aspect = equirect_aspect_warning(w, h)
     if aspect:
@@ -141,7 +141,7 @@ def _run_on_project(args, stage):
 
 
 def cmd_light(args) -> int:
-    from lighting.stage import run_light
+    from panocomp.lighting.stage import run_light
 
     res = _run_on_project(args, run_light)
     _print_stage(res)
@@ -170,7 +170,7 @@ def _print_light_summary(res) -> None:
 
 
 def cmd_process(args) -> int:
-    from lighting.stage import run_process
+    from panocomp.lighting.stage import run_process
 
     results = _run_on_project(args, run_process)
     for res in results:
@@ -180,7 +180,7 @@ def cmd_process(args) -> int:
 
 
 def cmd_itm(args) -> int:
-    from engine.errors import InputError
+    from panocomp.engine.errors import InputError
 
     src = Path(args.input)
     if not src.is_file():
@@ -191,7 +191,7 @@ def cmd_itm(args) -> int:
     if Path(args.out).suffix.lower() != ".exr":
         raise InputError("the output must be an .exr file", args.out)
     try:
-        from lighting.itm.api import itm_file
+        from panocomp.lighting.itm.api import itm_file
     except ImportError as exc:
         raise InputError(f"inverse tone mapping is not available in this build "
                          f"(lighting.itm.api: {exc})") from None
@@ -211,9 +211,9 @@ def cmd_itm(args) -> int:
 def cmd_settings(args) -> int:
     """Show the project's settings, or set some: ``KEY=VALUE`` with VALUE as JSON (``null``
     restores the default; bare words are strings). Validated like project.json, saved atomically."""
-    from engine.errors import InputError
-    from engine.project import save_project
-    from engine.project.project_file import Settings
+    from panocomp.engine.errors import InputError
+    from panocomp.engine.project import save_project
+    from panocomp.engine.project.project_file import Settings
 
     project = _load_project(args.project)
     current = project.settings.to_dict()
@@ -262,8 +262,8 @@ def _three_floats(text: str):
 
 def register(sub) -> None:
     """Add the lighting subcommands to the main parser's subparsers."""
-    from app.cli import _positive_int
-    from engine.project.project_file import ITM_METHODS
+    from .main import _positive_int
+    from panocomp.engine.project.project_file import ITM_METHODS
 
     s = sub.add_parser("stabilise", help="write the video rotated into the levelled world frame")
     s.add_argument("input", metavar="VIDEO_OR_PROJECT")

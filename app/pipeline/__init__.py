@@ -1,0 +1,1 @@
+"""The project pipeline: which stage runs, on which inputs, under which cache key (Qt-free)."""
