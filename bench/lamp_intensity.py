@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 from common import machine, processed_synthetic_room, run_rooms  # noqa: E402
 
-LUMA = np.array([0.2126, 0.7152, 0.0722])
+from panocomp.engine.colour import LUMA  # noqa: E402
 DEFAULT_SEEDS = [200, 201, 202, 203, 204, 205, 206, 207]   # not the rooms the thresholds were set on (5–96)
 
 

@@ -30,7 +30,8 @@ from common import machine  # noqa: E402
 
 from panocomp.engine.io import read_hdr_image  # noqa: E402
 from panocomp.engine.synth.tone import srgb_oetf  # noqa: E402
-from panocomp.lighting.hdr_metrics import LUMA, lighting_errors  # noqa: E402
+from panocomp.engine.colour import LUMA  # noqa: E402
+from panocomp.lighting.hdr_metrics import lighting_errors  # noqa: E402
 
 HDR_DIR = ROOT.parent / "shared" / "assets" / "hdr"
 RESULTS = ROOT / "bench" / "results"

@@ -22,10 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from panocomp.engine.geometry import pixel_grid_bearings
+from panocomp.engine.colour import LUMA
+from panocomp.engine.geometry import pixel_grid_bearings, row_solid_angles
 
-from .key_light import LUMA
-from .sh import solid_angles
 
 MIN_DEPRESSION_DEG = 15.0     # floor pixels at least this far below the horizon (grazing ones blur)
 NADIR_MARGIN_DEG = 5.0        # beyond the filled tripod hole
@@ -96,7 +95,7 @@ def upward_irradiance(hdr: np.ndarray, cut_directions=(), cut_deg: float = LAMP_
     upper = d[..., 1] > 0
     for u in cut_directions:
         upper &= d @ np.asarray(u, np.float64) < np.cos(np.deg2rad(cut_deg))
-    weight = np.maximum(d[..., 1], 0.0) * solid_angles(w, h)[:, None]
+    weight = np.maximum(d[..., 1], 0.0) * row_solid_angles(w, h)[:, None]
     e = np.einsum("n,nc->c", weight[upper], lin[upper])
     return e if np.all(np.isfinite(e)) and np.all(e > 0) else None
 

@@ -30,19 +30,10 @@ import functools
 
 import numpy as np
 
-from panocomp.engine.geometry import pixel_grid_bearings
+from panocomp.engine.colour import LUMA
+from panocomp.engine.geometry import pixel_grid_bearings, row_solid_angles
 
-LUMA = np.array([0.2126, 0.7152, 0.0722])
 TOP_FRACTION = 0.005
-
-
-def solid_angle_weights(height: int, width: int) -> np.ndarray:
-    """(H, 1) solid angle of one pixel of each row of an equirect map (sums to 4π over the map)."""
-    # exact band area: 2π/W · (sin φ_top − sin φ_bottom)
-    top = 0.5 * np.pi - np.pi * np.arange(height, dtype=np.float64) / height
-    bot = top - np.pi / height
-    w = (2.0 * np.pi / width) * (np.sin(top) - np.sin(bot))
-    return w[:, None]
 
 
 def downsample_env(env: np.ndarray, width: int = 128) -> np.ndarray:
@@ -54,7 +45,7 @@ def downsample_env(env: np.ndarray, width: int = 128) -> np.ndarray:
     oh = width // 2
     if (h, w) == (oh, width):
         return env.astype(np.float32, copy=True)
-    sa = solid_angle_weights(h, w).astype(np.float32)
+    sa = row_solid_angles(w, h)[:, None].astype(np.float32)
     num = cv2.resize(env * sa[..., None], (width, oh), interpolation=cv2.INTER_AREA)
     den = cv2.resize(np.repeat(sa, w, axis=1), (width, oh), interpolation=cv2.INTER_AREA)
     return (num / np.maximum(den, 1e-30)[..., None]).astype(np.float32)
@@ -84,7 +75,7 @@ def _sphere_normals(n: int, views: tuple[float, ...]) -> tuple[np.ndarray, np.nd
 def _kernels(width: int, n: int, views: tuple[float, ...], exponent: float) -> tuple[np.ndarray, np.ndarray]:
     h = width // 2
     d = pixel_grid_bearings(width, h).reshape(-1, 3)
-    sa = np.repeat(solid_angle_weights(h, width), width, axis=1).reshape(-1)
+    sa = np.repeat(row_solid_angles(width, h)[:, None], width, axis=1).reshape(-1)
     normals, mirrors = _sphere_normals(n, views)
     kd = np.maximum(normals @ d.T, 0.0) * sa
     kg = np.maximum(mirrors @ d.T, 0.0) ** exponent * ((exponent + 1.0) / (2.0 * np.pi)) * sa
@@ -130,7 +121,7 @@ def shadow_share(env: np.ndarray, fraction: float = TOP_FRACTION) -> float:
     up = env[:hu]
     d = pixel_grid_bearings(w, h)[:hu]
     cos = np.maximum(d[..., 1], 0.0)
-    sa = np.broadcast_to(solid_angle_weights(h, w)[:hu], (hu, w))
+    sa = np.broadcast_to(row_solid_angles(w, h)[:, None][:hu], (hu, w))
     y = np.maximum(up @ LUMA, 0.0)
     if h % 2:  # the middle row straddles the horizon: half of it is sky
         y = np.concatenate([y, 0.5 * (env[hu:hu + 1] @ LUMA)], axis=0)

@@ -40,13 +40,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from panocomp.engine.errors import InputError
-from panocomp.engine.geometry import angular_distance, bearing_to_pixel, pixel_grid_bearings
+from panocomp.engine.colour import LUMA
+from panocomp.engine.geometry import angular_distance, bearing_to_pixel, pixel_grid_bearings, row_solid_angles
+from panocomp.engine.io import json_safe
 from panocomp.engine.io.image import check_equirect_size, check_ldr_frame
 from panocomp.engine.progress import Progress, report
 
-from .sh import solid_angles
 
-LUMA = np.array([0.2126, 0.7152, 0.0722])
 WORK_WIDTH = 1024
 MIN_CONTRAST = 30.0          # HDR: peak / background for "there is a dominant light"
 LDR_CLIP_CODE = 250
@@ -137,7 +137,7 @@ class Light:
         if note := self.direction_note():
             d["direction_note"] = note
         d.update(self.extra)
-        return _json_safe(d)
+        return json_safe(d)
 
     @classmethod
     def from_dict(cls, d: dict, where: str = "light", image_size: tuple[int, int] = (0, 0)) -> "Light":
@@ -179,19 +179,6 @@ class Light:
                    angular_radius=np.deg2rad(radius), solid_angle=2 * np.pi * (1 - np.cos(np.deg2rad(radius))),
                    peak=float("nan"), background=float("nan"), frame=d.get("frame", "world"),
                    position=pos, source=d.get("source", "user"), frames=0, image_size=(w, h))
-
-
-def _json_safe(obj):
-    """NaN/inf → None (lights.json never holds NaN)."""
-    if isinstance(obj, dict):
-        return {k: _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if np.isfinite(obj) else None
-    if isinstance(obj, np.integer):
-        return int(obj)
-    return obj
 
 
 # --------------------------------------------------------------------------------------------
@@ -305,7 +292,7 @@ def estimate_key_light(image, max_lights: int = 1, rotation=None, margin_deg: fl
     h, w = small.shape[:2]
     y = small @ LUMA.astype(np.float32)
     dirs = pixel_grid_bearings(w, h)
-    omega = np.broadcast_to(solid_angles(w, h)[:, None], (h, w))
+    omega = np.broadcast_to(row_solid_angles(w, h)[:, None], (h, w))
     r = None if rotation is None else np.asarray(rotation, np.float64).reshape(3, 3)
     world = dirs if r is None else dirs @ r.T
     upper = world[..., 1] >= -np.sin(np.deg2rad(margin_deg)) if upper_only else np.ones((h, w), bool)
@@ -384,7 +371,7 @@ def energy_around(hdr: np.ndarray, direction, radius: float, ring_deg: float = 5
     disc, ring = ang <= r, (ang > r) & (ang <= r + np.deg2rad(ring_deg))
     if not disc.any() or not ring.any():
         return np.zeros(3)
-    omega = np.broadcast_to(solid_angles(w, h)[:, None], (h, w))
+    omega = np.broadcast_to(row_solid_angles(w, h)[:, None], (h, w))
     bg = np.median(lin[ring], axis=0)
     return np.einsum("n,nc->c", omega[disc], np.maximum(lin[disc] - bg, 0.0)).astype(np.float64)
 

@@ -22,9 +22,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from panocomp.engine.geometry import row_solid_angles
 from panocomp.engine.io import load_npz, save_npz
 
-from .sh import solid_angles
 
 DEFAULT_LEVELS = 6
 DEFAULT_BASE_WIDTH = 256
@@ -85,7 +85,7 @@ def prefilter_level(src: np.ndarray, roughness: float) -> np.ndarray:
     # cos(N, L) for output row i, source row j, longitude offset k: (H, H, W)
     c = (cl[:, None, None] * cl[None, :, None]) * np.cos(dlon)[None, None, :] \
         + (sl[:, None, None] * sl[None, :, None])
-    wgt = ggx_d(0.5 * (1.0 + c), alpha) * np.maximum(c, 0.0) * solid_angles(w, h)[None, :, None]
+    wgt = ggx_d(0.5 * (1.0 + c), alpha) * np.maximum(c, 0.0) * row_solid_angles(w, h)[None, :, None]
     norm = wgt.sum(axis=(1, 2))                                    # (H,)
     # out[i, m] = Σ_j Σ_k wgt[i, j, k] · src[j, (m + k) mod W]: circular correlation along longitude
     wf = np.fft.rfft(wgt, axis=2)                                  # (H, H, F)

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from panocomp.engine.geometry import pixel_grid_bearings
+from panocomp.engine.geometry import pixel_grid_bearings, row_solid_angles
 
 #: Cosine-lobe convolution constants Â_l per coefficient (Ramamoorthi–Hanrahan eq. 8).
 COSINE_LOBE = np.array([np.pi] + [2.0 * np.pi / 3.0] * 3 + [np.pi / 4.0] * 5)
@@ -26,12 +26,6 @@ _C1 = 0.488602511902920   # √3 / (2√π)
 _C2 = 1.092548430592079   # √15 / (2√π)
 _C3 = 0.315391565252520   # √5 / (4√π)
 _C4 = 0.546274215296040   # √15 / (4√π)
-
-
-def solid_angles(width: int, height: int) -> np.ndarray:
-    """(H,) exact solid angle of one pixel of each row (the map sums to exactly 4π)."""
-    edges = 0.5 * np.pi - np.pi * np.arange(height + 1, dtype=np.float64) / height
-    return (2.0 * np.pi / width) * (np.sin(edges[:-1]) - np.sin(edges[1:]))
 
 
 def sh_basis(dirs) -> np.ndarray:
@@ -60,7 +54,7 @@ def project_sh9(img) -> np.ndarray:
     a = _check_map(img)
     h, w = a.shape[:2]
     basis = sh_basis(pixel_grid_bearings(w, h))                    # (H, W, 9)
-    weighted = a * solid_angles(w, h)[:, None, None]               # (H, W, 3)
+    weighted = a * row_solid_angles(w, h)[:, None, None]               # (H, W, 3)
     return np.einsum("hwk,hwc->kc", basis, weighted)
 
 
@@ -100,5 +94,5 @@ def rotate_sh9(coeffs, rotation) -> np.ndarray:
     return np.linalg.lstsq(a, b, rcond=None)[0]
 
 
-__all__ = ["COSINE_LOBE", "solid_angles", "sh_basis", "project_sh9", "irradiance_sh9", "radiance_sh9",
+__all__ = ["COSINE_LOBE", "sh_basis", "project_sh9", "irradiance_sh9", "radiance_sh9",
            "irradiance_map", "rotate_sh9"]

@@ -35,11 +35,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from panocomp.engine.geometry import bearing_to_pixel, pixel_grid_bearings
+from panocomp.engine.colour import LUMA
+from panocomp.engine.geometry import bearing_to_pixel, pixel_grid_bearings, row_solid_angles
 
 from .floor_falloff import upward_irradiance
-from .key_light import LUMA, Light, sphere_components, triangulate_rays
-from .sh import solid_angles
+from .key_light import Light, sphere_components, triangulate_rays
 
 CELL = 0.05                 # floor map cell, in camera heights
 REACH = 3.0                 # floor seen up to this many camera heights away (horizontally)
@@ -233,7 +233,7 @@ def window_regions(hdr: np.ndarray, count: int = WINDOW_CANDIDATES) -> list[tupl
     if comps is None or comps[2] < 2:
         return []
     lab, _, n = comps
-    omega = np.broadcast_to(solid_angles(w, h)[:, None], (h, w))
+    omega = np.broadcast_to(row_solid_angles(w, h)[:, None], (h, w))
     energy = np.bincount(lab.ravel(), weights=(np.maximum(y - thr, 0.0) * omega).ravel(), minlength=n)[1:]
     out = []
     for k in np.argsort(-energy)[:count]:

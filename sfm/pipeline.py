@@ -18,7 +18,7 @@ import numpy as np
 from panocomp.engine.atomic import atomic_write_text
 from panocomp.engine.errors import InputError
 from panocomp.engine.geometry import write_tum
-from panocomp.engine.io import write_ply
+from panocomp.engine.io import json_safe, write_ply
 from panocomp.engine.progress import Progress
 
 from .decoding import COLOUR_DOWNSAMPLE, DecodingFrames
@@ -192,23 +192,8 @@ def track_video(video: str | os.PathLike, out_dir: str | os.PathLike, options: T
     write_ply(out / "points.ply", rec.points, colours)
     tracks.save(out / "tracks.npz")
     atomic_write_text(out / "cameras.json", json.dumps(cameras, indent=2))
-    atomic_write_text(out / "report.json", json.dumps(_finite(rep), indent=2))
+    atomic_write_text(out / "report.json", json.dumps(json_safe(rep), indent=2))
     return rec
-
-
-def _finite(obj):
-    """JSON-safe copy: NaN/inf become null (never written as NaN)."""
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if np.isfinite(obj) else None
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.ndarray):
-        return _finite(obj.tolist())
-    return obj
 
 
 __all__ = ["TrackOptions", "track_video", "working_size"]

@@ -6,7 +6,8 @@ import pytest
 
 from panocomp.engine.geometry import bearing_to_pixel, pixel_grid_bearings
 from panocomp.lighting.hdr_metrics import (downsample_env, lighting_errors, render_spheres, shadow_share,
-                                  si_rmse, solid_angle_weights)
+                                  si_rmse)
+from panocomp.engine.geometry import row_solid_angles
 
 
 def _sky(w=128, seed=0):
@@ -19,14 +20,14 @@ def _sky(w=128, seed=0):
 
 def test_solid_angle_weights_sum_to_4pi():
     for h, w in ((64, 128), (500, 1000), (7, 16)):
-        assert np.isclose(solid_angle_weights(h, w).sum() * w, 4 * np.pi)
+        assert np.isclose(row_solid_angles(w, h)[:, None].sum() * w, 4 * np.pi)
 
 
 def test_downsample_keeps_energy():
     env = _sky(256)
     low = downsample_env(env, 64)
-    e_hi = (env * solid_angle_weights(128, 256)[..., None]).sum()
-    e_lo = (low * solid_angle_weights(32, 64)[..., None]).sum()
+    e_hi = (env * row_solid_angles(256, 128)[:, None][..., None]).sum()
+    e_lo = (low * row_solid_angles(64, 32)[:, None][..., None]).sum()
     assert np.isclose(e_hi, e_lo, rtol=1e-4)
 
 

@@ -61,7 +61,7 @@ def test_methods_give_finite_nonnegative_hdr():
 @pytest.mark.parametrize("size", [(128, 256), (125, 250)])
 def test_expand_keeps_each_cells_energy(size):
     """The learned model predicts each cell's saturated energy; the full-resolution map must carry it."""
-    from panocomp.lighting.hdr_metrics import solid_angle_weights
+    from panocomp.engine.geometry import row_solid_angles
     from panocomp.lighting.itm import features as F
 
     h, w = size
@@ -74,9 +74,9 @@ def test_expand_keeps_each_cells_energy(size):
     assert np.all(np.isfinite(out)) and out.min() >= 0
     unsat = mask == 0
     assert np.array_equal(out[unsat], lin[unsat])
-    sa = np.broadcast_to(solid_angle_weights(h, w), (h, w))[..., None]
+    sa = np.broadcast_to(row_solid_angles(w, h)[:, None], (h, w))[..., None]
     got = float(((out - lin) * sa).sum())
-    want = float(((m_low[..., None] * (y - 1.0)) * solid_angle_weights(F.MODEL_H, F.MODEL_W)[..., None]).sum())
+    want = float(((m_low[..., None] * (y - 1.0)) * row_solid_angles(F.MODEL_W, F.MODEL_H)[:, None][..., None]).sum())
     assert got == pytest.approx(want, rel=0.03)
     # a barely saturated cell's large y stays in that cell, not on its neighbours' saturated pixels
     big = np.full((512, 1024, 3), 100, np.uint8)

@@ -17,7 +17,7 @@ from panocomp.engine.geometry import (angular_distance, bearing_to_lonlat, beari
                              pixel_to_bearing, read_tum, rotate_equirect, rotation_from_rotvec)
 from panocomp.lighting.key_light import (Light, estimate_key_light, estimate_key_light_video, median_direction,
                                 triangulate_rays)
-from panocomp.lighting.sh import solid_angles
+from panocomp.engine.geometry import row_solid_angles
 from panocomp.lighting.stabilise import stabilise_frame
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -54,7 +54,7 @@ def sky_map(w=512, h=256, suns=(), ss=4):
             frac /= ss * ss
             img[jj, ii] += frac[:, None] * np.asarray(radiance, float)
             # as drawn (≈ 2π(1 − cos r)·L; exact for the supersampled disc)
-            energies.append((frac * solid_angles(w, h)[jj]).sum() * np.asarray(radiance, float))
+            energies.append((frac * row_solid_angles(w, h)[jj]).sum() * np.asarray(radiance, float))
     return img.astype(np.float32), energies
 
 
@@ -130,7 +130,7 @@ def test_ldr_sun_glare_with_a_lit_cloud_streak():
     ldr = to_ldr(img, exposure=0.35)
     glare = (ldr.min(-1) >= 250) & (d[..., 1] > 0)
     assert np.degrees(angular_distance(d[glare & ~streak], sd[None, :])).max() > 6.0
-    centroid = (d[glare] * solid_angles(1024, 512)[np.nonzero(glare)[0]][:, None]).sum(0)
+    centroid = (d[glare] * row_solid_angles(1024, 512)[np.nonzero(glare)[0]][:, None]).sum(0)
     (lt,) = estimate_key_light(ldr)
     print(f"glare + streak: centroid {deg(centroid, sd):.2f}°, estimate {deg(lt.direction, sd):.2f}° off")
     assert deg(centroid, sd) > 3.0
@@ -182,7 +182,7 @@ def test_ldr_sun_in_a_sky_whose_blue_channel_clips():
     img += np.where(up, 30.0 * np.maximum(theta, 0.3)[..., None] ** -1.5, 0.0)         # white aureole
     ldr = to_ldr(img.astype(np.float32))
     sky = up[..., 0] & (ldr.max(-1) >= 250)
-    assert solid_angles(1024, 512)[np.nonzero(sky)[0]].sum() > 2 * np.pi * (1 - np.cos(np.deg2rad(60)))
+    assert row_solid_angles(1024, 512)[np.nonzero(sky)[0]].sum() > 2 * np.pi * (1 - np.cos(np.deg2rad(60)))
     (lt,) = estimate_key_light(ldr)
     assert deg(lt.direction, sd) < 1.0 and lt.kind == "sun"
 
@@ -347,7 +347,7 @@ def test_dawn_glow_on_real_map():
     upper = np.zeros_like(y, bool)
     upper[: h // 2 + 10] = True
     core = upper & (y > 0.5 * y[upper].max())
-    wgt = (y * core * solid_angles(w, h)[:, None])[..., None]
+    wgt = (y * core * row_solid_angles(w, h)[:, None])[..., None]
     truth = (pixel_grid_bearings(w, h) * wgt).sum((0, 1))
     lt = estimate_key_light(img)[0]
     print(f"kiara dawn: {deg(lt.direction, truth):.2f}° from the glow centroid, elevation {lt.elevation_deg:.1f}°")

@@ -304,12 +304,12 @@ def test_a_lamps_intensity_is_read_along_each_probes_own_ray(tmp_path):
     map is searched along its own ray to the triangulated lamp, not along one mean direction."""
     from panocomp.engine.io import write_exr
     from panocomp.lighting.key_light import Light
-    from panocomp.lighting.sh import solid_angles
+    from panocomp.engine.geometry import row_solid_angles
 
     lamp = np.array([0.0, 1.5, 0.0])
     probes, w, h = [], 512, 256
     d_all = pixel_grid_bearings(w, h)
-    omega = np.broadcast_to(solid_angles(w, h)[:, None], (h, w))
+    omega = np.broadcast_to(row_solid_angles(w, h)[:, None], (h, w))
     for k, c in enumerate([np.zeros(3), np.array([2.0, 0.0, 0.0])]):
         ray = (lamp - c) / np.linalg.norm(lamp - c)
         disc = np.degrees(np.arccos(np.clip(d_all @ ray, -1, 1))) < 1.5

@@ -16,7 +16,8 @@ from panocomp.lighting.prefilter import GGXChain, ggx_d, prefilter_ggx, prefilte
 from panocomp.lighting.probes import (build_probes, choose_probe_frames, default_segments, fill_hole, load_probes,
                              nadir_mask, nearest_probe, recover_hdr_or_fallback, segment_bounds)
 from panocomp.lighting.sh import (COSINE_LOBE, irradiance_map, irradiance_sh9, project_sh9, radiance_sh9, rotate_sh9,
-                         sh_basis, solid_angles)
+                         sh_basis)
+from panocomp.engine.geometry import row_solid_angles
 
 
 def smooth_map(w=128, h=64, seed=0):
@@ -33,7 +34,7 @@ def smooth_map(w=128, h=64, seed=0):
 def brute_irradiance(img, normals):
     h, w = img.shape[:2]
     d = pixel_grid_bearings(w, h).reshape(-1, 3)
-    om = np.repeat(solid_angles(w, h), w)
+    om = np.repeat(row_solid_angles(w, h), w)
     return (np.maximum(normals @ d.T, 0) * om) @ img.reshape(-1, 3).astype(np.float64)
 
 
@@ -42,7 +43,7 @@ def brute_irradiance(img, normals):
 
 
 def test_solid_angles_sum_to_4pi():
-    assert solid_angles(64, 32).sum() * 64 == pytest.approx(4 * np.pi, rel=1e-12)
+    assert row_solid_angles(64, 32).sum() * 64 == pytest.approx(4 * np.pi, rel=1e-12)
 
 
 def test_sh_irradiance_of_constant_and_band_limited_maps():
@@ -84,11 +85,11 @@ def test_prefilter_conserves_constant_and_energy():
     for m in ch.mips:
         np.testing.assert_allclose(m, 2.0, rtol=1e-4)
     img = np.zeros((128, 256, 3), np.float32)
-    img[40, 100] = 1.0 / solid_angles(256, 128)[40]           # ∫ L dω = 1
+    img[40, 100] = 1.0 / row_solid_angles(256, 128)[40]           # ∫ L dω = 1
     peaks = []
     for m in prefilter_ggx(img).mips:
         h, w = m.shape[:2]
-        assert (m[..., 0] * solid_angles(w, h)[:, None]).sum() == pytest.approx(1.0, rel=0.06)
+        assert (m[..., 0] * row_solid_angles(w, h)[:, None]).sum() == pytest.approx(1.0, rel=0.06)
         peaks.append(m.max())
     assert all(a > b for a, b in zip(peaks, peaks[1:]))        # rougher = blurrier
 
@@ -98,7 +99,7 @@ def test_prefilter_level_matches_direct_sum():
     src = rng.uniform(0.5, 1.5, (16, 32, 3)).astype(np.float32)
     out = prefilter_level(src, 0.6)
     d = pixel_grid_bearings(32, 16).reshape(-1, 3)
-    om = np.repeat(solid_angles(32, 16), 32)
+    om = np.repeat(row_solid_angles(32, 16), 32)
     alpha = 0.36
     for j, i in [(3, 5), (8, 0), (12, 31)]:
         nrm = d[j * 32 + i]

@@ -47,10 +47,10 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 
-from panocomp.engine.geometry import rotate_equirect, rotation_from_rotvec  # noqa: E402
+from panocomp.engine.geometry import rotate_equirect, rotation_from_rotvec, row_solid_angles  # noqa: E402
+from panocomp.engine.colour import LUMA  # noqa: E402
 from panocomp.engine.io import read_hdr_image  # noqa: E402
-from panocomp.lighting.hdr_metrics import (DEFAULT_VIEWS, LUMA, _kernels, downsample_env,  # noqa: E402
-                                  solid_angle_weights)
+from panocomp.lighting.hdr_metrics import (DEFAULT_VIEWS, _kernels, downsample_env)  # noqa: E402
 from panocomp.lighting.itm import features as F  # noqa: E402
 
 HDR_DIR = ROOT.parent / "shared" / "assets" / "hdr"
@@ -278,7 +278,7 @@ class Loss:
         self.t = torch
         self.share_weight = share_weight
         h, w = F.MODEL_H, F.MODEL_W
-        self.sa = torch.tensor(solid_angle_weights(h, w), dtype=torch.float32).expand(h, w).contiguous()
+        self.sa = torch.tensor(row_solid_angles(w, h)[:, None], dtype=torch.float32).expand(h, w).contiguous()
         kd, kg = _kernels(64, 16, tuple(float(v) for v in DEFAULT_VIEWS), 64.0)
         self.kd = torch.tensor(kd)
         self.kg = torch.tensor(kg)

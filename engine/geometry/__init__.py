@@ -6,6 +6,7 @@ from .equirect import (
     pixel_grid_bearings,
     pixel_to_bearing,
     rotate_equirect,
+    row_solid_angles,
     sample_equirect,
 )
 from .rotations import (

@@ -52,6 +52,13 @@ def pixel_grid_bearings(width: int, height: int) -> np.ndarray:
     return pixel_to_bearing(u[None, :], v[:, None], width, height)
 
 
+def row_solid_angles(width: int, height: int) -> np.ndarray:
+    """(H,) exact solid angle of one pixel of each row: 2π/W · (sin φ_top − sin φ_bottom), so a
+    map's pixels sum to exactly 4π. Integrals over the sphere weight by it, never by cos φ."""
+    edges = 0.5 * np.pi - np.pi * np.arange(height + 1, dtype=np.float64) / height
+    return (2.0 * np.pi / width) * (np.sin(edges[:-1]) - np.sin(edges[1:]))
+
+
 def _pad_sphere(img: np.ndarray) -> np.ndarray:
     """Pad one pixel on each side so bilinear lookups wrap at the seam and cross the poles.
 

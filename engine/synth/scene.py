@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from panocomp.engine.io.json_doc import json_safe
+
 MAX_BOXES = 24
 MAX_MARKERS = 16
 N_ROOM_SURFACES = 6  # floor, ceiling, x−, x+, z−, z+
@@ -153,28 +155,12 @@ class Scene:
             "boxes": [b.to_dict() for b in self.boxes],
             "materials": {"room": [m.to_dict() for m in self.materials[:N_ROOM_SURFACES]],
                           "boxes": [m.to_dict() for m in self.materials[N_ROOM_SURFACES:]]},
-            "window": _jsonable(self.window),
-            "light": _jsonable(self.light),
+            "window": json_safe(self.window),
+            "light": json_safe(self.light),
             "camera_height": float(self.camera_height),
             "free_zone": {"centre_xz": [float(v) for v in self.free_centre],
                           "radius": float(self.free_radius)},
         }
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return [_jsonable(v) for v in obj.tolist()]
-    if isinstance(obj, (np.floating, float)):
-        return float(obj)
-    if isinstance(obj, (np.bool_, bool)):
-        return bool(obj)
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    return obj
 
 
 # ---------------------------------------------------------------------------------------------

@@ -16,7 +16,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-LUMA = np.array([0.2126, 0.7152, 0.0722])
+from panocomp.engine.colour import LUMA
 
 
 def srgb_oetf(y: np.ndarray) -> np.ndarray:

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from panocomp.lighting.hdr_metrics import solid_angle_weights
+from panocomp.engine.geometry import row_solid_angles
 
 from .features import linearise, soft_mask, white_mask
 
@@ -77,7 +77,7 @@ def classical_itm(ldr: np.ndarray, a: float = BLOB_A, k: float = BLOB_K, p: floa
     # blob-edge distance, seam-aware (pad both sides), in pixels
     wide = np.concatenate([sat[:, -pad:], sat, sat[:, :pad]], axis=1)
     dt = cv2.distanceTransform(wide, cv2.DIST_L2, 5)[:, pad:pad + w]
-    sa = np.broadcast_to(solid_angle_weights(h, w), (h, w))
+    sa = np.broadcast_to(row_solid_angles(w, h)[:, None], (h, w))
     white = white_mask(ldr)
     soft = soft_mask(ldr)
     lum = lin.mean(axis=-1)

@@ -20,7 +20,8 @@ from __future__ import annotations
 import numpy as np
 
 from panocomp.engine.synth.tone import srgb_eotf
-from panocomp.lighting.hdr_metrics import downsample_env, solid_angle_weights
+from panocomp.engine.geometry import row_solid_angles
+from panocomp.lighting.hdr_metrics import downsample_env
 
 MODEL_W, MODEL_H = 128, 64
 N_IN = 6
@@ -116,7 +117,7 @@ def expand(lin: np.ndarray, mask: np.ndarray, y_low: np.ndarray) -> np.ndarray:
     if not mask.any() or not extra.any():
         return np.ascontiguousarray(lin, dtype=np.float32)
     c = extra.shape[-1]
-    sa_m = (np.broadcast_to(solid_angle_weights(h, w), (h, w)) * mask).reshape(-1, 1).astype(np.float32)
+    sa_m = (np.broadcast_to(row_solid_angles(w, h)[:, None], (h, w)) * mask).reshape(-1, 1).astype(np.float32)
     # the energy each cell must receive: (y − 1) over its saturated solid angle
     target = extra.reshape(-1, c) * _cell_sums(sa_m, h, w, ch, cw)
     gain = extra
