@@ -35,7 +35,7 @@ def one_room(seed: int, tmp: Path) -> dict:
     from panocomp.engine.io import load_npz
     from panocomp.lighting.key_light import estimate_key_light_video
     from panocomp.lighting.probes import load_probes
-    from panocomp.lighting.stage import _refine_intensity
+    from panocomp.lighting.light_intensity import measure_intensities
 
     root = tmp / f"room{seed}"
     res, entry, process_s = processed_synthetic_room(root, seed, "lamp", frames=90, width=512,
@@ -60,7 +60,7 @@ def one_room(seed: int, tmp: Path) -> dict:
         return row
     for name, floor in (("probe_hdr", None), ("floor_falloff", ground.get("floor_y_levelled"))):
         lights = copy.deepcopy(lamps[:1])
-        _refine_intensity(lights, entry / "probes", probes_doc, floor)
+        measure_intensities(lights, entry / "probes", probes_doc, floor)
         est = np.asarray(lights[0].intensity, np.float64)
         cos = float(est @ true_at_probes / max(np.linalg.norm(est) * np.linalg.norm(true_at_probes), 1e-30))
         row[name] = {"ratio": float(est @ LUMA / (true_at_probes @ LUMA)),

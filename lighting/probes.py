@@ -12,8 +12,7 @@ neighbouring frames), near the segment's middle. A probe is built once:
    optional user-painted mask (camera frame, white = keep) — is filled: the map is turned so the
    nadir lies on the equator (where the cap is a round hole), inpainted there (OpenCV Telea on the
    LDR frame) and turned back; only hole pixels change;
-3. inverse tone mapping of the filled LDR frame (``lighting.itm.api.recover_hdr`` where that module
-   exists; otherwise the inverse sRGB curve — see :func:`recover_hdr_or_fallback`) — only probe
+3. inverse tone mapping of the filled LDR frame (:func:`probe_hdr`, ``lighting.itm``) — only probe
    frames are inverse tone mapped;
 4. outputs ``probe_XX.exr`` (linear HDR, world-aligned), ``probe_XX_ggx.npz`` (GGX prefiltered
    specular mips, lighting.prefilter) and, in ``probes.json``, the 9 SH irradiance coefficients
@@ -36,6 +35,7 @@ from panocomp.engine.errors import InputError
 from panocomp.engine.geometry import Trajectory, pixel_grid_bearings, rotate_equirect, rotation_from_rotvec
 from panocomp.engine.progress import Progress, report
 
+from .itm.api import METHODS, recover_hdr, resolve_auto, validate_ldr
 from .prefilter import DEFAULT_BASE_WIDTH, DEFAULT_LEVELS, prefilter_ggx
 from .sh import project_sh9
 from .stabilise import frame_rotations, levelling_rotation, mean_camera_up, stabilise_frame
@@ -55,38 +55,26 @@ NADIR_TO_CENTRE = rotation_from_rotvec([-np.pi / 2, 0.0, 0.0])
 
 
 # --------------------------------------------------------------------------------------------
-# inverse tone mapping (another module's; a fallback when it is not there)
+# inverse tone mapping
 
 
-def recover_hdr_or_fallback(ldr: np.ndarray, method: str = "auto") -> tuple[np.ndarray, str]:
-    """Linear HDR float32 of an LDR uint8 RGB frame, and the name of what produced it.
-
-    Uses ``lighting.itm.api.recover_hdr(ldr, method)`` when that module can be imported.
-    """
+def probe_hdr(ldr: np.ndarray, method: str = "auto") -> tuple[np.ndarray, str]:
+    """Linear HDR float32 of a probe's LDR uint8 RGB frame, and the name of what produced it
+    (``auto`` is recorded as what it resolved to). A blank frame (all black, all white, one flat
+    colour) has no highlights to expand: it keeps its codes through the inverse sRGB curve."""
+    if method not in METHODS:
+        raise InputError(f"unknown ITM method {method!r}; valid: {', '.join(METHODS)}")
+    if method == "auto":
+        method = resolve_auto()
     try:
-        from panocomp.lighting.itm.api import recover_hdr, resolve_auto
-    except ImportError:
-        recover_hdr = None
-    if recover_hdr is not None:
-        if method == "auto":
-            method = resolve_auto()      # record what ran, not "auto"
-        try:
-            hdr = np.asarray(recover_hdr(ldr, method=method), dtype=np.float32)
-        except InputError as exc:
-            if "unknown ITM method" in exc.message:
-                raise
-            # a blank (all black / all white) probe frame: nothing to expand, keep the codes
-            x = np.asarray(ldr, np.float32) / 255.0
-            return np.power(x, 2.2, dtype=np.float32), f"inverse_srgb ({exc.message})"
-        if hdr.shape != ldr.shape or not np.all(np.isfinite(hdr)):
-            raise ValueError(f"recover_hdr returned {hdr.shape} with non-finite values for {ldr.shape}")
-        return np.maximum(hdr, 0.0), f"lighting.itm:{method}"
-    # FALLBACK (lighting.itm.api is not available in this build): a plain inverse display curve,
-    # (code / 255) ** 2.2. It does NOT expand highlights: clipped pixels (sun, windows) stay at 1.0,
-    # so probes built this way underestimate bright lights. Replaced automatically once
-    # lighting.itm.api.recover_hdr can be imported.
-    x = np.asarray(ldr, np.float32) / 255.0
-    return np.power(x, 2.2, dtype=np.float32), "inverse_srgb_fallback"
+        validate_ldr(ldr)
+    except InputError as exc:
+        x = np.asarray(ldr, np.float32) / 255.0
+        return np.power(x, 2.2, dtype=np.float32), f"inverse_srgb ({exc.message})"
+    hdr = recover_hdr(ldr, method=method)
+    if hdr.shape != ldr.shape or not np.all(np.isfinite(hdr)):
+        raise ValueError(f"recover_hdr returned {hdr.shape} with non-finite values for {ldr.shape}")
+    return hdr, f"lighting.itm:{method}"
 
 
 # --------------------------------------------------------------------------------------------
@@ -384,7 +372,7 @@ def build_probes(video: str | os.PathLike, trajectory: Trajectory, out_dir: str 
             hole = stabilise_frame(cam_hole.astype(np.float32), s_rot) > 0.5
             if hole.any():
                 ldr = fill_hole(ldr, hole)
-            hdr, method = recover_hdr_or_fallback(ldr, itm_method)
+            hdr, method = probe_hdr(ldr, itm_method)
             itm_used.add(method)
             name = f"probe_{k:02d}"
             _write_probe_exr(out / f"{name}.exr", hdr)
@@ -474,6 +462,6 @@ def nearest_probe(probes, position) -> dict:
     return probes[int(np.argmin(np.linalg.norm(pos - p, axis=1)))]
 
 
-__all__ = ["recover_hdr_or_fallback", "default_segments", "segment_bounds", "frame_quality",
+__all__ = ["probe_hdr", "default_segments", "segment_bounds", "frame_quality",
            "occluded_fractions", "choose_probe_frames", "ProbeChoice", "nadir_mask", "fill_hole", "build_probes",
            "load_probes", "nearest_probe", "NADIR_TO_CENTRE"]

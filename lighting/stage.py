@@ -49,6 +49,7 @@ from panocomp.engine.geometry import Trajectory, read_tum, write_tum
 from panocomp.engine.progress import Progress, report
 
 from .levelling import level_and_ground
+from .light_intensity import measure_intensities, probe_maps
 
 TRACK_STAGE = "track"
 LIGHT_STAGE = "light"
@@ -303,90 +304,6 @@ def _user_lights(project, frame_size: tuple[int, int]):
         raise InputError(exc.message, project.json_path) from None
 
 
-def _probe_maps(probes_dir: Path, probes_doc: dict) -> list[np.ndarray]:
-    from panocomp.engine.io import read_hdr_image
-
-    return [read_hdr_image(probes_dir / pr["exr"]) for pr in probes_doc["probes"]]
-
-
-def _refine_intensity(lights, probes_dir: Path, probes_doc: dict, floor_y: float | None = None,
-                      maps: list[np.ndarray] | None = None) -> None:
-    """A light found as a clipped LDR blob has no intensity: a lamp's is read from the falloff of
-    the light it casts on the floor (``floor_y``, levelled world); otherwise, and for the sun, it
-    is measured in the probes' HDR maps (``maps``, read from ``probes_dir`` when not given).
-    Lights that already say where their intensity comes from are left alone."""
-    from panocomp.engine.geometry import angular_distance
-
-    from .key_light import energy_around, estimate_key_light
-
-    maps = _probe_maps(probes_dir, probes_doc) if maps is None else maps
-    where = [np.asarray(pr["position"], np.float64) for pr in probes_doc["probes"]]
-    itm = ", ".join(probes_doc["itm"])
-    _intensities_from_floor(lights, maps, where, floor_y, float(probes_doc.get("nadir_mask_deg", 20.0)))
-    for lt in lights:
-        if not lt.saturated or "intensity_source" in lt.extra:
-            continue
-        # a lamp is seen from each probe along its own ray (the sun along one direction)
-        dirs = [lt.direction if lt.position is None else _unit(lt.position - c) for c in where]
-        found = []
-        for hdr, d in zip(maps, dirs):
-            for c in estimate_key_light(hdr, max_lights=3):
-                if angular_distance(c.direction, d) < np.deg2rad(3.0) and not c.saturated:
-                    found.append(c.intensity)
-                    break
-        how = "the light found in"
-        if not found:
-            # the recovered map holds the light's energy without a peak to detect (a small sun the
-            # learned model expands over a 2.8° cell): measure it over the light's disc
-            lower = float(np.mean(lt.intensity))       # what the clipped LDR blob alone holds
-            found = [e for e in (energy_around(m, d, lt.angular_radius) for m, d in zip(maps, dirs))
-                     if float(np.mean(e)) > lower]
-            how = "the light's disc in"
-        if found:
-            lt.intensity = np.median(np.array(found), axis=0)
-            lt.extra["intensity_source"] = f"{how} the probe HDR ({itm}), {len(found)} probe(s)"
-            if all(m == "inverse_srgb_fallback" for m in probes_doc["itm"]):
-                lt.extra["intensity_source"] += ": inverse sRGB only, a lower bound"
-            else:
-                lt.extra["intensity_measured"] = True
-        else:
-            lt.extra["intensity_source"] = "clipped LDR: unknown (lower bound)"
-
-
-def _intensities_from_floor(lights, maps, where, floor_y, nadir_mask_deg: float) -> None:
-    """Clipped lamps' intensities from the floor they light (lighting.floor_falloff; all the
-    triangulated lamps are fitted together), where the floor is known and a lamp's falloff beats
-    its clipped blob's lower bound in at least one probe."""
-    from .floor_falloff import fit_lamps_on_floor
-
-    lamps = [lt for lt in lights if lt.position is not None]
-    if not lamps or floor_y is None:
-        return
-    positions = np.array([lt.position for lt in lamps])
-    per_probe = [fit_lamps_on_floor(m, c, positions, floor_y, nadir_mask_deg) for m, c in zip(maps, where)]
-    for k, lt in enumerate(lamps):
-        if not lt.saturated or "intensity_source" in lt.extra:
-            continue
-        fits = [(fits[k], c) for fits, c in zip(per_probe, where) if fits[k] is not None]
-        if not fits:
-            continue
-        radiant = np.median(np.array([f.radiant_intensity for f, _ in fits]), axis=0)
-        at_probes = np.median(np.array([radiant / float(np.sum((lt.position - c) ** 2)) for _, c in fits]), axis=0)
-        if float(np.mean(at_probes)) <= float(np.mean(lt.intensity)):
-            continue                          # below what the clipped blob alone holds: not the lamp
-        lt.intensity = at_probes
-        lt.extra["radiant_intensity"] = [float(v) for v in radiant]
-        lt.extra["radiant_intensity_note"] = ("I, RGB map units × (SfM units)²: the irradiance at distance "
-                                              "d from the lamp is I / d²")
-        lt.extra["intensity_source"] = f"the falloff of its light on the floor, {len(fits)} probe(s)"
-        lt.extra["intensity_measured"] = True
-
-
-def _unit(v: np.ndarray) -> np.ndarray:
-    n = float(np.linalg.norm(v))
-    return v / n if n > 0 else v
-
-
 def _write_json(path: Path, doc: dict) -> None:
     atomic_write_text(path, json.dumps(doc, indent=1, allow_nan=False) + "\n")
 
@@ -464,9 +381,6 @@ def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress 
                                   user_mask=user_mask, itm_method=project.settings.itm_method,
                                   metres_per_unit=(mpu, scale) if mpu else None)
     timings["probes_s"] = time.perf_counter() - t
-    if any(m == "inverse_srgb_fallback" for m in probes_doc["itm"]):
-        warnings.append("inverse tone mapping unavailable (lighting.itm.api): probes use the "
-                        "inverse sRGB curve, bright lights are underestimated")
     report(progress, 3, 4, "key light")
 
     t = time.perf_counter()
@@ -476,7 +390,7 @@ def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress 
     else:
         lights = estimate_key_light_video(video, s_rot, centres, max_lights=project.settings.max_lights,
                                           progress=progress.sub("key light") if progress else None)
-        maps = _probe_maps(probes_dir, probes_doc)
+        maps = probe_maps(probes_dir, probes_doc)
         floor_y = ground_doc.get("floor_y_levelled")
         if not any(lt.kind == "sun" for lt in lights):
             # indoors the sun is seen, if at all, only from inside its beam: find its patch
@@ -490,7 +404,7 @@ def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress 
                                 "floor and the window it comes through"
                                 + (" (the patch is in the camera's highlights: its intensity is a lower bound)"
                                    if sun.saturated else ""))
-        _refine_intensity(lights, probes_dir, probes_doc, floor_y, maps)
+        measure_intensities(lights, probes_dir, probes_doc, floor_y, maps)
         warnings += [f"the {lt.kind}: {note}" for lt in lights if (note := lt.direction_note())]
         source = "estimated" if lights else "none"
         if not lights:

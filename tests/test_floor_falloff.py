@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from panocomp.engine.geometry import pixel_grid_bearings
-from panocomp.lighting import stage
+from panocomp.lighting.light_intensity import measure_intensities
 from panocomp.lighting.floor_falloff import fit_floor_falloff
 from panocomp.lighting.key_light import Light
 
@@ -80,7 +80,7 @@ def test_light_stage_prefers_the_floor_to_the_clipped_blob(tmp_path):
                      peak=1.0, background=0.2, saturated=True, position=lamp, frame="world")
 
     lt = lamp_light()
-    stage._refine_intensity([lt], tmp_path, doc, FLOOR_Y)
+    measure_intensities([lt], tmp_path, doc, FLOOR_Y)
     truth = np.median([inten / np.sum((lamp - np.asarray(p["position"])) ** 2) for p in probes], axis=0)
     assert lt.extra["intensity_source"].startswith("the falloff of its light on the floor, 2 probe")
     np.testing.assert_allclose(lt.intensity, truth, rtol=0.1)
@@ -88,7 +88,7 @@ def test_light_stage_prefers_the_floor_to_the_clipped_blob(tmp_path):
     assert "lower bound" not in lt.to_dict()["intensity_note"]
     # without a floor the probe maps' clipped disc is all there is
     lt = lamp_light()
-    stage._refine_intensity([lt], tmp_path, doc, None)
+    measure_intensities([lt], tmp_path, doc, None)
     assert not lt.extra["intensity_source"].startswith("the falloff")
     assert float(np.mean(lt.intensity)) < 0.2 * float(np.mean(truth))
 
@@ -130,6 +130,6 @@ def test_two_lamps_on_one_floor_are_fitted_together(tmp_path):
     lights = [Light(kind="lamp", direction=p / np.linalg.norm(p), pixel=(0.0, 0.0), intensity=np.full(3, 0.01),
                     angular_radius=np.deg2rad(1.5), solid_angle=2e-3, peak=1.0, background=0.2, saturated=True,
                     position=p, frame="world") for p in lamps]
-    stage._refine_intensity(lights, tmp_path, doc, FLOOR_Y)
+    measure_intensities(lights, tmp_path, doc, FLOOR_Y)
     for lt, p, truth in zip(lights, lamps, inten):
         np.testing.assert_allclose(lt.intensity, truth / np.sum(p ** 2), rtol=0.05)

@@ -462,7 +462,7 @@ def test_grey_16_bit_and_rgba_images_are_read_as_rgb(tmp_path):
 
 def test_energy_around_a_light_measures_its_disc():
     """A recovered map may hold a small sun's energy without a peak to detect: the light stage then
-    measures it over the disc the LDR blob gave (lighting.stage._refine_intensity)."""
+    measures it over the disc the LDR blob gave (lighting.light_intensity.measure_intensities)."""
     from panocomp.lighting.key_light import energy_around
 
     sd = lonlat_to_bearing(0.7, 0.6)

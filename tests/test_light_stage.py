@@ -303,8 +303,9 @@ def test_a_lamps_intensity_is_read_along_each_probes_own_ray(tmp_path):
     """Probes 2 m apart see a lamp 1.5 m above the first one in directions 50° apart: each probe's
     map is searched along its own ray to the triangulated lamp, not along one mean direction."""
     from panocomp.engine.io import write_exr
-    from panocomp.lighting.key_light import Light
     from panocomp.engine.geometry import row_solid_angles
+    from panocomp.lighting.key_light import Light
+    from panocomp.lighting.light_intensity import measure_intensities
 
     lamp = np.array([0.0, 1.5, 0.0])
     probes, w, h = [], 512, 256
@@ -322,7 +323,7 @@ def test_a_lamps_intensity_is_read_along_each_probes_own_ray(tmp_path):
     lt = Light(kind="lamp", direction=mean_dir, pixel=(0.0, 0.0), intensity=np.full(3, 0.001),
                angular_radius=np.deg2rad(1.5), solid_angle=2e-3, peak=1.0, background=0.2,
                saturated=True, position=lamp, frame="world")
-    stage._refine_intensity([lt], tmp_path, {"probes": probes, "itm": ["lighting.itm:blend"]})
+    measure_intensities([lt], tmp_path, {"probes": probes, "itm": ["lighting.itm:blend"]})
     assert lt.extra["intensity_source"].endswith("2 probe(s)")
     np.testing.assert_allclose(lt.intensity, truth, rtol=0.1)
 

@@ -4,7 +4,6 @@ analytic world map."""
 from __future__ import annotations
 
 import json
-import sys
 import time
 
 import numpy as np
@@ -14,7 +13,7 @@ from panocomp.engine.errors import InputError
 from panocomp.engine.geometry import (Trajectory, pixel_grid_bearings, rotate_equirect, rotation_from_rotvec)
 from panocomp.lighting.prefilter import GGXChain, ggx_d, prefilter_ggx, prefilter_level
 from panocomp.lighting.probes import (build_probes, choose_probe_frames, default_segments, fill_hole, load_probes,
-                             nadir_mask, nearest_probe, recover_hdr_or_fallback, segment_bounds)
+                             nadir_mask, nearest_probe, probe_hdr, segment_bounds)
 from panocomp.lighting.sh import (COSINE_LOBE, irradiance_map, irradiance_sh9, project_sh9, radiance_sh9, rotate_sh9,
                          sh_basis)
 from panocomp.engine.geometry import row_solid_angles
@@ -274,11 +273,10 @@ def test_occluded_frames_are_measured_and_avoided(tmp_path):
         frame_quality(tmp_path / "occ.mp4", rotations=rots[:5])
 
 
-def test_itm_fallback_when_module_missing(monkeypatch):
-    ldr = np.full((8, 16, 3), 128, np.uint8)
-    ldr[0, 0] = 255
-    monkeypatch.setitem(sys.modules, "panocomp.lighting.itm.api", None)     # import → ImportError
-    hdr, method = recover_hdr_or_fallback(ldr)
-    assert method == "inverse_srgb_fallback"
+def test_a_blank_probe_frame_keeps_its_codes_and_says_why():
+    ldr = np.full((8, 16, 3), 128, np.uint8)                 # one flat colour: nothing to expand
+    hdr, method = probe_hdr(ldr, "blend")
+    assert method.startswith("inverse_srgb (")
     np.testing.assert_allclose(hdr[1, 1], (128 / 255) ** 2.2, rtol=1e-5)
-    assert hdr.dtype == np.float32 and np.all(np.isfinite(hdr))
+    with pytest.raises(InputError, match="ITM method"):
+        probe_hdr(ldr, "sharpen")
