@@ -270,8 +270,7 @@ def plot_sweep(rows, path: Path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from panocomp.sfm.params import DEFAULT_WORKING_WIDTH
-    from panocomp.sfm.tracking import TrackingParams
+    from panocomp.sfm.params import DEFAULT_WORKING_WIDTH, TrackingParams
 
     default = (DEFAULT_WORKING_WIDTH, TrackingParams().max_features)
     fig, ax = plt.subplots(figsize=(8, 5))

@@ -1,10 +1,18 @@
-"""Every threshold of the SfM solvers, named and documented in one place."""
+"""Every threshold of the tracker and the SfM solvers, named, documented and validated in one place.
+
+The parameters are pydantic models: a value is checked when it is given (constructor, ``from_dict``
+or assignment, e.g. ``--features`` on the command line), and a bad one raises ``InputError`` naming
+its field. ``to_dict()`` is the plain dict the track stage's cache key and report are made of.
+"""
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from typing import Annotated, Any, ClassVar
 
 import numpy as np
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic_core import PydanticCustomError
 
+from panocomp.engine.errors import InputError
 
 DEFAULT_WORKING_WIDTH = 512
 """Equirect width the track stage decodes and tracks at: the fastest point of the benchmark's
@@ -12,8 +20,192 @@ Pareto front (bench/results/sfm.md) that keeps every row ≤ 1 mm, within 6× of
 768 halves the error at about twice the time."""
 
 
-@dataclass
-class TwoViewParams:
+class Parameters(BaseModel):
+    """A set of parameters: unknown names and out-of-range values are refused with the field path."""
+
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, use_attribute_docstrings=True)
+    label: ClassVar[str] = "parameters"
+    """How messages name this set ("tracking parameters: lk_win_size: …")."""
+
+    def __init__(self, **values: Any) -> None:
+        try:
+            super().__init__(**values)
+        except ValidationError as exc:
+            raise self._input_error(exc) from None
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        before = self.__dict__.get(name)
+        try:
+            super().__setattr__(name, value)
+        except ValidationError as exc:
+            # a cross-field check fails after the value was stored: the set stays as it was
+            if name in type(self).model_fields:
+                self.__dict__[name] = before
+            raise self._input_error(exc) from None
+
+    @classmethod
+    def _input_error(cls, exc: ValidationError) -> InputError:
+        def one(err: dict) -> str:
+            what = "unknown field" if err["type"] == "extra_forbidden" else err["msg"]
+            path = ".".join(str(p) for p in err["loc"])
+            return f"{path}: {what}" if path else what
+
+        return InputError(f"{cls.label}: " + "; ".join(one(e) for e in exc.errors()))
+
+    def to_dict(self) -> dict:
+        return self.model_dump()
+
+    @classmethod
+    def from_dict(cls, values: dict):
+        return cls(**values)
+
+
+def _odd(value: int) -> int:
+    if value % 2 != 1:
+        raise PydanticCustomError("odd", "must be odd")
+    return value
+
+
+OddWindow = Annotated[int, Field(ge=5), AfterValidator(_odd)]
+"""A KLT window side: odd (a centre pixel) and at least 5 pixels."""
+
+
+# --------------------------------------------------------------------------------------------
+# tracking (sfm.tracking)
+# --------------------------------------------------------------------------------------------
+
+class TrackingParams(Parameters):
+    """Every threshold of the tracker. Pixel values are in working-resolution pixels."""
+
+    label: ClassVar[str] = "tracking parameters"
+
+    # --- detection (Shi–Tomasi) ---
+    max_features: int = Field(800, ge=1)
+    """Target number of live features at ``reference_width`` × ``reference_width/2``; scaled with the
+    image area when ``scale_features_with_area`` (3200 at 2048×1024, 200 at the default 512×256)."""
+    reference_width: int = Field(1024, ge=1)
+    scale_features_with_area: bool = True
+    quality_level: float = Field(0.01, gt=0.0, lt=1.0)
+    """Shi–Tomasi: corners weaker than this fraction of the strongest one (per region) are ignored."""
+    min_distance_px: float = Field(8.0, ge=0.0)
+    """Minimum distance between detected corners, and radius of the disc around every live point
+    in which no new corner is detected."""
+    block_size: int = Field(7, ge=3)
+    """Shi–Tomasi neighbourhood (pixels) of the gradient covariance."""
+    replenish_every: int = Field(5, ge=1)
+    """Detect new features every this many frames ..."""
+    replenish_below: float = Field(0.8, ge=0.0, le=1.0)
+    """... or at once when the live count falls below this fraction of ``max_features``."""
+    min_new_features: int = Field(1, ge=1)
+    """A region is only searched when it lacks at least this many features."""
+
+    # --- KLT ---
+    lk_win_size: OddWindow = 9
+    """Frame-to-frame and forward–backward KLT window side (pixels, odd)."""
+    lk_levels: int = Field(3, ge=0, le=6)
+    """KLT pyramid levels above the base (OpenCV ``maxLevel``); the seam padding is
+    ``lk_win_size · 2^lk_levels`` columns on each side."""
+    lk_max_iterations: int = Field(30, ge=1)
+    lk_epsilon: float = Field(0.01, gt=0.0)
+    lk_min_eigen: float = 1e-4
+    """OpenCV ``minEigThreshold``: textureless windows fail (status 0)."""
+    lk_max_error: float = Field(25.0, gt=0.0)
+    """End a track when KLT's mean absolute grey difference over the window exceeds this (0–255)."""
+    fb_max_error_px: float = Field(2.0, gt=0.0)
+    """Forward–backward check: end the track when tracking back to the previous frame misses the
+    previous position by more than this (the paper's 2 px)."""
+    cut_fraction: float = Field(0.7, gt=0.0, le=1.0)
+    """When more than this fraction of (at least ``cut_min_tracks``) live tracks fails in one
+    step, the step is a cut (new shot, corrupt frame): all tracks end there, and the backward pass
+    does not extend across it. (On a cut a few percent of points find a coincidental match that
+    passes the forward–backward check.)"""
+    cut_min_tracks: int = Field(20, ge=1)
+
+    # --- templates ---
+    max_template_age: int = Field(30, ge=1)
+    """Re-anchor a feature's template (to its current position) after this many frames."""
+    anchor_every: int = Field(5, ge=1)
+    """Templates are (re-)anchored only on every this-many-th frame (and on detection frames);
+    points that need a new template continue frame to frame until then. Bounds the anchor
+    images alive (≈ 2·max_template_age / anchor_every) and so the per-frame cost of resampling
+    templates from them; accuracy is practically the same as re-anchoring at once."""
+    warp_templates: bool = True
+    """Resample each template through the local affine map predicted by the estimated camera
+    rotation between its anchor frame and the current frame (rotating / distorting patches near
+    the poles and under pitch/roll otherwise bias translation-only KLT by ~0.1 px per degree)."""
+    rotation_prior: bool = True
+    """Start KLT from where the estimated inter-frame camera rotation (constant angular velocity
+    forward; the forward estimate in the backward pass) moves each point."""
+    template_win_size: OddWindow = 13
+    """KLT window side of the refinement against the template (pixels, odd)."""
+    template_gain: bool = True
+    """Compensate gain (contrast) and bias between template and current patch (exposure) ..."""
+    template_gain_min: float = Field(0.1, ge=0.0)
+    """... when contrast differs by more than this fraction or the mean by more than this
+    fraction of 255 (matching the statistics of two windows that are not exactly aligned adds
+    noise of its own)."""
+    template_affine: bool = True
+    """Also estimate each template's residual affine deformation, i.e. what the rotation does not
+    predict: perspective change under camera translation (one vectorised inverse-compositional
+    Gauss–Newton step per update, the estimate carried over between frames). On the engine.synth
+    room with the camera walking 0.9 m/s it halves the tracks' triangulation residuals (median
+    0.43 → 0.20 px, p90 1.6 → 1.0 px at 1024×512); off saves ~10 % time."""
+    affine_every: int = Field(3, ge=1)
+    """With ``template_affine``: update the deformation of each point every this many frames
+    (round robin over the points), to spread the cost (every frame: +25 % time, hardly better)."""
+    template_max_deform: float = Field(0.3, gt=0.0)
+    """With ``template_affine``: re-anchor when the estimated deformation exceeds this (entries
+    of A − I)."""
+    template_max_shift_px: float = Field(1.5, gt=0.0)
+    """When template refinement and frame-to-frame prediction disagree by more than this, the
+    appearance changed too much: keep the prediction and re-anchor the template."""
+    template_max_error: float = Field(25.0, gt=0.0)
+    """Same, when the template's KLT error exceeds this (0–255 mean absolute difference)."""
+
+    # --- poles ---
+    pole_latitude_deg: float = Field(50.0, gt=0.0, le=90.0)
+    """Points above this |latitude| are tracked (and detected) in the 90°-rotated copy."""
+    pole_hysteresis_deg: float = Field(10.0, ge=0.0)
+    """A point in the rotated copy returns to the frame only below ``pole_latitude_deg`` minus this."""
+
+    # --- termination, output ---
+    border_px: float = Field(2.0, ge=0.0)
+    """End a track whose position comes this close to the top or bottom row of the image it is
+    tracked in (left/right wrap; with the pole copy this practically never triggers)."""
+    min_track_length: int = Field(2, ge=1)
+    """Tracks with fewer observations are dropped from the result."""
+    backward_pass: bool = True
+    """Run the backward pass that extends tracks before the frame they were detected in."""
+    duplicate_distance_px: float | None = Field(None, ge=0.0)
+    """Backward pass: stop extending a track within this distance (pixels at the equator, as an
+    angle) of another track's observation; ``None`` = ``min_distance_px``."""
+
+    @model_validator(mode="after")
+    def _hysteresis_below_the_pole_latitude(self) -> "TrackingParams":
+        if self.pole_hysteresis_deg >= self.pole_latitude_deg:
+            raise PydanticCustomError("hysteresis", "pole_hysteresis_deg must be below pole_latitude_deg")
+        return self
+
+    @property
+    def margin_px(self) -> int:
+        """Seam padding on each side: the KLT window at the coarsest pyramid level."""
+        return int(self.lk_win_size * 2 ** self.lk_levels)
+
+    def features_for(self, width: int, height: int) -> int:
+        """``max_features`` at this working size."""
+        if not self.scale_features_with_area:
+            return int(self.max_features)
+        ref = float(self.reference_width) * (self.reference_width / 2.0)
+        return max(1, int(round(self.max_features * width * height / ref)))
+
+
+# --------------------------------------------------------------------------------------------
+# structure from motion (sfm.two_view, sfm.reconstruct, sfm.bundle)
+# --------------------------------------------------------------------------------------------
+
+class TwoViewParams(Parameters):
+    label: ClassVar[str] = "two-view parameters"
+
     ransac_threshold_deg: float = 0.3
     """Angular distance of a bearing to its epipolar great circle that still counts as inlier."""
     ransac_iterations: int = 400
@@ -30,8 +222,9 @@ class TwoViewParams:
         return float(np.deg2rad(self.ransac_threshold_deg))
 
 
-@dataclass
-class KeyframeParams:
+class KeyframeParams(Parameters):
+    label: ClassVar[str] = "keyframe parameters"
+
     min_parallax_deg: float = 2.5
     """A new keyframe once the median rotation-compensated parallax to the last one exceeds this."""
     max_step: int = 10
@@ -41,8 +234,9 @@ class KeyframeParams:
     min_shared_tracks: int = 40
 
 
-@dataclass
-class BundleParams:
+class BundleParams(Parameters):
+    label: ClassVar[str] = "bundle adjustment parameters"
+
     huber_deg: float = 0.1
     """Huber threshold on the tangential error (degrees, as an angle on the sphere)."""
     max_iterations: int = 30
@@ -68,11 +262,9 @@ class BundleParams:
     """Observations with a final error above this are dropped before the last solve."""
 
 
-@dataclass
-class SfmParams:
-    two_view: TwoViewParams = field(default_factory=TwoViewParams)
-    keyframes: KeyframeParams = field(default_factory=KeyframeParams)
-    bundle: BundleParams = field(default_factory=BundleParams)
+class SfmParams(Parameters):
+    label: ClassVar[str] = "sfm parameters"
 
-    def to_dict(self) -> dict:
-        return asdict(self)
+    two_view: TwoViewParams = Field(default_factory=TwoViewParams)
+    keyframes: KeyframeParams = Field(default_factory=KeyframeParams)
+    bundle: BundleParams = Field(default_factory=BundleParams)

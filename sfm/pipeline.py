@@ -23,9 +23,10 @@ from panocomp.engine.progress import Progress
 
 from .decoding import COLOUR_DOWNSAMPLE, DecodingFrames
 from .ground_plane import MIN_FLOOR_POINTS, fit_ground_plane
-from .params import DEFAULT_WORKING_WIDTH, SfmParams
+from .params import DEFAULT_WORKING_WIDTH, SfmParams, TrackingParams
 from .reconstruct import Reconstruction, reconstruct
-from .tracking import Tracks, TrackingParams, track_frames
+from .tracking import track_frames
+from .tracks import Tracks
 
 
 @dataclass

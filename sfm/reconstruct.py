@@ -14,7 +14,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -253,7 +253,7 @@ class _Builder:
         uniq, inv = np.unique(trk, return_inverse=True)
         bp = self.params.bundle
         if not final:
-            bp = replace(bp, max_iterations=bp.incremental_iterations)
+            bp = bp.model_copy(update={"max_iterations": bp.incremental_iterations})
         res = robust_bundle_adjust(self.rot[: upto + 1], self.cen[: upto + 1], self.points[uniq], slot,
                                    inv, self.obs.bearing[sel], bp, scale_pair=self.scale_pair,
                                    rounds=3 if final else 2)
@@ -280,7 +280,8 @@ def _refine_poses(rot, cen, points, fr, inv, brg, fixed_frames, bp, cap=POSE_OBS
     """Pose-only refinement of every frame not in ``fixed_frames`` against fixed points."""
     keep = _spread_subset(fr, cap)
     fr, inv, brg = fr[keep], inv[keep], brg[keep]
-    res = bundle_adjust(rot, cen, points, fr, inv, brg, replace(bp, max_iterations=bp.pose_iterations),
+    pose_only = bp.model_copy(update={"max_iterations": bp.pose_iterations})
+    res = bundle_adjust(rot, cen, points, fr, inv, brg, pose_only,
                         fixed_cameras=fixed_frames, optimise_points=False)
     enough = np.bincount(fr, minlength=len(rot)) >= MIN_POSE_OBSERVATIONS
     # a refinement that moves a frame far from its interpolated pose found a wrong minimum

@@ -51,13 +51,17 @@ def test_cancel_stops_the_decoder(mp4, monkeypatch):
 
     monkeypatch.setattr(VideoReader, "frames", slow)
     progress = Progress()
+    before = set(threading.enumerate())
     frames = DecodingFrames(mp4, (64, 32), progress=progress)
+    decoder = [t for t in threading.enumerate() if t not in before and t.name == "panocomp-decode"]
+    assert len(decoder) == 1
     progress.cancel()
     with pytest.raises(Cancelled):
         frames[20]          # waiting for a frame notices the cancel
     gate.set()
-    frames.close()          # and the thread ends
-    assert not frames._thread.is_alive()
+    decoder[0].join(5)      # and the decoder stops by itself, without close()
+    assert not decoder[0].is_alive()
+    frames.close()
 
 
 def test_empty_range_is_an_input_error(mp4):

@@ -3,11 +3,17 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
+from panocomp.engine.errors import InputError
 from panocomp.engine.geometry import angular_distance, rotation_angle, rotation_from_rotvec
 from panocomp.sfm.bundle import bundle_adjust, robust_bundle_adjust, tangent_bases
-from panocomp.sfm.params import BundleParams, TwoViewParams
+from panocomp.sfm.params import BundleParams, SfmParams, TwoViewParams
 from panocomp.sfm.triangulation import midpoint_two_view, triangulate_rays
-from panocomp.sfm.two_view import decompose_essential, essential_from_bearings, estimate_relative_pose
+from panocomp.sfm.two_view import (
+    decompose_essential,
+    essential_from_bearings,
+    estimate_relative_pose,
+    rotation_from_bearings,
+)
 
 
 def room_points(n, rng):
@@ -45,6 +51,26 @@ def test_relative_pose_recovered(outliers):
     scale = np.linalg.norm(t)
     err = np.linalg.norm(res.points[res.point_ok] * scale - x[res.point_ok], axis=1)
     assert np.median(err) < 0.05 and np.all(np.isfinite(res.points[res.point_ok]))
+
+
+def test_batched_rotation_fit_recovers_each_rotation():
+    rng = np.random.default_rng(4)
+    truth = np.stack([rotation_from_rotvec(v) for v in rng.normal(0.0, 1.5, (6, 3))])
+    b2 = bearings_of(rng.normal(size=(6 * 30, 3))).reshape(6, 30, 3)
+    b1 = np.einsum("kij,knj->kni", truth, b2)                   # b₁ = R b₂ per sample
+    r = rotation_from_bearings(b1, b2)
+    assert r.shape == (6, 3, 3) and np.allclose(r, truth, atol=1e-12)
+    assert np.allclose(rotation_from_bearings(b1[2], b2[2]), truth[2], atol=1e-12)
+
+
+def test_sfm_params_refuse_unknown_and_mistyped_fields():
+    with pytest.raises(InputError, match="huber"):
+        BundleParams(huber=0.2)                    # a misspelt huber_deg is not silently ignored
+    with pytest.raises(InputError, match="seed"):
+        TwoViewParams(seed="five")
+    params = SfmParams()
+    params.bundle.dense_step = 3
+    assert params.to_dict()["bundle"]["dense_step"] == 3 and SfmParams().bundle.dense_step == 0
 
 
 def test_ransac_is_seeded_and_reproducible():

@@ -19,13 +19,16 @@ from hypothesis import given, settings, strategies as st
 from panocomp.engine.errors import Cancelled, InputError
 from panocomp.engine.geometry import (
     angular_distance,
+    bearing_to_pixel,
     pixel_grid_bearings,
-    pixel_to_bearing,
     rotate_equirect,
     rotation_from_rotvec,
 )
 from panocomp.engine.progress import Progress
-from panocomp.sfm.tracking import POLE_ROTATION, Tracks, TrackingParams, track_frames
+from panocomp.sfm.params import TrackingParams
+from panocomp.sfm.sphere_views import POLE_ROTATION, SphereViews
+from panocomp.sfm.tracking import track_frames
+from panocomp.sfm.tracks import Tracks
 
 W, H = 512, 256          # working size of the test videos
 BASE = (1024, 512)       # the world texture is rendered finer than the frames
@@ -128,12 +131,20 @@ def test_tracks_cross_the_seam_and_stay_accurate():
     frames, rots = video("yaw", 50, 4.0)           # 196° in all: every feature passes u = 0 ≡ W
     tracks = tracked("yaw", 50, 4.0)
     check_invariants(tracks)
+    # where each observed feature truly is in its frame: its world point (from the detection)
+    # seen through the known camera rotation, mapped to pixels by the geometry module
+    ref = np.flatnonzero(tracks.frame == tracks.detected_frame[tracks.track])
+    world_point = np.zeros((tracks.n_tracks, 3))
+    world_point[tracks.track[ref]] = world_bearings(tracks, rots)[ref]
+    true_u, _ = bearing_to_pixel(np.einsum("nji,nj->ni", rots[tracks.frame],
+                                           world_point[tracks.track]), W, H)
     order = np.lexsort((tracks.frame, tracks.track))
-    t, u = tracks.track[order], tracks.u[order]
+    t, u = tracks.track[order], true_u[order]
     jump = (t[1:] == t[:-1]) & (np.abs(np.diff(u)) > W / 2)
     crossing = np.unique(t[1:][jump])
     assert crossing.size >= 100
-    assert tracks.stats()["tracks_crossing_seam"] == crossing.size
+    # the report counts them (up to tracks ending within their error of the seam)
+    assert abs(tracks.stats()["tracks_crossing_seam"] - crossing.size) <= 0.02 * crossing.size
     err = errors_px(tracks, rots)
     on = np.isin(tracks.track, crossing)
     assert np.median(err[on]) < 0.3
@@ -174,14 +185,12 @@ def test_tracks_survive_the_pole_region_under_pitch():
 
 
 def test_pole_copy_is_what_rotate_equirect_gives():
-    from panocomp.sfm.tracking import _Sphere
-
     frames, _ = video("pitch", 60, 3.0)
     params = TrackingParams()
-    sphere = _Sphere(W, H, params, None)
+    views = SphereViews(W, H, params, None)
     m = params.margin_px
     for f in (frames[0], frames[37]):
-        padded = sphere.rotate(f)
+        padded = views.rotate(f)
         assert np.array_equal(padded[:, m:m + W], rotate_equirect(f, POLE_ROTATION))
         assert np.array_equal(padded[:, :m], padded[:, W:W + m])        # wrapped columns
         assert np.array_equal(padded[:, m + W:], padded[:, m:2 * m])
@@ -420,9 +429,13 @@ def test_tracks_accessors():
     assert t.track_lengths().tolist() == [1, 3]
     assert t.in_frame(1).tolist() == [1, 2] and t.in_frame(5).size == 0
     assert t.first_frames().tolist() == [1, 0]
-    b = t.bearings()
+    b = t.bearings()                    # v = H/2: all on the equator, in observation order
     assert b.shape == (4, 3) and np.allclose(np.linalg.norm(b, axis=1), 1.0)
-    assert np.allclose(b, pixel_to_bearing(t.u, t.v, 8, 4))
+    assert np.allclose(b[1], [np.sqrt(0.5), 0.0, -np.sqrt(0.5)])     # u = 5/8 W: 45° right of forward
+    # u = 7.9 and 0.1: 0.1 px either side of the seam, behind the camera (+z), right then left
+    beta = 2 * np.pi * 0.1 / 8
+    assert np.allclose(b[2], [np.sin(beta), 0.0, np.cos(beta)])
+    assert np.allclose(b[3], [-np.sin(beta), 0.0, np.cos(beta)])
     s = t.stats()
     assert s["tracks_crossing_seam"] == 1 and s["features_per_frame_min"] == 1
     with pytest.raises(ValueError):
@@ -491,6 +504,21 @@ def test_progress_reports_every_frame_and_cancel_stops():
     prog = Progress(listener)
     with pytest.raises(Cancelled):
         track_frames(frames[:8], progress=prog)
+
+
+def test_params_are_checked_where_they_are_given():
+    for bad in ({"lk_win_size": 10}, {"quality_level": 0.0}, {"duplicate_distance_px": -1.0},
+                {"pole_latitude_deg": 20.0, "pole_hysteresis_deg": 20.0}):
+        with pytest.raises(InputError, match=list(bad)[-1]):     # the message names the field
+            TrackingParams(**bad)
+    p = TrackingParams()
+    with pytest.raises(InputError, match="max_features"):
+        p.max_features = 0                                       # e.g. --features on the CLI
+    with pytest.raises(InputError, match="pole_hysteresis_deg"):
+        p.pole_latitude_deg = 5.0                                # below the hysteresis
+    assert (p.max_features, p.pole_latitude_deg) == (800, 50.0)  # a refused value is not kept
+    p.max_features = 900
+    assert p.features_for(1024, 512) == 900
 
 
 def test_params_round_trip():
