@@ -21,7 +21,7 @@ import numpy as np
 
 from panocomp.engine.errors import InputError
 from panocomp.engine.geometry import Trajectory
-from panocomp.engine.project.project_file import LEVEL_MODES
+from panocomp.engine.project import LEVEL_MODES
 from panocomp.sfm.ground_plane import MIN_FLOOR_POINTS
 
 AGREE_DEG = 2.0

@@ -7,7 +7,7 @@ import pytest
 import panocomp.lighting.levelling as L
 from panocomp.engine.errors import InputError
 from panocomp.engine.geometry import Trajectory, rotation_from_rotvec
-from panocomp.engine.project.project_file import Settings
+from panocomp.engine.project import Settings
 
 
 def room(rng, floor_points=200, tilt_deg=0.0):

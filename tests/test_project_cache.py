@@ -12,7 +12,6 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-import panocomp.engine.project.cache as cache_mod
 from panocomp.engine.errors import Cancelled, InputError
 from panocomp.engine.progress import Progress
 from panocomp.engine.project import StageCache, cache_key, fingerprint_file
@@ -27,17 +26,25 @@ def make_file(path: Path, data: bytes, mtime_ns: int = OLD_NS) -> Path:
     return path
 
 
+class Hashes:
+    """The files read for their fingerprint, told by the progress hashing reports (it reports
+    ``done == total`` once per file, at its last chunk)."""
+
+    def __init__(self):
+        self.done: list[str] = []
+        self.progress = Progress(self._report)
+
+    def _report(self, stage: str, done: float, total: float, text: str) -> None:
+        if done == total:
+            self.done.append(text)
+
+    def __len__(self) -> int:
+        return len(self.done)
+
+
 @pytest.fixture
-def hash_calls(monkeypatch):
-    calls: list[Path] = []
-    real = cache_mod._hash_file
-
-    def counting(path, size, progress):
-        calls.append(path)
-        return real(path, size, progress)
-
-    monkeypatch.setattr(cache_mod, "_hash_file", counting)
-    return calls
+def hashes():
+    return Hashes()
 
 
 # -------------------------------------------------------------------------------- fingerprints
@@ -48,30 +55,30 @@ def test_fingerprint_is_blake2b_of_content(tmp_path):
     assert fingerprint_file(f) == hashlib.blake2b(b"abc" * 1000, digest_size=32).hexdigest()
 
 
-def test_memo_skips_rehash_until_file_changes(tmp_path, hash_calls):
+def test_memo_skips_rehash_until_file_changes(tmp_path, hashes):
     cdir = tmp_path / "cache"
     f = make_file(tmp_path / "v.mp4", b"frame data")
-    h1 = fingerprint_file(f, cdir)
-    assert len(hash_calls) == 1 and (cdir / "_fingerprints.json").is_file()
-    assert fingerprint_file(f, cdir) == h1 and len(hash_calls) == 1  # memo hit
+    h1 = fingerprint_file(f, cdir, hashes.progress)
+    assert len(hashes) == 1 and (cdir / "_fingerprints.json").is_file()
+    assert fingerprint_file(f, cdir, hashes.progress) == h1 and len(hashes) == 1  # memo hit
     os.utime(f, ns=(OLD_NS + 10**9, OLD_NS + 10**9))  # touched: same content
-    assert fingerprint_file(f, cdir) == h1 and len(hash_calls) == 2
+    assert fingerprint_file(f, cdir, hashes.progress) == h1 and len(hashes) == 2
     make_file(f, b"frame DATA", OLD_NS + 5 * 10**9)  # new content, new mtime
-    assert fingerprint_file(f, cdir) != h1
+    assert fingerprint_file(f, cdir, hashes.progress) != h1
 
 
-def test_recently_modified_files_are_not_memoised(tmp_path, hash_calls):
+def test_recently_modified_files_are_not_memoised(tmp_path, hashes):
     cdir = tmp_path / "cache"
     f = tmp_path / "fresh.bin"
     f.write_bytes(b"just written")
-    fingerprint_file(f, cdir)
-    fingerprint_file(f, cdir)
-    assert len(hash_calls) == 2
+    fingerprint_file(f, cdir, hashes.progress)
+    fingerprint_file(f, cdir, hashes.progress)
+    assert len(hashes) == 2
 
 
 @pytest.mark.parametrize("junk", [b"", b"{not json", b"[1, 2]", b'{"schema_version": 1, '
                                   b'"entries": {"x": 5}}', b'{"schema_version": 99}'])
-def test_corrupt_index_is_ignored_and_rebuilt(tmp_path, junk, hash_calls):
+def test_corrupt_index_is_ignored_and_rebuilt(tmp_path, junk):
     cdir = tmp_path / "cache"
     cdir.mkdir()
     (cdir / "_fingerprints.json").write_bytes(junk)
@@ -82,9 +89,9 @@ def test_corrupt_index_is_ignored_and_rebuilt(tmp_path, junk, hash_calls):
 
 
 def test_missing_input_file(tmp_path):
-    with pytest.raises(InputError, match="input file not found") as info:
+    with pytest.raises(InputError) as info:
         fingerprint_file(tmp_path / "gone.mp4", tmp_path / "cache")
-    assert "gone.mp4" in str(info.value)
+    assert info.value.path == str(tmp_path / "gone.mp4")
 
 
 def test_hashing_can_be_cancelled(tmp_path):
@@ -381,12 +388,13 @@ def test_latest_prune_and_clear(tmp_path):
     assert c.lookup("lighting", "L1") is None and not (c.root / "_fingerprints.json").exists()
 
 
-def test_stage_cache_key_uses_memo(tmp_path, hash_calls):
+def test_stage_cache_key_uses_memo(tmp_path, hashes):
     c = StageCache(tmp_path / "cache")
     f = make_file(tmp_path / "v.mp4", b"v" * 100)
-    k = c.key("sfm", {"w": 1024}, [f])
-    assert c.key("sfm", {"w": 1024}, [f]) == k == cache_key("sfm", {"w": 1024}, [f])
-    assert len(hash_calls) == 2  # two c.key calls hashed once; the plain cache_key once
+    k = c.key("sfm", {"w": 1024}, [f], progress=hashes.progress)
+    assert c.key("sfm", {"w": 1024}, [f], progress=hashes.progress) == k == \
+        cache_key("sfm", {"w": 1024}, [f], progress=hashes.progress)
+    assert len(hashes) == 2  # two c.key calls hashed once; the plain cache_key once
 
 
 def test_upstream_chain_invalidates_downstream(tmp_path):

@@ -210,13 +210,13 @@ def cmd_itm(args) -> int:
 
 def cmd_settings(args) -> int:
     """Show the project's settings, or set some: ``KEY=VALUE`` with VALUE as JSON (``null``
-    restores the default; bare words are strings). Validated like project.json, saved atomically."""
+    restores the default; bare words are strings). Validated by the model project.json is read
+    with, saved atomically."""
     from panocomp.engine.errors import InputError
-    from panocomp.engine.project import save_project
-    from panocomp.engine.project.project_file import Settings
+    from panocomp.engine.project import Settings, save_project, validated
 
     project = _load_project(args.project)
-    current = project.settings.to_dict()
+    current = project.settings.model_dump()
     if not args.assignments:
         print(json.dumps(current, indent=2, sort_keys=True))
         return 0
@@ -226,21 +226,18 @@ def cmd_settings(args) -> int:
         key = key.strip()
         if not eq or not key:
             raise InputError(f"expected KEY=VALUE, got {item!r} (e.g. probe_segments=6)")
-        if key not in Settings._KNOWN:
-            raise InputError(f"unknown setting {key!r}; known: {', '.join(sorted(Settings._KNOWN))}")
+        if key not in Settings.model_fields:
+            raise InputError(f"unknown setting {key!r}; known: {', '.join(sorted(Settings.model_fields))}")
         try:
-            value = json.loads(text)
+            changed[key] = json.loads(text)   # a null is read as the setting's default
         except ValueError:
-            value = text                 # a bare word: a string (level=ground, itm_method=classical)
-        if value is None:
-            changed.pop(key, None)
-        else:
-            changed[key] = value
-    project.settings = Settings.from_dict(changed, project.json_path)
+            changed[key] = text               # a bare word: a string (level=ground, itm_method=classical)
+    project.settings = validated(Settings, changed, project.json_path, ("settings",))
     save_project(project)
+    shown = project.settings.model_dump()
     for item in args.assignments:
         key = item.partition("=")[0].strip()
-        print(f"{key} = {json.dumps(project.settings.to_dict().get(key))}")
+        print(f"{key} = {json.dumps(shown.get(key))}")
     print(f"saved {project.json_path}; `panocomp process {args.project}` reruns what they affect")
     return 0
 
@@ -263,7 +260,7 @@ def _three_floats(text: str):
 def register(sub) -> None:
     """Add the lighting subcommands to the main parser's subparsers."""
     from .main import _positive_int
-    from panocomp.engine.project.project_file import ITM_METHODS
+    from panocomp.engine.project import ITM_METHODS
 
     s = sub.add_parser("stabilise", help="write the video rotated into the levelled world frame")
     s.add_argument("input", metavar="VIDEO_OR_PROJECT")

@@ -1,22 +1,29 @@
 """A project folder: ``project.json`` (the scene and settings) and ``cache/`` (stage outputs).
 
-Imports neither Qt nor engine.video, so the CLI and headless stages load it cheaply.
+:mod:`.model` declares the document, :mod:`.storage` reads and writes it, :mod:`.cache` holds
+the stage outputs. Imports neither Qt nor engine.video, so the CLI and headless stages load it
+cheaply.
 """
 from .cache import StageCache, cache_key, canonical_json, fingerprint_file
-from .project_file import (
+from .model import (
+    ITM_METHODS,
+    LEVEL_MODES,
     SCHEMA_VERSION,
+    Animation,
+    ExportSettings,
     Keyframe,
-    Project,
+    Material,
+    PerspectiveView,
     SceneObject,
     Settings,
-    create_project,
-    load_project,
-    restore_backup,
-    save_project,
+    validated,
 )
+from .storage import Project, create_project, load_project, restore_backup, save_project
 
 __all__ = [
-    "SCHEMA_VERSION", "Keyframe", "Project", "SceneObject", "Settings", "create_project",
-    "load_project", "restore_backup", "save_project",
+    "ITM_METHODS", "LEVEL_MODES", "SCHEMA_VERSION",
+    "Animation", "ExportSettings", "Keyframe", "Material", "PerspectiveView", "SceneObject",
+    "Settings", "validated",
+    "Project", "create_project", "load_project", "restore_backup", "save_project",
     "StageCache", "cache_key", "canonical_json", "fingerprint_file",
 ]
