@@ -33,7 +33,7 @@ DEFAULT_SEEDS = [200, 201, 202, 203, 204, 205, 206, 207]   # not the rooms the t
 def one_room(seed: int, tmp: Path) -> dict:
     from panocomp.engine.geometry import read_tum
     from panocomp.engine.io import load_npz
-    from panocomp.lighting.key_light import estimate_key_light_video
+    from panocomp.lighting.key_light_video import estimate_key_light_video
     from panocomp.lighting.probes import load_probes
     from panocomp.lighting.light_intensity import measure_intensities
 
@@ -65,7 +65,7 @@ def one_room(seed: int, tmp: Path) -> dict:
         cos = float(est @ true_at_probes / max(np.linalg.norm(est) * np.linalg.norm(true_at_probes), 1e-30))
         row[name] = {"ratio": float(est @ LUMA / (true_at_probes @ LUMA)),
                      "colour_error_deg": float(np.degrees(np.arccos(np.clip(cos, -1, 1)))),
-                     "source": lights[0].extra.get("intensity_source")}
+                     "source": lights[0].intensity_source}
     return row
 
 

@@ -72,7 +72,10 @@ def _sphere_normals(n: int, views: tuple[float, ...]) -> tuple[np.ndarray, np.nd
 
 
 @functools.lru_cache(maxsize=8)
-def _kernels(width: int, n: int, views: tuple[float, ...], exponent: float) -> tuple[np.ndarray, np.ndarray]:
+def sphere_kernels(width: int, n: int, views: tuple[float, ...], exponent: float) -> tuple[np.ndarray, np.ndarray]:
+    """(diffuse, glossy) float32 matrices (K, width²/2) that render the sphere pixels of
+    :func:`render_spheres` from a ``width``-wide map: a Lambertian and a normalised Phong lobe of
+    ``exponent`` around the mirror direction, weighted by the map's solid angles."""
     h = width // 2
     d = pixel_grid_bearings(width, h).reshape(-1, 3)
     sa = np.repeat(row_solid_angles(width, h)[:, None], width, axis=1).reshape(-1)
@@ -89,7 +92,7 @@ def render_spheres(env: np.ndarray, n: int = 32, views: tuple[float, ...] = DEFA
                    exponent: float = 64.0, env_width: int = 128) -> tuple[np.ndarray, np.ndarray]:
     """(diffuse, glossy) renders, each (K, 3) float64 over the sphere pixels of every view."""
     low = downsample_env(env, env_width).reshape(-1, 3).astype(np.float32)
-    kd, kg = _kernels(env_width, n, tuple(float(v) for v in views), float(exponent))
+    kd, kg = sphere_kernels(env_width, n, tuple(float(v) for v in views), float(exponent))
     return (kd @ low).astype(np.float64), (kg @ low).astype(np.float64)
 
 

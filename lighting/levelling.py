@@ -2,12 +2,12 @@
 
 Three witnesses of the world's up direction, in the SfM world frame:
 
-- the **ground plane** (lighting.stabilise.fit_ground: RANSAC below the path, or the user's
+- the **ground plane** (lighting.ground.fit_ground: RANSAC below the path, or the user's
   ``settings.ground_selection``); an automatic plane is trusted only when at least
   ``MIN_FLOOR_POINTS`` points lie on it — on the synthetic rooms planes resting on 20–26 points
   were 1.1–2.0° off, planes on 60 or more 0.1–0.4°, and a nearly static camera leaves 3 points
   (from ``MIN_HEIGHT_POINTS`` on, its points still give the camera height along the up chosen);
-- the **vertical lines** of a few frames (lighting.stabilise.up_from_vertical_lines);
+- the **vertical lines** of a few frames (lighting.vertical_lines.up_from_vertical_lines);
 - the **cameras' own up axis** (mean over the clip; frame 0's when the camera tumbles, so that the
   other two are searched near the way the clip starts).
 
@@ -52,7 +52,7 @@ def up_from_video_lines(video, traj: Trajectory, up_guess: np.ndarray):
     """Vertical vanishing direction from ``LINE_FRAMES`` frames spread over the clip."""
     from panocomp.engine.video import VideoReader
 
-    from .stabilise import up_from_vertical_lines
+    from .vertical_lines import up_from_vertical_lines
 
     n = len(traj)
     idx = np.unique(np.linspace(0, n - 1, min(LINE_FRAMES, n)).round().astype(int))
@@ -70,7 +70,8 @@ def level_and_ground(traj: Trajectory, points: np.ndarray | None, cams: dict, se
     None when there are none to level by. ``settings``: the project's
     (engine.project.Settings: level, ground_selection, camera_height_m); ``where``: the file its
     errors name (project.json)."""
-    from .stabilise import fit_ground, levelling_rotation
+    from .ground import fit_ground
+    from .stabilise import levelling_rotation
 
     mode = settings.level
     selection = settings.ground_selection

@@ -12,6 +12,7 @@ from panocomp.engine.io import read_hdr_image
 
 from .floor_falloff import fit_lamps_on_floor
 from .key_light import energy_around, estimate_key_light
+from .light import Light
 
 
 def probe_maps(probes_dir: Path, probes_doc: dict) -> list[np.ndarray]:
@@ -19,7 +20,7 @@ def probe_maps(probes_dir: Path, probes_doc: dict) -> list[np.ndarray]:
     return [read_hdr_image(probes_dir / pr["exr"]) for pr in probes_doc["probes"]]
 
 
-def measure_intensities(lights, probes_dir: Path, probes_doc: dict, floor_y: float | None = None,
+def measure_intensities(lights: list[Light], probes_dir: Path, probes_doc: dict, floor_y: float | None = None,
                         maps: list[np.ndarray] | None = None) -> None:
     """A light found as a clipped LDR blob has no intensity: a lamp's is read from the falloff of
     the light it casts on the floor (``floor_y``, levelled world); otherwise, and for the sun, it
@@ -30,7 +31,7 @@ def measure_intensities(lights, probes_dir: Path, probes_doc: dict, floor_y: flo
     itm = ", ".join(probes_doc["itm"])
     intensities_from_floor(lights, maps, where, floor_y, float(probes_doc.get("nadir_mask_deg", 20.0)))
     for lt in lights:
-        if not lt.saturated or "intensity_source" in lt.extra:
+        if not lt.saturated or lt.intensity_source is not None:
             continue
         # a lamp is seen from each probe along its own ray (the sun along one direction)
         dirs = [lt.direction if lt.position is None else _unit(lt.position - c) for c in where]
@@ -50,13 +51,14 @@ def measure_intensities(lights, probes_dir: Path, probes_doc: dict, floor_y: flo
             how = "the light's disc in"
         if found:
             lt.intensity = np.median(np.array(found), axis=0)
-            lt.extra["intensity_source"] = f"{how} the probe HDR ({itm}), {len(found)} probe(s)"
-            lt.extra["intensity_measured"] = True
+            lt.intensity_source = f"{how} the probe HDR ({itm}), {len(found)} probe(s)"
+            lt.intensity_measured = True
         else:
-            lt.extra["intensity_source"] = "clipped LDR: unknown (lower bound)"
+            lt.intensity_source = "clipped LDR: unknown (lower bound)"
 
 
-def intensities_from_floor(lights, maps, where, floor_y, nadir_mask_deg: float) -> None:
+def intensities_from_floor(lights: list[Light], maps: list[np.ndarray], where: list[np.ndarray],
+                           floor_y: float | None, nadir_mask_deg: float) -> None:
     """Clipped lamps' intensities from the floor they light (lighting.floor_falloff; all the
     triangulated lamps are fitted together), where the floor is known and a lamp's falloff beats
     its clipped blob's lower bound in at least one probe."""
@@ -66,7 +68,7 @@ def intensities_from_floor(lights, maps, where, floor_y, nadir_mask_deg: float) 
     positions = np.array([lt.position for lt in lamps])
     per_probe = [fit_lamps_on_floor(m, c, positions, floor_y, nadir_mask_deg) for m, c in zip(maps, where)]
     for k, lt in enumerate(lamps):
-        if not lt.saturated or "intensity_source" in lt.extra:
+        if not lt.saturated or lt.intensity_source is not None:
             continue
         fits = [(fits[k], c) for fits, c in zip(per_probe, where) if fits[k] is not None]
         if not fits:
@@ -76,11 +78,9 @@ def intensities_from_floor(lights, maps, where, floor_y, nadir_mask_deg: float) 
         if float(np.mean(at_probes)) <= float(np.mean(lt.intensity)):
             continue                          # below what the clipped blob alone holds: not the lamp
         lt.intensity = at_probes
-        lt.extra["radiant_intensity"] = [float(v) for v in radiant]
-        lt.extra["radiant_intensity_note"] = ("I, RGB map units × (SfM units)²: the irradiance at distance "
-                                              "d from the lamp is I / d²")
-        lt.extra["intensity_source"] = f"the falloff of its light on the floor, {len(fits)} probe(s)"
-        lt.extra["intensity_measured"] = True
+        lt.radiant_intensity = radiant
+        lt.intensity_source = f"the falloff of its light on the floor, {len(fits)} probe(s)"
+        lt.intensity_measured = True
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

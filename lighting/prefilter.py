@@ -54,7 +54,9 @@ class GGXChain:
         return cls([z[f"mip_{k}"] for k in range(len(rough))], rough)
 
 
-def _area_resize(img: np.ndarray, width: int) -> np.ndarray:
+def resize_to_2to1(img: np.ndarray, width: int) -> np.ndarray:
+    """``img`` as a float32 2:1 map ``width`` columns wide: area-averaged down (energy kept),
+    bilinear up."""
     import cv2
 
     h, w = img.shape[:2]
@@ -112,18 +114,19 @@ def prefilter_ggx(env, levels: int = DEFAULT_LEVELS, base_width: int = DEFAULT_B
     base_width = int(base_width) - int(base_width) % 2
     if base_width < MIN_WIDTH:
         raise ValueError(f"base_width must be ≥ {MIN_WIDTH}")
-    base = _area_resize(a, base_width)
+    base = resize_to_2to1(a, base_width)
     rough = np.linspace(0.0, 1.0, levels) if levels > 1 else np.zeros(1)
     mips = []
     for k, r in enumerate(rough):
         width = max(base_width >> k, MIN_WIDTH)
         if k == 0 or r <= 0.0:
-            mips.append(_area_resize(base, width))
+            mips.append(resize_to_2to1(base, width))
             continue
         work = min(base_width, 2 * width)
-        level = prefilter_level(_area_resize(base, work), float(r))
-        mips.append(_area_resize(level, width))
+        level = prefilter_level(resize_to_2to1(base, work), float(r))
+        mips.append(resize_to_2to1(level, width))
     return GGXChain(mips, rough)
 
 
-__all__ = ["GGXChain", "prefilter_ggx", "prefilter_level", "ggx_d", "DEFAULT_LEVELS", "DEFAULT_BASE_WIDTH"]
+__all__ = ["GGXChain", "prefilter_ggx", "prefilter_level", "ggx_d", "resize_to_2to1", "DEFAULT_LEVELS",
+           "DEFAULT_BASE_WIDTH"]

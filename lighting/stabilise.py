@@ -6,11 +6,13 @@ direction ``d`` — it samples the raw frame at ``b = R_wc,iᵀ · d`` ("rotate 
 Sec. 4), i.e. it is ``engine.geometry.rotate_equirect(frame_i, R_wc,iᵀ)`` (rotate_equirect's
 output bearing d samples its input at ``rotation · d``).
 
-.. note:: docs/conventions.md ("Images of the sphere rotated") writes this as
-   ``rotate_equirect(frame_i, R_wc,i)`` without the transpose; that samples at ``R_wc · d`` and
-   shows the world direction ``R_wc² d``. The transpose is verified against the synthetic
-   renderer's ground truth (tests/test_stabilise.py: the sun of the world-aligned HDR map falls on
-   the pixel of scene.json's world sun direction only with ``R_wcᵀ``).
+The transpose: :func:`viewport_sampling_rotation` is ``M = Sᵀ`` (``S = R_wc`` without levelling),
+and the shader samples the raw frame at ``M · d`` (``stab_sample_raw``: ``sample_rotation *
+world_dir``; the matrix is uploaded transposed because GLSL's ``mat3`` is column-major, so in the
+shader it is ``M`` itself). docs/conventions.md ("Images of the sphere rotated") gives the same
+rule; tests/test_stabilise.py checks it against the synthetic renderer's ground truth (its sun
+falls on scene.json's sun pixel only with ``R_wcᵀ``) and the GLSL snippet against
+:func:`sample_raw_frame`.
 
 Levelling: the SfM world frame is the first camera's (tilted as the camera was held). A fixed
 rotation ``L`` maps the measured up direction (ground-plane normal, vertical vanishing direction, or
@@ -25,11 +27,13 @@ Two ways to apply it:
   (``resources/shaders/stabilise_sample.glsl``; :func:`sample_raw_frame` is the numpy reference);
 - as a file: :func:`stabilise_video` streams the video in chunks and writes an H.264 file with 360°
   metadata (``panocomp stabilise``).
+
+Where up comes from: lighting.levelling (the policy), lighting.ground (the floor's plane),
+lighting.vertical_lines (the vertical vanishing direction).
 """
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -38,8 +42,6 @@ from panocomp.engine.errors import InputError
 from panocomp.engine.geometry import Trajectory, pixel_grid_bearings, pixel_to_bearing, rotate_equirect, sample_equirect
 from panocomp.engine.progress import Progress, report
 
-#: Up candidates from vertical lines must lie within this angle of the initial guess.
-MAX_UP_CORRECTION_DEG = 30.0
 SHADER_FILE = "stabilise_sample.glsl"
 
 
@@ -47,7 +49,8 @@ SHADER_FILE = "stabilise_sample.glsl"
 # levelling
 
 
-def _unit(v, what: str = "vector") -> np.ndarray:
+def unit_vector(v, what: str = "vector") -> np.ndarray:
+    """``v`` as a unit 3-vector; InputError naming ``what`` when it is not 3 finite numbers or is zero."""
     a = np.asarray(v, dtype=np.float64).reshape(-1)
     if a.shape != (3,) or not np.all(np.isfinite(a)):
         raise InputError(f"{what} must be 3 finite numbers, got {v!r}")
@@ -59,7 +62,7 @@ def _unit(v, what: str = "vector") -> np.ndarray:
 
 def levelling_rotation(up) -> np.ndarray:
     """The smallest rotation L with ``L · up = +y`` (identity when up is already +y)."""
-    u = _unit(up, "up direction")
+    u = unit_vector(up, "up direction")
     y = np.array([0.0, 1.0, 0.0])
     axis = np.cross(u, y)
     s = float(np.linalg.norm(axis))
@@ -82,7 +85,8 @@ def mean_camera_up(rotations) -> np.ndarray:
     return m / n if n > 1e-9 else np.array([0.0, 1.0, 0.0])
 
 
-def _rotations_of(trajectory) -> np.ndarray:
+def checked_rotations(trajectory) -> np.ndarray:
+    """The (N, 3, 3) camera-to-world rotations of a Trajectory or an array, checked (InputError)."""
     r = trajectory.rotations if isinstance(trajectory, Trajectory) else trajectory
     r = np.asarray(r, np.float64)
     if r.ndim != 3 or r.shape[1:] != (3, 3) or len(r) == 0:
@@ -99,7 +103,7 @@ def stabilising_rotations(trajectory, up=None) -> np.ndarray:
     a vertical vanishing direction …); None uses the mean camera up axis (the camera held upright
     on average) — pass a measured up whenever there is one.
     """
-    r = _rotations_of(trajectory)
+    r = checked_rotations(trajectory)
     lev = levelling_rotation(mean_camera_up(r) if up is None else up)
     return np.einsum("ij,njk->nik", lev, r)
 
@@ -144,7 +148,7 @@ def frame_rotations(trajectory: Trajectory, frame_count: int, fps: float, first_
     """
     n = int(frame_count)
     if len(trajectory) == n and first_frame == 0:
-        return _rotations_of(trajectory)
+        return checked_rotations(trajectory)
     t = np.arange(n) / float(fps)
     lo, hi = trajectory.timestamps[0], trajectory.timestamps[-1]
     half = 0.5 / float(fps)
@@ -176,14 +180,14 @@ def stabilise_video(video: str | os.PathLike, trajectory: Trajectory | np.ndarra
         n = reader.frame_count
         w, h = reader.width, reader.height
         if rotations is not None:
-            s = _rotations_of(rotations)
+            s = checked_rotations(rotations)
             if len(s) != n:
                 raise InputError(f"{len(s)} stabilising rotations for a video of {n} frames", video)
         else:
             if isinstance(trajectory, Trajectory):
                 r = frame_rotations(trajectory, n, reader.fps, path=video)
             else:
-                r = _rotations_of(trajectory)
+                r = checked_rotations(trajectory)
                 if len(r) != n:
                     raise InputError(f"{len(r)} camera rotations for a video of {n} frames", video)
             s = stabilising_rotations(r, up)
@@ -199,203 +203,6 @@ def stabilise_video(video: str | os.PathLike, trajectory: Trajectory | np.ndarra
                     done += 1
                 report(progress, done, n, f"frame {done}/{n}")
     return Path(out_mp4)
-
-
-# --------------------------------------------------------------------------------------------
-# up from the ground plane or from vertical lines
-
-
-@dataclass
-class Ground:
-    """The ground plane in the SfM world frame and what follows from it."""
-
-    normal: np.ndarray                 # unit, pointing up (towards the cameras)
-    offset: float                      # plane: normal·x + offset = 0
-    camera_height: float               # median camera height above it, SfM units
-    source: str                        # "auto" (RANSAC below the path) or "selection"
-    inlier_points: np.ndarray          # (K, 3) the points on the plane
-    camera_height_m: float | None = None     # the user's measured camera height
-    metric: bool = False                     # the SfM result is in metres already
-
-    @property
-    def up(self) -> np.ndarray:
-        return self.normal
-
-    @property
-    def inliers(self) -> int:
-        return len(self.inlier_points)
-
-    @property
-    def metres_per_unit(self) -> float | None:
-        return self.metres_per_unit_for(self.camera_height)
-
-    def floor_height_along(self, up: np.ndarray) -> float:
-        """The floor's height along ``up`` (SfM units): the median of its points' heights."""
-        return float(np.median(self.inlier_points @ up))
-
-    def metres_per_unit_for(self, camera_height: float) -> float | None:
-        """Scale for a camera ``camera_height`` SfM units above the floor (None without one)."""
-        if self.metric:
-            return 1.0
-        return None if self.camera_height_m is None else float(self.camera_height_m) / camera_height
-
-    def to_dict(self) -> dict:
-        return {"normal": [float(v) for v in self.normal], "offset": float(self.offset),
-                "up": [float(v) for v in self.normal], "camera_height": float(self.camera_height),
-                "camera_height_unit": "metres" if self.metres_per_unit == 1.0 else "SfM units",
-                "metres_per_unit": self.metres_per_unit, "inliers": self.inliers,
-                "source": self.source}
-
-
-def fit_ground(points, camera_centres, camera_up=None, selection=None,
-               camera_height_m: float | None = None, metric: bool = False) -> Ground:
-    """Ground plane: RANSAC over the points below the path, or over the user's ``selection``.
-
-    ``selection``: indices (or a boolean mask) of user-picked points (RANSAC among them from 6
-    points on, a least-squares plane below); fewer than 3 or collinear points raise InputError
-    (never a NaN plane). With ``camera_height_m`` the scale follows:
-    ``metres_per_unit = camera_height_m / camera_height``. ``metric=True`` says the SfM result is
-    already in metres (it was tracked with --camera-height).
-    """
-    from panocomp.sfm.ground_plane import fit_ground_plane, fit_plane
-
-    p = np.asarray(points, np.float64).reshape(-1, 3)
-    cams = np.asarray(camera_centres, np.float64).reshape(-1, 3)
-    if selection is not None:
-        sel = np.asarray(selection)
-        if sel.dtype == bool:
-            if sel.shape != (len(p),):
-                raise InputError(f"the mask has {sel.size} entries for {len(p)} points")
-            idx = np.flatnonzero(sel)
-        else:
-            idx = np.unique(sel.astype(np.int64).reshape(-1))
-            if len(idx) and (idx.min() < 0 or idx.max() >= len(p)):
-                raise InputError(f"point {int(idx.max()) if idx.max() >= len(p) else int(idx.min())} does "
-                                 f"not exist: points.ply has {len(p)} points (0 … {len(p) - 1})")
-        if len(idx) < 3:
-            raise InputError(f"select at least 3 points for the ground plane (got {len(idx)})")
-        normal, offset = fit_plane(p[idx])          # < 3 or (nearly) collinear points: InputError
-        on_plane, source = p[idx], "selection"
-        if len(idx) >= 6:                            # RANSAC within the selection (stray picks)
-            try:
-                plane = fit_ground_plane(p[idx], cams, None)
-                if int(plane.inliers.sum()) >= 3:
-                    normal, offset, on_plane = plane.normal, plane.offset, p[idx][plane.inliers]
-            except InputError:
-                pass
-        if np.median(cams @ normal + offset) < 0:
-            normal, offset = -normal, -offset
-    else:
-        plane = fit_ground_plane(p, cams, camera_up)
-        normal, offset, on_plane, source = plane.normal, plane.offset, p[plane.inliers], "auto"
-    normal = np.asarray(normal, np.float64)
-    heights = cams @ normal + offset
-    height = float(np.median(heights))
-    if not np.isfinite(height) or height <= 0:
-        raise InputError("the ground plane is not below the camera path; select points on the floor")
-    if not metric and camera_height_m is not None and not (camera_height_m > 0 and np.isfinite(camera_height_m)):
-        raise InputError(f"camera height must be a positive number of metres, got {camera_height_m}")
-    return Ground(normal, float(offset), height, source, on_plane, camera_height_m, metric)
-
-
-def _segments(grey: np.ndarray, min_len: float) -> np.ndarray:
-    """(K, 4) line segments x1 y1 x2 y2 (OpenCV pixel-centre coordinates)."""
-    import cv2
-
-    try:
-        fld = cv2.ximgproc.createFastLineDetector(int(min_len), 1.414, 50, 50, 3, True)
-        seg = fld.detect(grey)
-    except AttributeError:
-        seg = cv2.createLineSegmentDetector().detect(grey)[0]
-    if seg is None:
-        return np.zeros((0, 4))
-    return np.asarray(seg, np.float64).reshape(-1, 4)
-
-
-def line_normals(frame: np.ndarray, min_len_frac: float = 0.02, max_curve_deg: float = 0.5):
-    """Great-circle normals (K, 3) and weights (K,) of straight-line segments of one raw frame.
-
-    A straight 3-D line projects to a great circle; its normal ``n = b₁ × b₂`` (camera frame) is
-    perpendicular to the line's direction. Segments whose midpoint leaves the great circle by
-    more than ``max_curve_deg`` are dropped (not a line, or too long for the local approximation).
-    """
-    import cv2
-
-    img = np.asarray(frame)
-    grey = img if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_RGB2GRAY)
-    h, w = grey.shape
-    seg = _segments(np.ascontiguousarray(grey), max(8.0, min_len_frac * w))
-    if len(seg) == 0:
-        return np.zeros((0, 3)), np.zeros(0)
-    u1, v1, u2, v2 = (seg[:, k] + 0.5 for k in range(4))
-    b1 = pixel_to_bearing(u1, v1, w, h)
-    b2 = pixel_to_bearing(u2, v2, w, h)
-    bm = pixel_to_bearing(0.5 * (u1 + u2), 0.5 * (v1 + v2), w, h)
-    n = np.cross(b1, b2)
-    length = np.linalg.norm(n, axis=1)
-    ok = length > np.sin(np.deg2rad(0.5))
-    n = n[ok] / length[ok, None]
-    bm = bm[ok]
-    # a segment across the seam has wrapped endpoints: its midpoint is on the far side, drop it
-    ok2 = np.abs(np.sum(n * bm, axis=1)) < np.sin(np.deg2rad(max_curve_deg))
-    return n[ok2], np.arcsin(np.clip(length[ok][ok2], 0.0, 1.0))
-
-
-def up_from_vertical_lines(frames, camera_rotations, up_guess=None, seed: int = 0,
-                           inlier_deg: float = 1.0) -> tuple[np.ndarray, dict]:
-    """The vertical vanishing direction (world frame of ``camera_rotations``) from line segments.
-
-    Normals of every segment are rotated to the world (``n_w = R_wc n``); vertical lines (and
-    great circles through the zenith) satisfy ``n_w · up = 0``. RANSAC over pairs (``up ∝ n₁ × n₂``)
-    within ``MAX_UP_CORRECTION_DEG`` of ``up_guess``, then a weighted least-squares refit (smallest
-    eigenvector of Σ w n nᵀ over the inliers). Raises InputError when too few lines are found.
-    """
-    rots = _rotations_of(camera_rotations)
-    guess = mean_camera_up(rots) if up_guess is None else _unit(up_guess, "up guess")
-    normals, weights = [], []
-    for frame, r in zip(frames, rots):
-        n, wgt = line_normals(frame)
-        if len(n):
-            normals.append(n @ r.T)
-            weights.append(wgt)
-    if not normals:
-        raise InputError("no straight lines found to level the horizon")
-    n = np.concatenate(normals)
-    wgt = np.concatenate(weights)
-    near_vertical = np.abs(n @ guess) < np.sin(np.deg2rad(MAX_UP_CORRECTION_DEG + 5))
-    n, wgt = n[near_vertical], wgt[near_vertical]
-    if len(n) < 8:
-        raise InputError(f"only {len(n)} near-vertical lines found: too few to level the horizon")
-    rng = np.random.default_rng(seed)
-    pairs = rng.integers(0, len(n), (min(2000, 4 * len(n) ** 2), 2))
-    cand = np.cross(n[pairs[:, 0]], n[pairs[:, 1]])
-    norm = np.linalg.norm(cand, axis=1)
-    cand = cand[norm > 0.05] / norm[norm > 0.05, None]
-    cand *= np.sign(cand @ guess)[:, None]
-    cand = cand[cand @ guess > np.cos(np.deg2rad(MAX_UP_CORRECTION_DEG))]
-    if len(cand) == 0:
-        raise InputError("the lines found do not agree on a vertical direction")
-    thr = np.sin(np.deg2rad(inlier_deg))
-    score = (np.abs(cand @ n.T) < thr).astype(np.float64) @ wgt
-    best = cand[int(np.argmax(score))]
-    inl = np.abs(n @ best) < thr
-    for _ in range(3):
-        m = (n[inl] * wgt[inl, None]).T @ n[inl]
-        vals, vecs = np.linalg.eigh(m)
-        best = vecs[:, 0] * np.sign(vecs[:, 0] @ guess)
-        inl = np.abs(n @ best) < thr
-    info = {"lines": int(len(n)), "inliers": int(inl.sum()),
-            "inlier_weight_fraction": float(wgt[inl].sum() / wgt.sum())}
-    if inl.sum() < 6:
-        raise InputError(f"only {int(inl.sum())} lines agree on a vertical direction: too few")
-    return best, info
-
-
-__all__ = [
-    "levelling_rotation", "mean_camera_up", "stabilising_rotations", "viewport_sampling_rotation",
-    "sample_raw_frame", "stabilise_frame", "frame_rotations", "stabilise_video", "Ground",
-    "fit_ground", "line_normals", "up_from_vertical_lines", "SHADER_FILE",
-]
 
 
 # --------------------------------------------------------------------------------------------
@@ -449,3 +256,10 @@ def measure_rotation(reference: np.ndarray, image: np.ndarray, max_lat_deg: floa
         inl = ang < max(3.0 * np.median(ang), np.deg2rad(0.2))
         q = rotation_from_bearings(b1[inl], b2[inl])
     return q, int(inl.sum())
+
+
+__all__ = [
+    "unit_vector", "levelling_rotation", "mean_camera_up", "checked_rotations", "stabilising_rotations",
+    "viewport_sampling_rotation", "sample_raw_frame", "stabilise_frame", "frame_rotations", "stabilise_video",
+    "measure_rotation", "SHADER_FILE",
+]

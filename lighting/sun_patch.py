@@ -36,10 +36,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from panocomp.engine.colour import LUMA
-from panocomp.engine.geometry import bearing_to_pixel, pixel_grid_bearings, row_solid_angles
+from panocomp.engine.geometry import bearing_to_pixel, pixel_grid_bearings, row_solid_angles, triangulate_point
 
 from .floor_falloff import upward_irradiance
-from .key_light import Light, sphere_components, triangulate_rays
+from .light import Light
+from .sphere import sphere_components
 
 CELL = 0.05                 # floor map cell, in camera heights
 REACH = 3.0                 # floor seen up to this many camera heights away (horizontally)
@@ -278,7 +279,7 @@ def _window_size(win: np.ndarray, along: np.ndarray, views) -> tuple[float, floa
     return tuple(float(v) for v in np.median(sizes, axis=0)) if sizes else None
 
 
-def _vertical_edges(views) -> np.ndarray | None:
+def vertical_edges(views) -> np.ndarray | None:
     """(2, 2): the (x, z) of a window's two vertical edges, triangulated from the views' (centre,
     pixel directions). A vertical edge lies at one longitude in every view, so each view gives
     two vertical planes, one through each edge; the edges are where those planes meet. (The
@@ -336,7 +337,7 @@ def _window_position(maps, cents, height: float, accept) -> tuple[np.ndarray, np
 
     def judged(w, inl):
         views = [(c[k], rays[k][2][1]) for k in inl]
-        edges = _vertical_edges(views)
+        edges = vertical_edges(views)
         if edges is not None:
             mid = edges.mean(axis=0)
             w = np.array([mid[0], w[1], mid[1]])
@@ -347,7 +348,7 @@ def _window_position(maps, cents, height: float, accept) -> tuple[np.ndarray, np
         for b in range(a + 1, len(rays)):
             if probe[a] == probe[b] or np.linalg.norm(c[a] - c[b]) < 0.05 * height:
                 continue
-            w = triangulate_rays(c[[a, b]], d[[a, b]])
+            w = triangulate_point(c[[a, b]], d[[a, b]])
             if w is None or (w - c[a]) @ d[a] <= 0 or (w - c[b]) @ d[b] <= 0:
                 continue
             inl = nearest_rays(w)
@@ -358,7 +359,7 @@ def _window_position(maps, cents, height: float, accept) -> tuple[np.ndarray, np
     need = max(2, int(np.ceil(MIN_WINDOW_VIEWS * len(maps))))
     if found is None or len(found) < need:
         return None
-    w = triangulate_rays(c[found], d[found])
+    w = triangulate_point(c[found], d[found])
     inl = None if w is None else nearest_rays(w)
     if inl is None or len(inl) < need:
         return None
@@ -462,14 +463,13 @@ def sun_through_window(maps, positions, floor_y: float | None, nadir_mask_deg: f
     return Light(kind="sun", direction=s, pixel=pixel, intensity=e_sun, angular_radius=radius,
                  solid_angle=2 * np.pi * (1 - np.cos(radius)), peak=float("nan"), background=float("nan"),
                  saturated=patch.in_highlights, resolved=False, frame="world", frames=0, image_size=(iw, ih),
-                 extra={"found_by": "the patch of floor it lights through a window",
-                        "patch_centroid": [float(v) for v in patch.centroid],
-                        "window_position": [float(v) for v in win],
-                        "patch_ratio": float(patch.ratio), "patch_edge_level": float(patch.edge_level),
-                        "intensity_source": "the sunlit patch's contrast with the floor"
-                                            + (" (the patch is in the highlights, compressed or clipped: a lower"
-                                               " bound)" if patch.in_highlights else ""),
-                        "intensity_measured": not patch.in_highlights})
+                 found_by="the patch of floor it lights through a window",
+                 patch_centroid=np.asarray(patch.centroid, np.float64), window_position=np.asarray(win, np.float64),
+                 patch_ratio=float(patch.ratio), patch_edge_level=float(patch.edge_level),
+                 intensity_source="the sunlit patch's contrast with the floor"
+                                  + (" (the patch is in the highlights, compressed or clipped: a lower bound)"
+                                     if patch.in_highlights else ""),
+                 intensity_measured=not patch.in_highlights)
 
 
-__all__ = ["FloorMap", "Patch", "floor_map", "find_patch", "window_regions", "sun_through_window"]
+__all__ = ["FloorMap", "Patch", "floor_map", "find_patch", "window_regions", "vertical_edges", "sun_through_window"]

@@ -19,12 +19,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from panocomp.engine.geometry import (Trajectory, angular_distance, matrix_to_quat, quat_to_matrix, rotation_angle,
-                             slerp)
+                             slerp, triangulate_rays)
 from panocomp.engine.progress import Progress, report
 
 from .bundle import bundle_adjust, observation_errors, robust_bundle_adjust
 from .params import SfmParams
-from .triangulation import triangulate_rays
 from .two_view import estimate_relative_pose, rotation_from_bearings
 
 MIN_TRIANGULATION_ANGLE_DEG = 1.0

@@ -1,4 +1,5 @@
-"""Triangulation of bearing rays: two-view midpoint (paper Sec. 3.2) and its N-view generalisation."""
+"""Two-view triangulation of bearing rays: the midpoint (paper Sec. 3.2) and its chord errors. The
+N-view generalisation is ``engine.geometry.triangulate_rays``."""
 from __future__ import annotations
 
 import numpy as np
@@ -35,23 +36,3 @@ def chord_errors_two_view(points, b1, b2, r, t) -> np.ndarray:
     e1 = chord_error(points, b1)
     e2 = chord_error((points - t) @ r, b2)
     return 0.5 * (e1 + e2)
-
-
-def triangulate_rays(centres: np.ndarray, dirs: np.ndarray, point_index: np.ndarray, n_points: int):
-    """Least-squares intersection of many rays per point (N-view midpoint), vectorised.
-
-    Minimises Σ‖(I − d dᵀ)(X − c)‖² per point. Returns points (P,3) and the smallest eigenvalue
-    of the normal matrix per point (≈ 0 for a single ray or parallel rays: no depth).
-    """
-    dirs = dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
-    proj = np.eye(3)[None] - dirs[:, :, None] * dirs[:, None, :]
-    a = np.zeros((n_points, 3, 3))
-    rhs = np.zeros((n_points, 3))
-    np.add.at(a, point_index, proj)
-    np.add.at(rhs, point_index, np.einsum("nij,nj->ni", proj, centres))
-    w = np.linalg.eigvalsh(a)[:, 0]
-    safe = w > 1e-12
-    pts = np.full((n_points, 3), np.nan)
-    if np.any(safe):
-        pts[safe] = np.linalg.solve(a[safe], rhs[safe][..., None])[..., 0]
-    return pts, w

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from panocomp.engine.geometry import pixel_grid_bearings
 from panocomp.lighting.light_intensity import measure_intensities
 from panocomp.lighting.floor_falloff import fit_floor_falloff
-from panocomp.lighting.key_light import Light
+from panocomp.lighting.light import Light
 
 FLOOR_Y = -1.5
 
@@ -82,14 +82,14 @@ def test_light_stage_prefers_the_floor_to_the_clipped_blob(tmp_path):
     lt = lamp_light()
     measure_intensities([lt], tmp_path, doc, FLOOR_Y)
     truth = np.median([inten / np.sum((lamp - np.asarray(p["position"])) ** 2) for p in probes], axis=0)
-    assert lt.extra["intensity_source"].startswith("the falloff of its light on the floor, 2 probe")
+    assert lt.intensity_source.startswith("the falloff of its light on the floor, 2 probe")
     np.testing.assert_allclose(lt.intensity, truth, rtol=0.1)
-    np.testing.assert_allclose(lt.extra["radiant_intensity"], inten, rtol=0.1)
+    np.testing.assert_allclose(lt.radiant_intensity, inten, rtol=0.1)
     assert "lower bound" not in lt.to_dict()["intensity_note"]
     # without a floor the probe maps' clipped disc is all there is
     lt = lamp_light()
     measure_intensities([lt], tmp_path, doc, None)
-    assert not lt.extra["intensity_source"].startswith("the falloff")
+    assert not lt.intensity_source.startswith("the falloff")
     assert float(np.mean(lt.intensity)) < 0.2 * float(np.mean(truth))
 
 

@@ -8,7 +8,7 @@ from panocomp.engine.geometry import (
     Trajectory, angular_distance, bearing_to_lonlat, bearing_to_pixel, chord_error, lonlat_to_bearing,
     matrix_to_quat, pixel_grid_bearings, pixel_to_bearing, quat_canonical, quat_multiply, quat_to_matrix,
     read_tum, rotate_equirect, rotation_angle, rotation_from_rotvec, rotation_to_rotvec, sample_equirect,
-    slerp, tangential_error, umeyama, write_tum,
+    slerp, tangential_error, triangulate_point, triangulate_rays, umeyama, write_tum,
 )
 from panocomp.engine.errors import InputError
 
@@ -278,3 +278,26 @@ def test_umeyama_recovers_similarity(seed, scale):
 def test_umeyama_degenerate():
     with pytest.raises(ValueError):
         umeyama(np.zeros((5, 3)), np.ones((5, 3)))
+
+
+# --- ray intersection ------------------------------------------------------------------------------
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 10_000))
+def test_rays_through_a_point_meet_there(seed):
+    rng = np.random.default_rng(seed)
+    point = rng.normal(size=3)
+    centres = rng.normal(size=(5, 3)) * 3
+    dirs = (point - centres) / np.linalg.norm(point - centres, axis=1, keepdims=True)
+    np.testing.assert_allclose(triangulate_point(centres, dirs), point, atol=1e-9)
+    batch, smallest = triangulate_rays(centres, 2.0 * dirs, np.zeros(5, int), 1)   # any length
+    np.testing.assert_allclose(batch[0], point, atol=1e-9)
+    assert smallest[0] > 1e-6
+
+
+def test_parallel_rays_meet_nowhere():
+    parallel = np.tile([0.0, 0.0, 1.0], (3, 1))
+    assert triangulate_point(np.zeros((3, 3)), parallel) is None
+    assert triangulate_point(np.eye(3), parallel) is None            # apart but parallel: no depth along z
+    pts, smallest = triangulate_rays(np.eye(3), parallel, np.zeros(3, int), 1)
+    assert np.all(np.isnan(pts)) and smallest[0] < 1e-12

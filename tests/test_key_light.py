@@ -1,6 +1,6 @@
-"""Key light (lighting.key_light): analytic suns (seam, zenith, LDR clipping), lamps, bad input,
-the real HDR maps of ../shared/assets/hdr, the synthetic renderer's sun in world coordinates, and
-``panocomp sun``."""
+"""Key light (lighting.key_light, lighting.key_light_video, lighting.light): analytic suns (seam,
+zenith, LDR clipping), lamps, bad input, user lights, the real HDR maps of ../shared/assets/hdr, the
+synthetic renderer's sun in world coordinates, and ``panocomp sun``."""
 from __future__ import annotations
 
 import json
@@ -15,8 +15,10 @@ import pytest
 from panocomp.engine.errors import InputError
 from panocomp.engine.geometry import (angular_distance, bearing_to_lonlat, bearing_to_pixel, lonlat_to_bearing, pixel_grid_bearings,
                              pixel_to_bearing, read_tum, rotate_equirect, rotation_from_rotvec)
-from panocomp.lighting.key_light import (Light, estimate_key_light, estimate_key_light_video, median_direction,
-                                triangulate_rays)
+from panocomp.lighting.key_light import estimate_key_light
+from panocomp.lighting.key_light_video import estimate_key_light_video
+from panocomp.lighting.light import Light
+from panocomp.lighting.sphere import median_direction
 from panocomp.engine.geometry import row_solid_angles
 from panocomp.lighting.stabilise import stabilise_frame
 
@@ -80,7 +82,8 @@ def test_sun_direction_pixel_intensity_radius(lon, lat):
     assert deg(lt.direction, sd) < 0.3
     u, v = bearing_to_pixel(sd, 512, 256)
     du = (lt.pixel[0] - u + 256) % 512 - 256
-    assert abs(du) < 1.0 or lat > 1.5 and abs(lt.pixel[1] - v) < 1.0
+    assert abs(du) < 1.0 or lat > 1.5                # at the zenith every column is the sun's
+    assert abs(lt.pixel[1] - v) < 1.0
     np.testing.assert_allclose(lt.intensity, energy, rtol=0.05)
     assert np.degrees(lt.angular_radius) == pytest.approx(1.5, abs=0.3)
     assert lt.resolved and not lt.saturated
@@ -236,10 +239,26 @@ def test_user_light_validation():
     assert lt.source == "user"
     d = lt.to_dict()
     json.dumps(d, allow_nan=False)
-    for bad in ({}, {"direction": [0, 0, 0]}, {"direction": [1, 2]}, {"direction": [0, 1, 0], "kind": "x"},
-                {"direction": [0, 1, 0], "intensity": [-1, 0, 0]}):
-        with pytest.raises(InputError):
-            Light.from_dict(bad)
+    for bad, field in (({}, "direction"), ({"direction": [0, 0, 0]}, "direction"), ({"direction": [1, 2]}, "direction"),
+                       ({"direction": [0, 1, 0], "kind": "x"}, "kind"),
+                       ({"direction": [0, 1, 0], "intensity": [-1, 0, 0]}, "intensity"),
+                       ({"direction": [0, 1, 0], "position": [1, None, 2]}, "position"),
+                       ({"direction": [0, 1, 0], "angular_radius_deg": 90}, "angular_radius_deg")):
+        with pytest.raises(InputError) as err:
+            Light.from_dict(bad, "settings.lights[2]")
+        assert str(err.value).startswith(f"settings.lights[2].{field}: ") and "\n" not in str(err.value)
+
+
+def test_a_users_light_keeps_its_own_keys_and_flags():
+    """lights.json read back: what the light stage derives is recomputed, typed flags stay typed,
+    keys it does not know are written back as they were."""
+    d = {"direction": [0, 0, -1], "kind": "lamp", "position": [0, 1, -2], "found_by": "hand", "lit_spot": True,
+         "radiant_intensity": [4, 4, 4], "intensity_measured": True, "my_note": {"a": 1}, "elevation_deg": 45.0}
+    lt = Light.from_dict(d, image_size=(512, 256))
+    assert lt.found_by == "hand" and lt.lit_spot and lt.intensity_measured and lt.extra == {"my_note": {"a": 1}}
+    out = lt.to_dict()
+    assert out["elevation_deg"] == 0.0 and out["my_note"] == {"a": 1} and out["radiant_intensity"] == [4.0] * 3
+    assert Light.from_dict(out, image_size=(512, 256)).to_dict() == out
 
 
 def test_video_lamp_before_the_ceiling_spot_it_lights():
@@ -263,7 +282,7 @@ def test_video_lamp_before_the_ceiling_spot_it_lights():
     lights = estimate_key_light_video(frames, np.repeat(np.eye(3)[None], n, 0), centres, max_lights=2)
     assert [lt.kind for lt in lights] == ["lamp", "lamp"]
     assert np.linalg.norm(lights[0].position - lamp) < 0.1 and lights[0].frames < n
-    assert np.linalg.norm(lights[1].position - spot) < 0.15 and lights[1].extra["lit_spot"]
+    assert np.linalg.norm(lights[1].position - spot) < 0.15 and lights[1].lit_spot
     assert lights[0].rim_level < lights[1].rim_level
     assert np.linalg.norm(estimate_key_light_video(frames, np.repeat(np.eye(3)[None], n, 0),
                                                    centres)[0].position - lamp) < 0.1
@@ -283,7 +302,7 @@ def test_image_lamp_before_the_ceiling_spot_it_lights():
     lights = estimate_key_light(to_ldr(img.astype(np.float32)))
     assert len(lights) == 1 and np.degrees(angular_distance(lights[0].direction, to_lamp)) < 1.0
     both = estimate_key_light(to_ldr(img.astype(np.float32)), max_lights=2)
-    assert both[1].extra["lit_spot"] and both[0].rim_level < both[1].rim_level
+    assert both[1].lit_spot and both[0].rim_level < both[1].rim_level
 
 
 def test_video_median_and_lamp_parallax():
@@ -306,7 +325,6 @@ def test_video_median_and_lamp_parallax():
     world, _ = sky_map(256, 128, suns=[(sd, np.deg2rad(1), [4000.0] * 3)], ss=2)
     sun = estimate_key_light_video([rotate_equirect(world, r) for r in rots], rots, centres)
     assert sun[0].kind == "sun" and deg(sun[0].direction, sd) < 0.5 and sun[0].frames == n
-    assert triangulate_rays(np.zeros((3, 3)), np.tile([0, 0, 1.0], (3, 1))) is None
     np.testing.assert_allclose(median_direction(np.array([[0, 1, 0], [0, 1, 0], [1, 0, 0.]])), [0, 1, 0],
                                atol=1e-6)
 
@@ -391,7 +409,7 @@ def test_synthetic_sun_in_world_coordinates(sunny_render):
     print(f"synthetic sun: HDR env {err_hdr:.2f}°, LDR video {err_ldr:.2f}° over {ldr[0].frames} frames")
     assert err_hdr < 1.0 and err_ldr < 2.0 and ldr[0].saturated
     # the world-aligned map puts the sun's pixel where scene.json says (R_wcᵀ resampling)
-    k = lights[0].extra["frame_indices"][0]
+    k = lights[0].frame_indices[0]
     world = stabilise_frame(envs[k], traj.rotations[k])
     j, i = np.unravel_index(np.argmax(world.sum(-1)), world.shape[:2])
     assert deg(pixel_to_bearing(i + 0.5, j + 0.5, 128, 64), sun) < 3.0
@@ -476,7 +494,6 @@ def test_energy_around_a_light_measures_its_disc():
 
 
 def test_video_light_seen_in_one_frame_is_not_a_light():
-    from panocomp.lighting.key_light import estimate_key_light_video
 
     sd = lonlat_to_bearing(0.4, 0.7)
     sunny = to_ldr(sky_map(w=256, h=128, suns=[(sd, np.deg2rad(1.5), [3000.0] * 3)])[0], 0.5)

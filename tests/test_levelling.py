@@ -76,10 +76,11 @@ def test_lines_overrule_a_plane_that_disagrees(monkeypatch):
 
 def test_forced_modes_without_their_witness_say_so():
     pts, traj, _ = room(np.random.default_rng(3))
-    with pytest.raises(InputError, match="settings.level is 'vertical_lines' but the video is not available"):
-        L.level_and_ground(traj, pts, {"scale": "relative"}, settings(level="vertical_lines"), where=WHERE)
-    with pytest.raises(InputError, match="settings.level is 'ground' but no ground plane"):
-        L.level_and_ground(traj, pts, {"scale": "none"}, settings(level="ground"), where=WHERE)
+    for level, cams in (("vertical_lines", {"scale": "relative"}), ("ground", {"scale": "none"})):
+        with pytest.raises(InputError) as err:
+            L.level_and_ground(traj, pts, cams, settings(level=level), where=WHERE)
+        assert err.value.path == str(WHERE) and "settings.level" in err.value.message and level in err.value.message
+        assert "\n" not in str(err.value)
 
 
 def test_a_selection_off_the_floor_is_questioned():

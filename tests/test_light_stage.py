@@ -172,7 +172,7 @@ def test_user_light_skips_estimation_and_bad_ground_selection(processed):
         assert (res.path / "probes" / f.name).read_bytes() == f.read_bytes()
     p.settings.lights = [{"direction": [0, 1, 1], "position": [0, "x", 1]}]
     save_project(p)
-    with pytest.raises(InputError, match="position must be 3 finite numbers"):
+    with pytest.raises(InputError, match=r"project\.json: settings\.lights\[0\]\.position: "):
         stage.run_light(load_project(project.root))
     p.settings.lights = None
     p.settings.ground_selection = [3, 4]
@@ -304,7 +304,7 @@ def test_a_lamps_intensity_is_read_along_each_probes_own_ray(tmp_path):
     map is searched along its own ray to the triangulated lamp, not along one mean direction."""
     from panocomp.engine.io import write_exr
     from panocomp.engine.geometry import row_solid_angles
-    from panocomp.lighting.key_light import Light
+    from panocomp.lighting.light import Light
     from panocomp.lighting.light_intensity import measure_intensities
 
     lamp = np.array([0.0, 1.5, 0.0])
@@ -324,7 +324,7 @@ def test_a_lamps_intensity_is_read_along_each_probes_own_ray(tmp_path):
                angular_radius=np.deg2rad(1.5), solid_angle=2e-3, peak=1.0, background=0.2,
                saturated=True, position=lamp, frame="world")
     measure_intensities([lt], tmp_path, {"probes": probes, "itm": ["lighting.itm:blend"]})
-    assert lt.extra["intensity_source"].endswith("2 probe(s)")
+    assert lt.intensity_source.endswith("2 probe(s)")
     np.testing.assert_allclose(lt.intensity, truth, rtol=0.1)
 
 

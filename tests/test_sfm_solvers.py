@@ -4,10 +4,10 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from panocomp.engine.errors import InputError
-from panocomp.engine.geometry import angular_distance, rotation_angle, rotation_from_rotvec
+from panocomp.engine.geometry import angular_distance, rotation_angle, rotation_from_rotvec, triangulate_rays
 from panocomp.sfm.bundle import bundle_adjust, robust_bundle_adjust, tangent_bases
 from panocomp.sfm.params import BundleParams, SfmParams, TwoViewParams
-from panocomp.sfm.triangulation import midpoint_two_view, triangulate_rays
+from panocomp.sfm.triangulation import midpoint_two_view
 from panocomp.sfm.two_view import (
     decompose_essential,
     essential_from_bearings,

@@ -18,9 +18,11 @@ from panocomp.engine.errors import InputError
 from panocomp.engine.io import write_ply
 from panocomp.engine.geometry import (Trajectory, bearing_to_pixel, pixel_grid_bearings, read_tum, rotate_equirect, rotation_angle,
                              rotation_from_rotvec, write_tum)
-from panocomp.lighting.stabilise import (fit_ground, frame_rotations, levelling_rotation, mean_camera_up,
-                                measure_rotation, sample_raw_frame, stabilise_frame, stabilise_video,
-                                stabilising_rotations, up_from_vertical_lines, viewport_sampling_rotation)
+from panocomp.lighting.ground import fit_ground
+from panocomp.lighting.stabilise import (frame_rotations, levelling_rotation, mean_camera_up, measure_rotation,
+                                         sample_raw_frame, stabilise_frame, stabilise_video, stabilising_rotations,
+                                         viewport_sampling_rotation)
+from panocomp.lighting.vertical_lines import up_from_vertical_lines
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -95,7 +97,7 @@ def test_stabilising_undoes_the_camera_rotation():
         back = stabilise_frame(raw, r)
         err = np.abs(back - world)[10:-10]
         assert np.median(err) < 0.01 and err.max() < 0.06
-        # the un-transposed formula (docs/conventions.md as written) does not
+        # without the transpose it does not
         wrong = rotate_equirect(raw, r)
         assert np.median(np.abs(wrong - world)[10:-10]) > 0.03
 
@@ -119,8 +121,9 @@ def test_frame_rotations_interpolates_and_refuses_a_short_trajectory():
     got = frame_rotations(half, 9, 10.0)
     assert got.shape == (9, 3, 3)
     np.testing.assert_allclose(got[::2], r[:9:2], atol=1e-9)
-    with pytest.raises(InputError, match="trajectory covers"):
-        frame_rotations(half, 20, 10.0)
+    with pytest.raises(InputError) as err:
+        frame_rotations(half, 20, 10.0, path="v.mp4")
+    assert err.value.path == "v.mp4" and "\n" not in str(err.value)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -337,10 +340,9 @@ def test_ground_from_points_selection_and_bad_selections():
     gr = fit_ground(pts, cams, selection=list(range(0, 40, 3)) + [310, 350])
     assert gr.normal @ (tilt @ [0, 1, 0]) > 0.9999 and gr.inliers == 14
     json.dumps(gs.to_dict())
-    with pytest.raises(InputError, match="at least 3"):
-        fit_ground(pts, cams, selection=[1, 2])
     line = np.c_[np.linspace(0, 1, 5), np.zeros(5), np.zeros(5)]
-    with pytest.raises(InputError, match="one line"):
-        fit_ground(np.r_[line, pts], cams, selection=[0, 1, 2, 3])
-    with pytest.raises(InputError, match=r"point 10000 does not exist: points.ply has \d+ points"):
-        fit_ground(pts, cams, selection=[0, 1, 10_000])
+    for bad_points, selection in ((pts, [1, 2]), (np.r_[line, pts], [0, 1, 2, 3]), (pts, [0, 1, 10_000])):
+        with pytest.raises(InputError) as err:          # never a NaN plane
+            fit_ground(bad_points, cams, selection=selection)
+        assert "\n" not in str(err.value)
+    assert "10000" in err.value.message and "points.ply" in err.value.message     # the point and the file

@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from panocomp.engine.geometry import angular_distance, lonlat_to_bearing, pixel_grid_bearings
-from panocomp.lighting.sun_patch import _vertical_edges, find_patch, floor_map, sun_through_window
+from panocomp.lighting.sun_patch import find_patch, floor_map, sun_through_window, vertical_edges
 
 FLOOR_Y = -1.5
 WALL_X = 3.0
@@ -78,7 +78,7 @@ def test_sun_from_the_patch_and_the_window(elev_deg, az_deg):
     lt = sun_through_window(maps, PROBES, FLOOR_Y, image_size=(512, 256))
     assert lt is not None and lt.kind == "sun" and lt.frame == "world"
     assert np.degrees(angular_distance(lt.direction, sun)) < 5.0     # the window: its pixels' mean direction
-    assert lt.saturated and "lower bound" in lt.extra["intensity_source"]
+    assert lt.saturated and "lower bound" in lt.intensity_source
     assert np.all(np.isfinite(lt.intensity)) and np.all(lt.intensity > 0)
 
 
@@ -173,7 +173,7 @@ def test_a_windows_vertical_edges_from_the_longitudes_they_lie_at(wall_deg, widt
         pts = centre + u.reshape(-1, 1) * np.array([along[0], 0.0, along[1]]) + v.reshape(-1, 1) * [0.0, 1.0, 0.0]
         d = pts - c
         views.append((c, d / np.linalg.norm(d, axis=1, keepdims=True)))
-    edges = _vertical_edges(views)
+    edges = vertical_edges(views)
     assert edges is not None and np.all(np.isfinite(edges))
     truth = np.array([centre[[0, 2]] - 0.5 * width * along, centre[[0, 2]] + 0.5 * width * along])
     # the 1st/99th percentile longitudes sit just inside the edges

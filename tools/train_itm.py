@@ -50,7 +50,7 @@ from itm_training_data import (DEFAULT_PROCEDURAL_SHARE, HDR_DIR, HOLDOUT, SYNTH
                                add_procedural, build_dataset, load_maps, map_source, source_shares)
 from panocomp.engine.colour import LUMA  # noqa: E402
 from panocomp.engine.geometry import row_solid_angles  # noqa: E402
-from panocomp.lighting.hdr_metrics import DEFAULT_VIEWS, _kernels  # noqa: E402
+from panocomp.lighting.hdr_metrics import DEFAULT_VIEWS, sphere_kernels  # noqa: E402
 from panocomp.lighting.itm import features as F  # noqa: E402
 
 MODEL_PATH = ROOT / "resources" / "models" / "itm.onnx"
@@ -123,7 +123,7 @@ class Loss:
         self.share_weight = share_weight
         h, w = F.MODEL_H, F.MODEL_W
         self.sa = torch.tensor(row_solid_angles(w, h)[:, None], dtype=torch.float32).expand(h, w).contiguous()
-        kd, kg = _kernels(64, 16, tuple(float(v) for v in DEFAULT_VIEWS), 64.0)
+        kd, kg = sphere_kernels(64, 16, tuple(float(v) for v in DEFAULT_VIEWS), 64.0)
         self.kd = torch.tensor(kd)
         self.kg = torch.tensor(kg)
         lat = 0.5 * np.pi - np.pi * (np.arange(h) + 0.5) / h

@@ -1,4 +1,4 @@
-"""The one geometry module (see docs/conventions.md): equirect mapping, rotations, poses."""
+"""The one geometry module (see docs/conventions.md): equirect mapping, rotations, poses, ray intersection."""
 from .equirect import (
     bearing_to_lonlat,
     bearing_to_pixel,
@@ -24,5 +24,6 @@ from .rotations import (
 )
 from .poses import Trajectory, read_tum, write_tum
 from .alignment import umeyama
+from .triangulation import triangulate_point, triangulate_rays
 
 __all__ = [name for name in dir() if not name.startswith("_")]
