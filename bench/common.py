@@ -32,7 +32,7 @@ def processed_synthetic_room(root: Path, seed: int, light: str, frames: int, wid
     from panocomp.engine.project import create_project, load_project, save_project
     from panocomp.engine.synth import render_synthetic
     from panocomp.engine.video import probe_video
-    from panocomp.lighting.stage import light_result, run_process
+    from panocomp.app.pipeline import light_result, run_process
 
     res = render_synthetic(root / "footage", path="circle_jitter", frames=frames, width=width, seed=seed,
                            light=light, samples=2, env_width=env_width)

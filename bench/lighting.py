@@ -42,7 +42,7 @@ METRICS = ("diffuse_si_rmse", "glossy_si_rmse", "shadow_share_error")
 
 def holdout() -> list[str]:
     sys.path.insert(0, str(ROOT / "tools"))
-    from train_itm import HOLDOUT
+    from itm_training_data import HOLDOUT
 
     return list(HOLDOUT)
 

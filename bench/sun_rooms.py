@@ -11,7 +11,6 @@ bench/results/.
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import numpy as np

@@ -18,7 +18,7 @@ import numpy as np
 from panocomp.engine.atomic import atomic_write_text
 from panocomp.engine.errors import InputError
 from panocomp.engine.geometry import write_tum
-from panocomp.engine.io import json_safe, write_ply
+from panocomp.engine.io import json_safe, read_mask, write_ply
 from panocomp.engine.progress import Progress
 
 from .decoding import COLOUR_DOWNSAMPLE, DecodingFrames
@@ -60,14 +60,12 @@ def build_mask(width: int, height: int, nadir_deg: float, mask_path: str | None)
     if mask_path:
         import cv2
 
-        img = cv2.imread(str(mask_path), cv2.IMREAD_GRAYSCALE)
-        if img is None:
-            raise InputError("cannot read mask image (expected PNG/JPEG, white = usable)", mask_path)
+        img = read_mask(mask_path)
         aspect = img.shape[1] / img.shape[0]
         if abs(aspect - width / height) > 0.05:
             raise InputError(f"mask is {img.shape[1]}×{img.shape[0]}, not the video's aspect "
                              f"{width}×{height}", mask_path)
-        mask = cv2.resize(img, (width, height), interpolation=cv2.INTER_NEAREST) > 127
+        mask = cv2.resize(img.astype(np.uint8), (width, height), interpolation=cv2.INTER_NEAREST) > 0
     if nadir_deg > 0:
         rows = np.arange(height) + 0.5
         lat = 90.0 - 180.0 * rows / height

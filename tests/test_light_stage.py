@@ -1,4 +1,4 @@
-"""The light and process stages (lighting.stage) on project folders: cache layout and skipping,
+"""The light and process stages (app.pipeline) on project folders: cache layout and skipping,
 levelling by the ground plane, probes and lights in the levelled world, user overrides, the
 "no SfM results" message, and the CLI. SfM results are written from ground truth (the track
 stage itself is sfm's, tested there); one test runs the whole chain on a synthetic render."""
@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -18,7 +19,7 @@ from panocomp.engine.geometry import (Trajectory, angular_distance, lonlat_to_be
                              rotate_equirect, rotation_angle, rotation_from_rotvec, write_tum)
 from panocomp.engine.io import load_npz, write_ply
 from panocomp.engine.project import StageCache, create_project, load_project, save_project
-from panocomp.lighting import stage
+from panocomp.app import pipeline
 from panocomp.lighting.stabilise import levelling_rotation
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -68,7 +69,7 @@ def make_case(tmp_path, n=12):
 
 def write_track_entry(project, traj, points, scale="metric"):
     cache = StageCache(project.cache_dir)
-    key = stage.track_key(project)
+    key = pipeline.track_key(project)
     with cache.write("track", key) as tmp:
         write_tum(tmp / "trajectory.tum", traj)
         write_ply(tmp / "points.ply", points)
@@ -76,7 +77,7 @@ def write_track_entry(project, traj, points, scale="metric"):
             "schema_version": 1, "video": str(project.video_path), "fps": 10.0, "first_frame": 0,
             "frames": len(traj), "scale": scale}))
         (tmp / "report.json").write_text("{}")
-        stage.record_track_source(cache, tmp, project.video_path)
+        pipeline.record_track_source(cache, tmp, project.video_path)
     return key
 
 
@@ -85,7 +86,7 @@ def processed(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("light")
     project, sfm, points, rots, centres = make_case(tmp)
     write_track_entry(project, sfm, points)
-    res = stage.run_light(project)
+    res = pipeline.run_light(project)
     return project, res, rots, centres
 
 
@@ -110,7 +111,11 @@ def test_light_stage_outputs_in_the_levelled_world(processed, capsys):
     assert stab["rotations"].shape == (12, 3, 3)
     worst = max(np.degrees(rotation_angle(s @ r.T)) for s, r in zip(stab["rotations"], rots))
     assert worst < 0.5
-    np.testing.assert_allclose(stab["sampling_rotations"], np.swapaxes(stab["rotations"], 1, 2))
+    # the viewport samples the raw frame along sampling_rotation · (world direction): the sun's
+    # world direction lands where the true camera saw it
+    seen = np.einsum("nij,j->ni", stab["sampling_rotations"], SUN)
+    truth = np.einsum("nji,j->ni", rots, SUN)
+    assert max(np.degrees(angular_distance(a, b)) for a, b in zip(seen, truth)) < 0.5
     lev_traj = read_tum(res.path / "trajectory_levelled.tum")
     np.testing.assert_allclose(lev_traj.centres, centres, atol=0.05)
     # the sun of the video, in the levelled world
@@ -136,28 +141,35 @@ def test_light_stage_outputs_in_the_levelled_world(processed, capsys):
     assert "sun: direction" in out and "intensity (RGB)" in out
 
 
-def test_light_stage_is_cached_and_rekeyed_by_settings(processed):
-    project, res, _, _ = processed
-    again = stage.run_light(project)
+@pytest.fixture
+def processed_copy(processed, tmp_path):
+    """A copy of the processed project (its video and cache too) that a test may change."""
+    project = processed[0]
+    shutil.copytree(project.root.parent, tmp_path / "case")
+    copy = load_project(tmp_path / "case" / project.root.name)
+    return copy, pipeline.run_light(copy)
+
+
+def test_light_stage_is_cached_and_rekeyed_by_settings(processed_copy):
+    project, res = processed_copy
+    again = pipeline.run_light(project)
     assert again.skipped and again.key == res.key
     project.settings.probe_segments = 1
     save_project(project)
-    one = stage.run_light(load_project(project.root))
+    one = pipeline.run_light(load_project(project.root))
     assert not one.skipped and one.key != res.key
     assert len(json.loads((one.path / "probes" / "probes.json").read_text())["probes"]) == 1
     # the stabilisation the CLI uses comes from the light entry
-    rots = stage.stabilisation_for_project(load_project(project.root))
+    rots = pipeline.stabilisation_for_project(load_project(project.root))
     np.testing.assert_allclose(rots, load_npz(one.path / "stabilisation.npz")["rotations"])
-    project.settings.probe_segments = None
-    save_project(project)
 
 
-def test_user_light_skips_estimation_and_bad_ground_selection(processed):
-    project, _, _, _ = processed
+def test_user_light_skips_estimation_and_bad_ground_selection(processed_copy):
+    project, _ = processed_copy
     p = load_project(project.root)
     p.settings.lights = [{"direction": [0, 1, 1], "intensity": 10.0}]
     save_project(p)
-    res = stage.run_light(load_project(project.root))
+    res = pipeline.run_light(load_project(project.root))
     lights = json.loads((res.path / "lights.json").read_text())
     assert lights["source"] == "user"
     np.testing.assert_allclose(lights["lights"][0]["direction"], np.array([0, 1, 1]) / np.sqrt(2))
@@ -166,27 +178,25 @@ def test_user_light_skips_estimation_and_bad_ground_selection(processed):
     assert (min(u, w - u), v) == pytest.approx((0.0, h / 4))   # +z is behind the camera: the seam
     # only the lights changed: the probes (and their inverse tone mapping) are reused, not rebuilt
     rep = json.loads((res.path / "report.json").read_text())
-    src = stage._cache(p).entry_path(stage.LIGHT_STAGE, rep["probes_reused_from"])
+    src = pipeline.project_cache(p).entry_path(pipeline.LIGHT_STAGE, rep["probes_reused_from"])
     assert rep["probes_reused_from"] != res.key and (src / "report.json").is_file()
     for f in (src / "probes").iterdir():
         assert (res.path / "probes" / f.name).read_bytes() == f.read_bytes()
     p.settings.lights = [{"direction": [0, 1, 1], "position": [0, "x", 1]}]
     save_project(p)
     with pytest.raises(InputError, match=r"project\.json: settings\.lights\[0\]\.position: "):
-        stage.run_light(load_project(project.root))
+        pipeline.run_light(load_project(project.root))
     p.settings.lights = None
     p.settings.ground_selection = [3, 4]
     save_project(p)
     with pytest.raises(InputError, match="at least 3"):
-        stage.run_light(load_project(project.root))
-    p.settings.ground_selection = None
-    save_project(p)
+        pipeline.run_light(load_project(project.root))
 
 
 def test_light_without_sfm_results_says_run_process(tmp_path):
     project, *_ = make_case(tmp_path, n=4)
     with pytest.raises(InputError, match="panocomp process"):
-        stage.run_light(project)
+        pipeline.run_light(project)
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     r = subprocess.run([sys.executable, "-m", "panocomp.app", "light", str(project.root)], capture_output=True,
                        text=True, env=env, timeout=120)
@@ -214,11 +224,11 @@ def test_process_runs_track_then_light_and_skips_unchanged(tmp_path, monkeypatch
         return _Rec()
 
     monkeypatch.setattr(sfm_pipeline, "track_video", fake_track)
-    first = stage.run_process(project)
+    first = pipeline.run_process(project)
     assert [r.stage for r in first] == ["track", "light"] and not any(r.skipped for r in first)
     assert first[0].path == project.cache_dir / "track" / first[0].key
-    assert first[0].key == stage.track_key(project)
-    second = stage.run_process(load_project(project.root))
+    assert first[0].key == pipeline.track_key(project)
+    second = pipeline.run_process(load_project(project.root))
     assert all(r.skipped for r in second) and len(calls) == 1
     assert [r.key for r in second] == [r.key for r in first]
     ground = json.loads((first[1].path / "ground.json").read_text())
@@ -227,7 +237,7 @@ def test_process_runs_track_then_light_and_skips_unchanged(tmp_path, monkeypatch
     p = load_project(project.root)
     p.settings.camera_height_m = 1.5
     save_project(p)
-    third = stage.run_process(load_project(project.root))
+    third = pipeline.run_process(load_project(project.root))
     assert not any(r.skipped for r in third) and len(calls) == 2
     g3 = json.loads((third[1].path / "ground.json").read_text())
     assert g3["metres_per_unit"] == pytest.approx(1.0, rel=0.02)
@@ -240,7 +250,7 @@ def test_a_barely_moving_camera_without_a_floor_gets_one_probe(tmp_path):
     c0 = sfm_traj.centres[:1]
     slow = Trajectory(sfm_traj.timestamps, sfm_traj.rotations, 100.0 * (c0 + 0.04 * (sfm_traj.centres - c0)))
     write_track_entry(project, slow, 100.0 * points[400:], scale="first_baseline")    # the wall only
-    res = stage.run_light(project)
+    res = pipeline.run_light(project)
     assert res.summary["probes"] == 1
     assert any("points are about 3 m away" in w for w in res.summary["warnings"])
 
@@ -253,13 +263,13 @@ def test_light_never_uses_the_tracking_of_a_video_that_has_changed(tmp_path):
     project, sfm_traj, points, _, _ = make_case(tmp_path, n=6)
     write_track_entry(project, sfm_traj, points)
     project.settings.working_width = 128                 # another track key, the same video
-    key, _ = stage.find_track_result(project)
-    assert key != stage.track_key(project)
+    key, _ = pipeline.find_track_result(project)
+    assert key != pipeline.track_key(project)
     with VideoWriter(project.video_path, 256, 128, 10.0, crf=12) as vw:   # the user replaces the file
         for k in range(6):
             vw.write(np.full((128, 256, 3), 40 * k, np.uint8))
     with pytest.raises(InputError, match="no SfM results"):
-        stage.find_track_result(project)
+        pipeline.find_track_result(project)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -279,7 +289,7 @@ def light_stage_on_synthetic_room(tmp_path, seed: int, light: str = "sun", width
     traj = read_tum(out / "groundtruth.tum")
     pts, _ = read_ply(out / "points.ply")
     write_track_entry(project, traj, pts)
-    return json.loads((out / "scene.json").read_text()), traj, stage.run_light(project)
+    return json.loads((out / "scene.json").read_text()), traj, pipeline.run_light(project)
 
 
 @gl

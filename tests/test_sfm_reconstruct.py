@@ -2,42 +2,10 @@
 import numpy as np
 import pytest
 
-from panocomp.engine.geometry import rotation_angle, rotation_from_rotvec, umeyama
+from panocomp.engine.geometry import rotation_angle, umeyama
 from panocomp.sfm.reconstruct import reconstruct
 
-
-def synthetic_tracks(kind, n=60, n_pts=1500, noise_px=0.3, width=1920, seed=0, sliding=0.0):
-    """Bearing tracks of random room points; ``sliding``: that share of the features slides over
-    its object (4 mm per frame, in a random direction) after its first 10 frames."""
-    rng = np.random.default_rng(seed)
-    f = np.arange(n)
-    a = np.pi * f / n
-    if kind == "circle":
-        cen = np.c_[1.2 * np.cos(a), np.full(n, 1.6), 1.2 * np.sin(a)]
-        rvec = np.c_[np.zeros(n), -a, np.zeros(n)]
-    elif kind == "tumble":   # rotates a full turn about a horizontal axis: points cross both poles
-        cen = np.c_[np.linspace(-1, 1, n), np.full(n, 1.6), 0.3 * np.sin(a)]
-        rvec = np.c_[2 * np.pi * f / n, 0.3 * a, np.zeros(n)]
-    elif kind == "rotation":
-        cen = np.zeros((n, 3))
-        rvec = np.c_[0.2 * a, a, np.zeros(n)]
-    elif kind == "static":
-        cen = np.zeros((n, 3))
-        rvec = np.zeros((n, 3))
-    rot = rotation_from_rotvec(rvec)
-    x = rng.uniform([-4, 0, -3.5], [4, 3, 3.5], (n_pts, 3))
-    start = rng.integers(-30, n, n_pts)
-    life = rng.integers(15, 80, n_pts)
-    vis = (start[None] <= f[:, None]) & (f[:, None] < (start + life)[None])
-    fr, tr = np.nonzero(vis)
-    slides = rng.random(n_pts) < sliding
-    age = fr - np.maximum(start, 0)[tr]
-    drift = rng.normal(size=(n_pts, 3)) * 0.004
-    pos = x[tr] + np.where((slides[tr] & (age > 10))[:, None], drift[tr] * (age - 10)[:, None], 0.0)
-    pc = np.einsum("mji,mj->mi", rot[fr], pos - cen[fr])
-    b = pc / np.linalg.norm(pc, axis=1, keepdims=True)
-    b = b + rng.normal(0, noise_px * np.pi / width, b.shape)
-    return fr, tr, b / np.linalg.norm(b, axis=1, keepdims=True), rot, cen
+from synthetic_inputs import synthetic_tracks
 
 
 @pytest.mark.parametrize("kind", ["circle", "tumble"])
@@ -80,7 +48,6 @@ def test_reconstruct_cut_and_empty():
     assert empty.rotation_only and np.all(np.isfinite(empty.trajectory.rotations))
     single = reconstruct(np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3)), 1)
     assert len(single.trajectory) == 1
-
 
 
 def test_drifting_tracks_are_cut_into_consistent_pieces():

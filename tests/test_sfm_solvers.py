@@ -15,26 +15,7 @@ from panocomp.sfm.two_view import (
     rotation_from_bearings,
 )
 
-
-def room_points(n, rng):
-    x = rng.uniform(-4, 4, (n, 3))
-    x[:, 1] = rng.uniform(0.0, 3.0, n)
-    return x
-
-
-def bearings_of(points_cam):
-    return points_cam / np.linalg.norm(points_cam, axis=1, keepdims=True)
-
-
-def two_views(rng, r, t, n=600, noise=0.0, outliers=0.0):
-    """Camera 1 at the origin; camera 2 with X₁ = R X₂ + t; points around both, all directions."""
-    x = room_points(n, rng) - np.array([0, 1.5, 0])
-    b1 = bearings_of(x)
-    b2 = bearings_of((x - t) @ r)
-    b2 = bearings_of(b2 + rng.normal(0, noise, b2.shape))
-    bad = rng.random(n) < outliers
-    b2[bad] = bearings_of(rng.normal(size=(bad.sum(), 3)))
-    return x, b1, b2, bad
+from synthetic_inputs import bearings_of, room_points, two_views
 
 
 @pytest.mark.parametrize("outliers", [0.0, 0.5])

@@ -5,8 +5,7 @@ from panocomp.engine.geometry import rotation_angle, rotation_from_rotvec, umeya
 from panocomp.sfm.reconstruct import reconstruct
 from panocomp.sfm.two_view import estimate_relative_pose
 
-from test_sfm_reconstruct import synthetic_tracks
-from test_sfm_solvers import two_views
+from synthetic_inputs import synthetic_tracks, two_views
 
 
 def test_float32_bearings():

@@ -16,32 +16,12 @@ from panocomp.engine.errors import InputError
 from panocomp.engine.video import (ProjectionGuess, VideoInfo, VideoReader, VideoWriter, check_projection,
                           format_info, probe_video)
 
+from synthetic_inputs import index_of, pattern
+
 ALCATRAZ = Path("/work/shared/assets/video/alcatraz_walk_ricoh_640x322.mp4")
 
 
 # ---------------------------------------------------------------- synthetic videos
-
-
-def pattern(i: int, w: int = 128, h: int = 64) -> np.ndarray:
-    """Frame ``i``: its index as 8 black/white bars (top half), a gradient and a moving block."""
-    a = np.zeros((h, w, 3), np.uint8)
-    a[h // 2:, :, 0] = np.linspace(0, 255, w, dtype=np.uint8)[None, :]
-    a[h // 2:, :, 1] = np.linspace(0, 255, h - h // 2, dtype=np.uint8)[:, None]
-    x = (i * 5) % (w - 8)
-    a[h // 2 + 2:h // 2 + 10, x:x + 8, 2] = 255
-    bar = w // 8
-    for b in range(8):
-        if (i >> b) & 1:
-            a[:h // 2, b * bar:(b + 1) * bar] = 255
-    return a
-
-
-def index_of(frame: np.ndarray) -> int:
-    """Read the index bars back (robust to compression)."""
-    h, w = frame.shape[:2]
-    bar = w // 8
-    row = frame[h // 4]
-    return sum(1 << b for b in range(8) if row[b * bar + bar // 2].mean() > 128)
 
 
 def make_video(path: Path, n: int = 30, w: int = 128, h: int = 64, codec: str = "libx264",

@@ -43,7 +43,7 @@ def cmd_stabilise(args) -> int:
     from panocomp.lighting.stabilise import stabilise_video
 
     if _is_project(args.input):
-        from panocomp.lighting.stage import stabilisation_for_project
+        from panocomp.app.pipeline import stabilisation_for_project
 
         if args.trajectory or args.up or args.points:
             raise InputError("--trajectory, --up and --points are for a bare video; a project "
@@ -54,7 +54,7 @@ def cmd_stabilise(args) -> int:
     else:
         from panocomp.engine.geometry import read_tum
         from panocomp.engine.io import read_ply
-        from panocomp.lighting.stage import stabilisation_for_video
+        from panocomp.app.pipeline import stabilisation_for_video
 
         video = Path(args.input)
         if not video.is_file():
@@ -141,7 +141,7 @@ def _run_on_project(args, stage):
 
 
 def cmd_light(args) -> int:
-    from panocomp.lighting.stage import run_light
+    from panocomp.app.pipeline import run_light
 
     res = _run_on_project(args, run_light)
     _print_stage(res)
@@ -170,7 +170,7 @@ def _print_light_summary(res) -> None:
 
 
 def cmd_process(args) -> int:
-    from panocomp.lighting.stage import run_process
+    from panocomp.app.pipeline import run_process
 
     results = _run_on_project(args, run_process)
     for res in results:
@@ -297,7 +297,8 @@ def register(sub) -> None:
     s.add_argument("input", metavar="IN")
     s.add_argument("out", metavar="OUT.exr")
     s.add_argument("--method", default="auto", choices=ITM_METHODS,
-                   help="auto (the benchmark's winner, default), learned, classical or gamma")
+                   help="auto (default: what the benchmark chose, now blend), blend (learned × classical), "
+                        "learned, classical or gamma (inverse display curve only)")
     s.set_defaults(func=cmd_itm)
 
     s = sub.add_parser("settings", help="show or change a project's settings (probe segments, camera "

@@ -173,7 +173,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("demo", help="generate the built-in demo project (no downloads)")
     s.add_argument("dir", nargs="?", default=None,
-                   help="project folder (default: ~/.cache/panocomp/demo)")
+                   help="project folder (default: $XDG_DATA_HOME/panocomp/demo, else ~/.local/share/panocomp/demo)")
     s.add_argument("--force", action="store_true", help="regenerate even if it exists")
     s.add_argument("--no-process", action="store_true",
                    help="only build the project, do not run tracking and lighting on it")

@@ -29,6 +29,16 @@ def rgb_channels(img: np.ndarray) -> np.ndarray:
     return a
 
 
+def read_mask(path: str | os.PathLike) -> np.ndarray:
+    """(H, W) bool of a user's mask image (PNG/JPEG, any size; white = usable, black = masked)."""
+    import cv2
+
+    img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    if img is None:
+        raise InputError("cannot read mask image (expected PNG/JPEG, white = usable)", path)
+    return img > 127
+
+
 def read_image(path: str | os.PathLike) -> np.ndarray:
     """(H, W, 3) uint8 RGB for 8/16-bit images, float32 RGB for HDR and float images."""
     p = Path(path)

@@ -1,0 +1,82 @@
+"""Synthetic inputs shared by several test files: video frames that carry their index, and
+bearings of known room points seen by two views or along a camera path (ground truth known)."""
+import numpy as np
+
+from panocomp.engine.geometry import rotation_from_rotvec
+
+
+def pattern(i: int, w: int = 128, h: int = 64) -> np.ndarray:
+    """Frame ``i``: its index as 8 black/white bars (top half), a gradient and a moving block."""
+    a = np.zeros((h, w, 3), np.uint8)
+    a[h // 2:, :, 0] = np.linspace(0, 255, w, dtype=np.uint8)[None, :]
+    a[h // 2:, :, 1] = np.linspace(0, 255, h - h // 2, dtype=np.uint8)[:, None]
+    x = (i * 5) % (w - 8)
+    a[h // 2 + 2:h // 2 + 10, x:x + 8, 2] = 255
+    bar = w // 8
+    for b in range(8):
+        if (i >> b) & 1:
+            a[:h // 2, b * bar:(b + 1) * bar] = 255
+    return a
+
+
+def index_of(frame: np.ndarray) -> int:
+    """Read the index bars back (robust to compression)."""
+    h, w = frame.shape[:2]
+    bar = w // 8
+    row = frame[h // 4]
+    return sum(1 << b for b in range(8) if row[b * bar + bar // 2].mean() > 128)
+
+
+def room_points(n, rng):
+    x = rng.uniform(-4, 4, (n, 3))
+    x[:, 1] = rng.uniform(0.0, 3.0, n)
+    return x
+
+
+def bearings_of(points_cam):
+    return points_cam / np.linalg.norm(points_cam, axis=1, keepdims=True)
+
+
+def two_views(rng, r, t, n=600, noise=0.0, outliers=0.0):
+    """Camera 1 at the origin; camera 2 with X₁ = R X₂ + t; points around both, all directions."""
+    x = room_points(n, rng) - np.array([0, 1.5, 0])
+    b1 = bearings_of(x)
+    b2 = bearings_of((x - t) @ r)
+    b2 = bearings_of(b2 + rng.normal(0, noise, b2.shape))
+    bad = rng.random(n) < outliers
+    b2[bad] = bearings_of(rng.normal(size=(bad.sum(), 3)))
+    return x, b1, b2, bad
+
+
+def synthetic_tracks(kind, n=60, n_pts=1500, noise_px=0.3, width=1920, seed=0, sliding=0.0):
+    """Bearing tracks of random room points; ``sliding``: that share of the features slides over
+    its object (4 mm per frame, in a random direction) after its first 10 frames."""
+    rng = np.random.default_rng(seed)
+    f = np.arange(n)
+    a = np.pi * f / n
+    if kind == "circle":
+        cen = np.c_[1.2 * np.cos(a), np.full(n, 1.6), 1.2 * np.sin(a)]
+        rvec = np.c_[np.zeros(n), -a, np.zeros(n)]
+    elif kind == "tumble":   # rotates a full turn about a horizontal axis: points cross both poles
+        cen = np.c_[np.linspace(-1, 1, n), np.full(n, 1.6), 0.3 * np.sin(a)]
+        rvec = np.c_[2 * np.pi * f / n, 0.3 * a, np.zeros(n)]
+    elif kind == "rotation":
+        cen = np.zeros((n, 3))
+        rvec = np.c_[0.2 * a, a, np.zeros(n)]
+    elif kind == "static":
+        cen = np.zeros((n, 3))
+        rvec = np.zeros((n, 3))
+    rot = rotation_from_rotvec(rvec)
+    x = rng.uniform([-4, 0, -3.5], [4, 3, 3.5], (n_pts, 3))
+    start = rng.integers(-30, n, n_pts)
+    life = rng.integers(15, 80, n_pts)
+    vis = (start[None] <= f[:, None]) & (f[:, None] < (start + life)[None])
+    fr, tr = np.nonzero(vis)
+    slides = rng.random(n_pts) < sliding
+    age = fr - np.maximum(start, 0)[tr]
+    drift = rng.normal(size=(n_pts, 3)) * 0.004
+    pos = x[tr] + np.where((slides[tr] & (age > 10))[:, None], drift[tr] * (age - 10)[:, None], 0.0)
+    pc = np.einsum("mji,mj->mi", rot[fr], pos - cen[fr])
+    b = pc / np.linalg.norm(pc, axis=1, keepdims=True)
+    b = b + rng.normal(0, noise_px * np.pi / width, b.shape)
+    return fr, tr, b / np.linalg.norm(b, axis=1, keepdims=True), rot, cen
