@@ -74,7 +74,7 @@ def synth_maps() -> list[tuple[str, np.ndarray]]:
 PROCEDURAL_SUN_SEEDS = range(5000, 5060)   # tools/procedural_env.py skies; the trainer's seeds are < 5000
 
 
-def procedural_sun_errors(fn) -> dict:
+def procedural_sun_errors() -> dict:
     """Sun direction from the 8-bit LDR of hazy procedural skies with a known sun (an aureole
     30–3000× the sky, clouds, hills or buildings); only skies whose sun disc is visible count."""
     import math
@@ -83,6 +83,7 @@ def procedural_sun_errors(fn) -> dict:
     from procedural_env import outdoor_with_sun
 
     from panocomp.engine.geometry import angular_distance, bearing_to_pixel
+    from panocomp.lighting.key_light import estimate_key_light
 
     errs, missed = [], 0
     for seed in PROCEDURAL_SUN_SEEDS:
@@ -93,21 +94,13 @@ def procedural_sun_errors(fn) -> dict:
         u, v = bearing_to_pixel(sun, 1024, 512)
         if not lum[int(v), int(u) % 1024] > 20 * np.median(lum[:256]):
             continue                                 # behind a hill or a cloud: not a clear sun
-        res = fn(make_ldr(hdr))
+        res = estimate_key_light(make_ldr(hdr))
         missed += not res                            # a miss counts as 180° off
         errs.append(float(np.degrees(angular_distance(res[0].direction, sun))) if res else 180.0)
     e = np.array(errs)
     return {"n": len(errs), "none_found": missed, "median_deg": float(np.median(e)),
             "p75_deg": float(np.percentile(e, 75)), "share_over_5deg": float(np.mean(e > 5.0)),
             "seeds": [PROCEDURAL_SUN_SEEDS.start, PROCEDURAL_SUN_SEEDS.stop - 1]}
-
-
-def key_light_fn():
-    try:
-        from panocomp.lighting.key_light import estimate_key_light  # another engineer's module
-    except Exception:
-        return None
-    return estimate_key_light
 
 
 def sun_dir_gt(hdr: np.ndarray) -> np.ndarray:
@@ -123,32 +116,20 @@ def sun_dir_gt(hdr: np.ndarray) -> np.ndarray:
     return v / np.linalg.norm(v)
 
 
-def sun_error(fn, est: np.ndarray, gt: np.ndarray):
-    if fn is None:
-        return None
-    try:
-        res = fn(est)
-        if isinstance(res, (list, tuple)):
-            if not res:
-                return "none found"
-            res = res[0]
-        d = None
-        for attr in ("direction", "dir", "bearing"):
-            if hasattr(res, attr):
-                d = np.asarray(getattr(res, attr), float)
-                break
-            if isinstance(res, dict) and attr in res:
-                d = np.asarray(res[attr], float)
-                break
-        if d is None:
-            d = np.asarray(res, float)
-        d = d.reshape(-1)[:3]
-        g = sun_dir_gt(gt)
-        from panocomp.engine.geometry import angular_distance
+def sun_error(est: np.ndarray, gt: np.ndarray):
+    """Degrees between the key light found in ``est`` and the true sun, "none found", or None
+    for an image the key light refuses (nothing to find in it)."""
+    from panocomp.engine.errors import InputError
+    from panocomp.engine.geometry import angular_distance
+    from panocomp.lighting.key_light import estimate_key_light
 
-        return float(np.degrees(angular_distance(d / np.linalg.norm(d), g)))
-    except Exception:
+    try:
+        lights = estimate_key_light(est)
+    except InputError:
         return None
+    if not lights:
+        return "none found"
+    return float(np.degrees(angular_distance(lights[0].direction, sun_dir_gt(gt))))
 
 
 def run(methods: list[str], use_synth: bool) -> dict:
@@ -159,20 +140,19 @@ def run(methods: list[str], use_synth: bool) -> dict:
     if use_synth:
         maps += synth_maps()
     held = set(holdout())
-    kl = key_light_fn()
     rows = []
     sun_ldr = {}       # the light stage's path: the key light of the 8-bit frame itself
     for name, gt in maps:
         ldr = make_ldr(gt)
         if name in SUN_SCENES:
-            sun_ldr[name] = sun_error(kl, ldr, gt)
+            sun_ldr[name] = sun_error(ldr, gt)
         for m in methods:
             recover_hdr(ldr[:64, :128], m)               # warm up (session load) outside the timing
             t0 = time.perf_counter()
             est = recover_hdr(ldr, m)
             dt = time.perf_counter() - t0
             err = lighting_errors(est, gt)
-            sun = sun_error(kl, est, gt) if name in SUN_SCENES else None
+            sun = sun_error(est, gt) if name in SUN_SCENES else None
             row = {"map": name, "method": m, "heldout": name in held or name.startswith("synth_"),
                    "real": not name.startswith("synth_"), "size": [int(gt.shape[1]), int(gt.shape[0])],
                    "seconds": dt, "sun_error_deg": sun, **err}
@@ -195,12 +175,12 @@ def run(methods: list[str], use_synth: bool) -> dict:
         ts = [r["seconds"] for r in rows if r["method"] == m and r["size"] == [1024, 512]]
         summary[m]["seconds_per_1024x512"] = float(np.median(ts)) if ts else None
     found = [v for v in sun_ldr.values() if isinstance(v, float)]
-    procedural = procedural_sun_errors(kl) if kl is not None and use_synth else None
+    procedural = procedural_sun_errors() if use_synth else None
     return {"schema_version": 1, "machine": machine(), "holdout": sorted(held),
             "sun_from_ldr": {"per_map": sun_ldr, "median": float(np.median(found)) if found else "n/a",
                              "procedural": procedural},
             "ldr": "median Rec.709 luminance → 0.18, clip to [0, 1], sRGB OETF, 8 bit",
-            "key_light": "lighting.key_light.estimate_key_light" if kl else "n/a (module absent)",
+            "key_light": "lighting.key_light.estimate_key_light",
             "summary": summary, "rows": rows}
 
 

@@ -19,6 +19,7 @@ from pydantic_core import PydanticCustomError
 from panocomp.engine.errors import InputError
 from panocomp.engine.geometry import bearing_to_pixel
 from panocomp.engine.io import json_safe
+from panocomp.engine.schema import error_line
 
 WIDE_GLARE_DEG = 15.0         # LDR: a clipped core wider than this hides where in it the light is
 USER_ANGULAR_RADIUS_DEG = 0.27  # a user light without a radius: the sun's
@@ -134,7 +135,7 @@ class Light:
         try:
             entry = LightEntry.model_validate(d)
         except ValidationError as exc:
-            raise InputError("; ".join(_error_text(where, e) for e in exc.errors())) from None
+            raise InputError(error_line(exc, (where,))) from None
         return entry.to_light(image_size)
 
 
@@ -240,12 +241,6 @@ class LightEntry(BaseModel):
                      patch_edge_level=self.patch_edge_level, radiant_intensity=arr(self.radiant_intensity),
                      intensity_source=self.intensity_source, intensity_measured=self.intensity_measured,
                      extra={k: v for k, v in (self.model_extra or {}).items() if k not in self.RECOMPUTED})
-
-
-def _error_text(where: str, err: dict) -> str:
-    path = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in err["loc"])
-    what = "is required" if err["type"] == "missing" else err["msg"]
-    return f"{where}{path}: {what}"
 
 
 __all__ = ["Light", "LightEntry", "WIDE_GLARE_DEG", "RADIANT_INTENSITY_NOTE"]

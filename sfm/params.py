@@ -13,6 +13,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationErr
 from pydantic_core import PydanticCustomError
 
 from panocomp.engine.errors import InputError
+from panocomp.engine.schema import error_line
 
 DEFAULT_WORKING_WIDTH = 512
 """Equirect width the track stage decodes and tracks at: the fastest point of the benchmark's
@@ -45,12 +46,7 @@ class Parameters(BaseModel):
 
     @classmethod
     def _input_error(cls, exc: ValidationError) -> InputError:
-        def one(err: dict) -> str:
-            what = "unknown field" if err["type"] == "extra_forbidden" else err["msg"]
-            path = ".".join(str(p) for p in err["loc"])
-            return f"{path}: {what}" if path else what
-
-        return InputError(f"{cls.label}: " + "; ".join(one(e) for e in exc.errors()))
+        return InputError(f"{cls.label}: {error_line(exc)}")
 
     def to_dict(self) -> dict:
         return self.model_dump()

@@ -133,10 +133,10 @@ def test_light_stage_outputs_in_the_levelled_world(processed, capsys):
     assert rep["probes"] == 2 and rep["lights"] == 1
     for path in res.path.rglob("*.json"):
         json.loads(path.read_text(), parse_constant=lambda c: pytest.fail(f"{path}: {c}"))
-    from panocomp.app.cli.lighting import _print_light_summary
+    from panocomp.app.cli.lighting import print_light_summary
 
     capsys.readouterr()
-    _print_light_summary(res)            # what `panocomp light` prints: direction and intensity
+    print_light_summary(res)            # what `panocomp light` prints: direction and intensity
     out = capsys.readouterr().out
     assert "sun: direction" in out and "intensity (RGB)" in out
 

@@ -145,11 +145,11 @@ def cmd_light(args) -> int:
 
     res = _run_on_project(args, run_light)
     _print_stage(res)
-    _print_light_summary(res)
+    print_light_summary(res)
     return 0
 
 
-def _print_light_summary(res) -> None:
+def print_light_summary(res) -> None:
     rep = res.summary or {}
     if rep:
         print(f"  up: {rep.get('up_source')}; {rep.get('probes')} probe(s); "
@@ -175,7 +175,7 @@ def cmd_process(args) -> int:
     results = _run_on_project(args, run_process)
     for res in results:
         _print_stage(res)
-    _print_light_summary(results[-1])
+    print_light_summary(results[-1])
     return 0
 
 

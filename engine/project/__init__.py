@@ -16,8 +16,8 @@ from .model import (
     PerspectiveView,
     SceneObject,
     Settings,
-    validated,
 )
+from ..schema import validated
 from .storage import Project, create_project, load_project, restore_backup, save_project
 
 __all__ = [

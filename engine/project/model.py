@@ -1,10 +1,9 @@
 """The schema of ``project.json``, declared: its settings, export block, scene objects and keyframes.
 
 Users hand-edit these files, so an invalid one is reported as one line that names the field
-(``objects[2].keyframes[0].rotation: expected 4 numbers, got 3``): :func:`validated` turns
-pydantic's ValidationError into that :class:`~panocomp.engine.errors.InputError`. Every model keeps
-the keys it does not know (``model_extra``) and writes them back, so a file touched by a newer
-panocomp of the same schema loses nothing. Free-form values (``video_info``, user lights, unknown
+(``objects[2].keyframes[0].rotation: expected 4 numbers, got 3``: engine.schema.validated).
+Every model keeps the keys it does not know (``model_extra``) and writes them back, so a file
+touched by a newer panocomp of the same schema loses nothing. Free-form values (``video_info``, user lights, unknown
 keys) must be plain JSON with finite numbers; their objects are written with sorted keys, so the
 file's bytes depend only on its content.
 
@@ -13,14 +12,13 @@ Where the file lives and how it is read and written: :mod:`.storage`.
 from __future__ import annotations
 
 import math
-import os
 from datetime import datetime
-from typing import Annotated, Any, Literal, TypeVar, get_args
+from typing import Annotated, Any, Literal, get_args
 
 from pydantic import (AfterValidator, AllowInfNan, BaseModel, BeforeValidator, ConfigDict, Field,
-                      PlainSerializer, Strict, ValidationError, model_serializer, model_validator)
+                      PlainSerializer, Strict, model_serializer, model_validator)
 
-from ..errors import InputError
+from ..schema import FieldError, describe
 from ..geometry.rotations import quat_canonical
 
 SCHEMA_VERSION = 1
@@ -32,86 +30,6 @@ LevelMode = Literal["auto", "ground", "vertical_lines", "camera"]
 """Where the horizon comes from (lighting/levelling.py)."""
 ITM_METHODS: tuple[str, ...] = get_args(ItmMethod)
 LEVEL_MODES: tuple[str, ...] = get_args(LevelMode)
-
-
-# --------------------------------------------------------------------------------------------
-# the one-line error
-
-
-class _FieldError(ValueError):
-    """A check over a whole list or model that names the field it found wrong below it."""
-
-    def __init__(self, loc: tuple[str | int, ...], message: str):
-        super().__init__(message)
-        self.loc = loc
-
-
-def _describe(v: Any) -> str:
-    if v is None:
-        return "null"
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return f"a string {v[:40]!r}" + ("…" if len(v) > 40 else "")
-    if isinstance(v, (list, tuple)):
-        return f"a list of {len(v)}"
-    if isinstance(v, dict):
-        return "an object"
-    if isinstance(v, float) and not math.isfinite(v):
-        return "NaN" if math.isnan(v) else ("Infinity" if v > 0 else "-Infinity")
-    text = repr(v)
-    return text if len(text) <= 40 else text[:40] + "…"
-
-
-_EXPECTED = {"float_type": "a number", "int_type": "a whole number", "string_type": "a string",
-             "bool_type": "true or false", "list_type": "a list", "dict_type": "an object",
-             "model_type": "an object"}
-_BOUNDS = {"greater_than_equal": ("at least", "ge"), "greater_than": ("greater than", "gt"),
-           "less_than_equal": ("at most", "le"), "less_than": ("less than", "lt"),
-           "multiple_of": ("a multiple of", "multiple_of")}
-
-
-def _message(error: dict) -> str:
-    kind, ctx, got = error["type"], error.get("ctx", {}), _describe(error.get("input"))
-    if kind == "missing":
-        return "missing"
-    if kind in _EXPECTED:
-        return f"expected {_EXPECTED[kind]}, got {got}"
-    if kind in _BOUNDS:
-        words, bound = _BOUNDS[kind]
-        return f"must be {words} {ctx[bound]:g}, got {got}"
-    if kind == "finite_number":
-        return f"must be finite, got {got}"
-    if kind in ("too_short", "too_long"):  # only the fixed-length vectors have a length
-        return f"expected {ctx.get('min_length', ctx.get('max_length'))} numbers, " \
-               f"got {ctx['actual_length']}"
-    if kind == "literal_error":
-        return f"unknown value {error['input']!r}; valid: {ctx['expected']}"
-    if kind == "value_error":
-        return str(ctx["error"])
-    return error["msg"]
-
-
-def _field_path(loc: tuple[str | int, ...]) -> str:
-    """``("objects", 2, "keyframes", 0, "time")`` → ``objects[2].keyframes[0].time``."""
-    return "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in loc).lstrip(".")
-
-
-M = TypeVar("M", bound=BaseModel)
-
-
-def validated(model: type[M], data: Any, file: str | os.PathLike,
-              where: tuple[str | int, ...] = ()) -> M:
-    """``model.model_validate(data)``, its first error raised as the one line a user reads:
-    ``InputError("settings.max_lights: must be at most 8, got 50", file)``. ``where`` is the
-    path of ``data`` inside the file (``("settings",)`` when only the settings are checked)."""
-    try:
-        return model.model_validate(data)
-    except ValidationError as exc:
-        error = exc.errors(include_url=False)[0]
-        cause = error.get("ctx", {}).get("error")
-        loc = where + tuple(error["loc"]) + (cause.loc if isinstance(cause, _FieldError) else ())
-        raise InputError(f"{_field_path(loc) or 'top level'}: {_message(error)}", file) from None
 
 
 # --------------------------------------------------------------------------------------------
@@ -166,17 +84,17 @@ def _asset(s: str) -> str:
 def _plain_json(v: Any, loc: tuple[str | int, ...] = ()) -> Any:
     """A free-form value as JSON can hold it: finite numbers, string keys."""
     if isinstance(v, float) and not math.isfinite(v):
-        raise _FieldError(loc, f"must be finite, got {_describe(v)}")
+        raise FieldError(loc, f"must be finite, got {describe(v)}")
     if isinstance(v, dict):
         for k, x in v.items():
             if not isinstance(k, str):
-                raise _FieldError(loc, f"object keys must be strings, got {_describe(k)}")
+                raise FieldError(loc, f"object keys must be strings, got {describe(k)}")
             _plain_json(x, loc + (k,))
     elif isinstance(v, (list, tuple)):
         for i, x in enumerate(v):
             _plain_json(x, loc + (i,))
     elif not (v is None or isinstance(v, (bool, int, float, str))):
-        raise _FieldError(loc, f"not a JSON value ({type(v).__name__})")
+        raise FieldError(loc, f"not a JSON value ({type(v).__name__})")
     return v
 
 
@@ -245,7 +163,7 @@ def _increasing_times(keyframes: list[Keyframe]) -> list[Keyframe]:
     for i in range(1, len(keyframes)):
         before, t = keyframes[i - 1].time, keyframes[i].time
         if t <= before:
-            raise _FieldError((i, "time"), f"{t!r} s is not after keyframes[{i - 1}].time "
+            raise FieldError((i, "time"), f"{t!r} s is not after keyframes[{i - 1}].time "
                                            f"{before!r} s (keyframes must be in increasing time order)")
     return keyframes
 
@@ -311,13 +229,13 @@ class ExportSettings(Document):
     @model_validator(mode="after")
     def _frames_in_order(self):
         if self.out_frame is not None and self.out_frame < self.in_frame:
-            raise _FieldError(("out_frame",), f"{self.out_frame} is before in_frame {self.in_frame}")
+            raise FieldError(("out_frame",), f"{self.out_frame} is before in_frame {self.in_frame}")
         return self
 
 
 class _UserLight(Document):
     """What project.json requires of a user light; the rest (position, intensity, kind …) is
-    read by lighting.key_light.Light.from_dict, so the entry itself stays a plain dict."""
+    read by lighting.light.Light.from_dict, so the entry itself stays a plain dict."""
 
     direction: Vec3                       # towards the light
 
@@ -375,7 +293,7 @@ class ProjectDocument(Document):
             for i, o in enumerate(self.objects):
                 value = getattr(o, attr)
                 if value and value in seen:
-                    raise _FieldError(("objects", i, attr), f"duplicate {attr} {value!r} "
+                    raise FieldError(("objects", i, attr), f"duplicate {attr} {value!r} "
                                                             f"(objects[{seen[value]}] has it too)")
                 seen.setdefault(value, i)
         return self

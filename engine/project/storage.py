@@ -17,7 +17,8 @@ from pydantic import PrivateAttr
 
 from ..atomic import atomic_write_bytes, atomic_write_text
 from ..errors import InputError
-from .model import SCHEMA_VERSION, ProjectDocument, SceneObject, validated
+from ..schema import validated
+from .model import SCHEMA_VERSION, ProjectDocument, SceneObject
 
 PROJECT_FILE = "project.json"
 BACKUP_SUFFIX = ".bak"

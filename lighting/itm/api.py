@@ -14,9 +14,10 @@ from pathlib import Path
 import numpy as np
 
 from panocomp.engine.errors import InputError
+from panocomp.engine.project import ITM_METHODS
 from panocomp.engine.io.image import HDR_EXTENSIONS
 
-METHODS = ("auto", "blend", "learned", "classical", "gamma")
+METHODS = ITM_METHODS          # the names project.json accepts (engine.project.model.ItmMethod)
 # blend = learned^w · classical^(1−w) per pixel (the same inverse sRGB outside the saturated pixels);
 # w by 5-fold cross-validation on the training maps (tools/itm_blend_cv.py: models trained without
 # a fold's maps score those; median diffuse si-RMSE + median shadow-share error over the 10
