@@ -15,6 +15,7 @@ import pytest
 from panocomp.engine.errors import InputError
 from panocomp.engine.video import (ProjectionGuess, VideoInfo, VideoReader, VideoWriter, check_projection,
                           format_info, probe_video)
+from panocomp.engine.video.probe import scan_video
 
 from synthetic_inputs import index_of, pattern
 
@@ -139,18 +140,18 @@ def test_first_pts_not_zero(tmp_path, ext):
     assert info.frame_count == 20
     seq = sequential(path)
     assert [index_of(f) for f in seq] == list(range(20))
+    assert scan_video(path).pts[0] > 0  # the container really starts late
     with VideoReader(path) as r:
-        assert r._scan.pts[0] > 0  # the container really starts late
         for k in [0, 19, 5, 6, 7, 13, 2]:
             assert np.array_equal(r.read(k), seq[k]), k
 
 
 def test_edit_list_skipping_frames(tmp_path):
     """An MP4 edit list that starts 5 frames in (a stream-copied cut): those frames do not exist."""
-    from panocomp.engine.video.spherical_metadata import _read_moov
+    from panocomp.engine.video.spherical_metadata import read_moov
 
     src = make_video(tmp_path / "e.mp4", n=30, gop=8)
-    parsed = _read_moov(src)
+    parsed = read_moov(src)
     elst = parsed.tree.first(b"trak").first(b"edts").first(b"elst")
     assert elst.payload[0] == 0 and struct.unpack_from(">I", elst.payload, 4)[0] == 1
     media_time = struct.unpack_from(">i", elst.payload, 12)[0]
@@ -387,9 +388,9 @@ def _audio_only(path: Path, codec: str) -> Path:
 
 def _zero_sample_mp4(src: Path, dst: Path) -> Path:
     """A real MP4 whose video track lists no samples (a stream with zero frames)."""
-    from panocomp.engine.video.spherical_metadata import _read_moov
+    from panocomp.engine.video.spherical_metadata import read_moov
 
-    parsed = _read_moov(src)
+    parsed = read_moov(src)
     stbl = parsed.tree.first(b"trak").first(b"mdia").first(b"minf").first(b"stbl")
     for box in stbl.children:
         if box.type in (b"stts", b"stss", b"stsc", b"stco", b"ctts"):

@@ -13,7 +13,7 @@ import pytest
 from panocomp.engine.errors import InputError
 from panocomp.engine.video import (VideoReader, VideoWriter, inject_spherical_metadata, probe_video,
                           read_spherical_metadata)
-from panocomp.engine.video.spherical_metadata import SPHERICAL_UUID, Box, _read_moov, _shift_offsets
+from panocomp.engine.video.spherical_metadata import SPHERICAL_UUID, Box, read_moov, shift_chunk_offsets
 
 ALCATRAZ = Path("/work/shared/assets/video/alcatraz_walk_ricoh_640x322.mp4")
 V1_EXPECTED = {"Spherical": "true", "Stitched": "true", "StitchingSoftware": "panocomp",
@@ -197,7 +197,7 @@ def test_inject_in_place_replaces_not_duplicates(tmp_path):
 def test_co64_and_64bit_moov_size(tmp_path):
     """A moov-first file rewritten with co64 offsets and a 64-bit moov header still tags right."""
     plain = plain_mp4(tmp_path / "p.mp4", options={"movflags": "faststart"})
-    parsed = _read_moov(plain)
+    parsed = read_moov(plain)
     tree = parsed.tree
     stbl = tree.first(b"trak").first(b"mdia").first(b"minf").first(b"stbl")
     stco = stbl.first(b"stco")
@@ -228,7 +228,7 @@ def test_stco_widens_to_co64_when_offsets_overflow():
     moov = Box(b"moov", children=[Box(b"trak", children=[Box(b"mdia", children=[
         Box(b"minf", children=[Box(b"stbl", children=[stco])])])])])
     original = {id(stco): (stco.type, stco.payload)}
-    _shift_offsets(moov, original, threshold=1000, delta=0x200)
+    shift_chunk_offsets(moov, original, threshold=1000, delta=0x200)
     assert stco.type == b"co64"
     assert struct.unpack_from(">2Q", stco.payload, 8) == (100, 0xFFFFFF00 + 0x200)
 

@@ -174,7 +174,7 @@ def _trak_handler(trak_body: bytes) -> bytes | None:
     return None
 
 
-def _read_moov(path: Path) -> _Moov:
+def read_moov(path: Path) -> _Moov:
     try:
         file_size = path.stat().st_size
         with open(path, "rb") as fh:
@@ -244,7 +244,7 @@ def read_spherical_metadata(path: str | os.PathLike) -> dict:
     :class:`InputError` for a missing file or one that is not MP4/MOV.
     """
     path = Path(path)
-    moov = _read_moov(path).tree
+    moov = read_moov(path).tree
     out: dict = {}
     for trak in _video_traks(moov):
         for box in trak.find(b"uuid"):
@@ -357,7 +357,7 @@ def _chunk_offset_boxes(moov: Box) -> list[Box]:
     return out
 
 
-def _shift_offsets(moov: Box, original: dict[int, tuple[bytes, bytes]], threshold: int, delta: int) -> None:
+def shift_chunk_offsets(moov: Box, original: dict[int, tuple[bytes, bytes]], threshold: int, delta: int) -> None:
     """Set every chunk offset >= ``threshold`` (data behind moov) to original + ``delta``."""
     for box in _chunk_offset_boxes(moov):
         src_type, src_payload = original[id(box)]
@@ -405,7 +405,7 @@ def _patch_fragments(fh: BinaryIO, top: list[_TopBox], moov: _TopBox, delta: int
 def _build(path_in: Path, stereo: str) -> tuple[_Moov, bytes, int]:
     if stereo not in STEREO_MODES:
         raise UsageError(f"stereo must be one of {sorted(STEREO_MODES)}, not {stereo!r}")
-    parsed = _read_moov(path_in)
+    parsed = read_moov(path_in)
     moov_box = parsed.moov
     tree = parsed.tree
     original = {id(b): (b.type, b.payload) for b in _chunk_offset_boxes(tree)}
@@ -414,7 +414,7 @@ def _build(path_in: Path, stereo: str) -> tuple[_Moov, bytes, int]:
     old_len = moov_box.size
     delta = 0
     for _ in range(4):  # widening stco -> co64 grows moov again; converges in <= 2 rounds
-        _shift_offsets(tree, original, threshold, delta)
+        shift_chunk_offsets(tree, original, threshold, delta)
         new = tree.to_bytes()
         if len(new) - old_len == delta:
             break
