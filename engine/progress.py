@@ -6,12 +6,15 @@ step and never writes a half result (outputs are written to temp files and renam
 """
 from __future__ import annotations
 
+import sys
 import threading
-from typing import Callable
+import time
+from typing import Callable, TextIO
 
 from .errors import Cancelled
 
 Listener = Callable[[str, float, float, str], None]
+LOG_INTERVAL_S = 5.0   # seconds between a stage's progress lines when stderr is not a terminal
 
 
 class Progress:
@@ -52,19 +55,39 @@ def report(progress: Progress | None, done: float, total: float, text: str = "")
 
 
 class TqdmListener:
-    """Shows one tqdm bar per stage on stderr (the command line's face of :class:`Progress`)."""
+    """The command line's face of :class:`Progress`: one tqdm bar per stage on a terminal; on
+    anything else (a log file, a pipe, CI) a plain line per stage every ``interval`` seconds and
+    when it ends (``track: 40 % (120/300) tracking``), not hundreds of bar redraws."""
 
-    def __init__(self, disable: bool = False):
+    def __init__(self, disable: bool = False, stream: TextIO | None = None,
+                 interval: float = LOG_INTERVAL_S, clock: Callable[[], float] = time.monotonic):
         self._bars: dict[str, object] = {}
+        self._logged: dict[str, float] = {}      # stage → when its last line was printed
         self._disable = disable
+        self._stream = stream
+        self._interval = interval
+        self._clock = clock
+
+    @property
+    def stream(self) -> TextIO:
+        return self._stream if self._stream is not None else sys.stderr
 
     def __call__(self, stage: str, done: float, total: float, text: str) -> None:
+        if self._disable:
+            return
+        isatty = getattr(self.stream, "isatty", None)
+        if isatty is not None and isatty():
+            self._draw(stage, done, total, text)
+        else:
+            self._log(stage, done, total, text)
+
+    def _draw(self, stage: str, done: float, total: float, text: str) -> None:
         from tqdm import tqdm
 
         bar = self._bars.get(stage)
         if bar is None:
             bar = tqdm(total=total, desc=stage or "working", unit="", leave=False,
-                       disable=self._disable, dynamic_ncols=True)
+                       dynamic_ncols=True, file=self.stream)
             self._bars[stage] = bar
         bar.total = total
         bar.n = done
@@ -75,7 +98,31 @@ class TqdmListener:
             bar.close()
             del self._bars[stage]
 
+    def _log(self, stage: str, done: float, total: float, text: str) -> None:
+        now = self._clock()
+        finished = done >= total
+        last = self._logged.get(stage)
+        if last is not None and now - last < self._interval and not finished:
+            return
+        print(progress_line(stage, done, total, text), file=self.stream, flush=True)
+        if finished:
+            self._logged.pop(stage, None)
+        else:
+            self._logged[stage] = now
+
     def close(self) -> None:
         for bar in self._bars.values():
             bar.close()
         self._bars.clear()
+        self._logged.clear()
+
+
+def progress_line(stage: str, done: float, total: float, text: str = "") -> str:
+    """``track: 40 % (120/300) tracking``: one stage's progress as a line of a log."""
+    count = f"{_number(done)}/{_number(total)}"
+    head = f"{stage or 'working'}: " + (f"{100.0 * done / total:.0f} % ({count})" if total > 0 else count)
+    return f"{head} {text}" if text else head
+
+
+def _number(x: float) -> str:
+    return str(int(x)) if float(x).is_integer() else f"{x:.3g}"
