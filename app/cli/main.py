@@ -183,6 +183,9 @@ def build_parser() -> argparse.ArgumentParser:
     from . import lighting as cli_lighting
 
     cli_lighting.register(sub)
+    from . import scene as cli_scene
+
+    cli_scene.register(sub)
     return p
 
 
