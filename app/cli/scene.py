@@ -128,10 +128,11 @@ def register(sub) -> None:
     where = s.add_mutually_exclusive_group()
     where.add_argument("--at", type=xyz, metavar="X,Y,Z", help="the model's origin at this point")
     where.add_argument("--on-ground", action="store_true",
-                       help="rest its lowest point on the ground plane in front of the camera "
-                            "(the default once `panocomp process` found the floor)")
+                       help="rest the lowest point of its bounding box on the ground plane, 1.5 "
+                            "camera heights ahead of the camera (the default once `panocomp process` "
+                            "found the floor)")
     s.add_argument("--pixel", type=_numbers(2, "U,V"), metavar="U,V",
-                   help="with --on-ground: under the ray through this point of the frame (continuous "
+                   help="on the ground under the ray through this point of the frame (continuous "
                         "pixel coordinates of the video: column i's centre is i + 0.5)")
     s.add_argument("--frame", type=_frame, default=0, metavar="N",
                    help="with --on-ground: the frame whose camera places it (default 0)")

@@ -221,6 +221,10 @@ def add_object(project, model: str | Path, *, at: Sequence[float] | None = None,
     if not (scale > 0 and np.isfinite(scale)):
         raise UsageError(f"the scale must be a positive number, got {scale}")
     path, asset = _load_model(model)
+    try:
+        bounds = asset.bounds()
+    except ValueError:
+        raise InputError("the model's default scene draws no triangles", path) from None
     world = scene_world(project)
     rotation = [0.0, 0.0, 0.0, 1.0] if rotation is None else _floats(rotation)
     scale3 = [float(scale / (world.metres_per_unit or 1.0) if world else scale)] * 3
@@ -228,7 +232,7 @@ def add_object(project, model: str | Path, *, at: Sequence[float] | None = None,
         on_ground = world is not None and world.floor_y is not None
     if on_ground or pixel is not None:
         point = ground_point(project, world, frame, pixel)
-        position = resting_position(asset.bounds(), rotation, scale3, point)
+        position = resting_position(bounds, rotation, scale3, point)
         where = (f"on the ground under pixel {pixel[0]:g},{pixel[1]:g} of frame {frame}"
                  if pixel is not None else f"on the ground in front of the camera of frame {frame}")
     elif at is not None:
