@@ -1,4 +1,5 @@
-"""The one geometry module (see docs/conventions.md): equirect mapping, rotations, poses, ray intersection."""
+"""The one geometry module (see docs/conventions.md): equirect and perspective mapping, rotations, poses,
+ray intersection."""
 from .equirect import (
     bearing_to_lonlat,
     bearing_to_pixel,
@@ -9,6 +10,7 @@ from .equirect import (
     row_solid_angles,
     sample_equirect,
 )
+from .perspective import bearing_to_perspective, perspective_grid_bearings, perspective_to_bearing, view_rotation
 from .rotations import (
     angular_distance,
     chord_error,

@@ -1,0 +1,49 @@
+"""The camera response the objects go through, and compositing them over a frame.
+
+The probes' HDR was recovered by inverting the sRGB curve for every unclipped pixel
+(lighting.itm: ``lin = srgb_eotf(code / 255)``), so the forward response that puts an object's
+linear radiance on the video's 8-bit scale is the sRGB curve: a white diffuse object lit by the
+probe then encodes like a white wall of the video. Compositing happens in that same linear light:
+``C = O_premultiplied + (1 − α) · B`` (α = coverage), so anti-aliased edges mix as light does.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from panocomp.engine.synth.tone import srgb_eotf, srgb_oetf
+
+_DECODE = srgb_eotf(np.arange(256) / 255.0).astype(np.float32)
+
+
+def encode_like_footage(linear_rgb: np.ndarray) -> np.ndarray:
+    """uint8 code values of linear radiance (map units), as the camera would have recorded them."""
+    y = np.clip(np.asarray(linear_rgb, np.float32), 0.0, 1.0)
+    return np.clip(np.round(255.0 * srgb_oetf(y)), 0, 255).astype(np.uint8)
+
+
+def decode_footage(codes: np.ndarray) -> np.ndarray:
+    """float32 linear radiance of uint8 code values (what the ITM assumed for unclipped pixels)."""
+    return _DECODE[np.asarray(codes, np.uint8)]
+
+
+def composite_over(objects: np.ndarray, frame: np.ndarray) -> np.ndarray:
+    """The frame (H, W, 3) uint8 with premultiplied linear RGBA ``objects`` (H, W, 4) over it.
+
+    Pixels no object covers (α = 0, RGB 0) come back exactly as given. The differential plane
+    pass (the object's shadow on the ground) will add its change to the background here, before
+    the objects go over it.
+    """
+    obj = np.asarray(objects, np.float32)
+    frame = np.asarray(frame)
+    if obj.shape[:2] != frame.shape[:2] or obj.shape[2] != 4:
+        raise ValueError(f"objects {obj.shape} do not match the frame {frame.shape}")
+    alpha = obj[..., 3:4]
+    covered = alpha[..., 0] > 0.0
+    out = frame[..., :3].copy()
+    if np.any(covered):
+        lin = obj[covered, :3] + (1.0 - alpha[covered]) * decode_footage(frame[covered, :3])
+        out[covered] = encode_like_footage(lin)
+    return out
+
+
+__all__ = ["encode_like_footage", "decode_footage", "composite_over"]

@@ -1,0 +1,104 @@
+"""A glTF asset on the GPU: vertex and index buffers per primitive, textures per image (sRGB or linear
+as the material slot says), the materials as the shader's uniforms. Built from the plain numpy
+``engine.gltf`` records (``GltfAsset``), so the reader never touches GL."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+GL_SRGB8_ALPHA8 = 0x8C43
+GL_NEAREST = 9728
+TEXTURE_SLOTS = ("base_color_texture", "metallic_roughness_texture", "normal_texture", "occlusion_texture",
+                 "emissive_texture")
+SRGB_SLOTS = frozenset({"base_color_texture", "emissive_texture"})
+ALPHA_MODES = {"OPAQUE": 0, "MASK": 1, "BLEND": 2}
+# (attribute, GL format, shader input); joints go up as floats (exact below 2^24)
+ATTRIBUTES = (("positions", "3f", "in_position"), ("normals", "3f", "in_normal"), ("tangents", "4f", "in_tangent"),
+              ("uv0", "2f", "in_uv0"), ("uv1", "2f", "in_uv1"), ("colours", "4f", "in_colour"),
+              ("joints", "4f", "in_joints"), ("weights", "4f", "in_weights"))
+
+
+@dataclass
+class GpuPrimitive:
+    vao: Any
+    buffers: list
+    material: Any                # an engine.gltf Material
+    has_tangents: bool
+    has_colours: bool
+    centroid: np.ndarray         # model space, for sorting blended primitives
+    double_sided: bool
+    blend: bool
+
+
+@dataclass
+class AssetHandle:
+    """What ``Renderer.load_asset`` returns: the asset and its GPU objects (release with the renderer)."""
+
+    asset: Any
+    primitives: dict[tuple[int, int], GpuPrimitive] = field(default_factory=dict)
+    textures: dict[tuple[int, bool, bool], Any] = field(default_factory=dict)
+    rest_bounds: tuple[np.ndarray, np.ndarray] | None = None
+
+    def release(self) -> None:
+        for prim in self.primitives.values():
+            prim.vao.release()
+            for b in prim.buffers:
+                b.release()
+        for tex in self.textures.values():
+            tex.release()
+        self.primitives.clear()
+        self.textures.clear()
+
+
+def _material(asset, index: int | None):
+    if index is None:
+        from panocomp.engine.gltf import default_material
+        return default_material()
+    return asset.materials[index]
+
+
+def upload_asset(ctx, program, asset) -> AssetHandle:
+    """GPU buffers of every primitive of ``asset`` for ``program`` (the mesh shader)."""
+    handle = AssetHandle(asset)
+    for mi, mesh in enumerate(asset.meshes):
+        for pi, prim in enumerate(mesh.primitives):
+            buffers, content = [], []
+            for attr, fmt, name in ATTRIBUTES:
+                data = getattr(prim, attr, None)
+                if data is None:
+                    continue
+                buf = ctx.buffer(np.ascontiguousarray(data, np.float32).tobytes())
+                buffers.append(buf)
+                content.append((buf, fmt, name))
+            ibo = ctx.buffer(np.ascontiguousarray(prim.indices, np.uint32).tobytes())
+            buffers.append(ibo)
+            vao = ctx.vertex_array(program, content, index_buffer=ibo, index_element_size=4, skip_errors=True)
+            mat = _material(asset, prim.material)
+            handle.primitives[(mi, pi)] = GpuPrimitive(
+                vao=vao, buffers=buffers, material=mat, has_tangents=prim.tangents is not None,
+                has_colours=prim.colours is not None,
+                centroid=np.asarray(prim.positions, np.float64).mean(axis=0),
+                double_sided=bool(mat.double_sided), blend=mat.alpha_mode == "BLEND")
+    return handle
+
+
+def texture_for(ctx, handle: AssetHandle, image: int, srgb: bool, nearest: bool):
+    """The GL texture of ``asset.images[image]`` (mipmapped, anisotropic), decoded as sRGB or not."""
+    key = (int(image), bool(srgb), bool(nearest))
+    tex = handle.textures.get(key)
+    if tex is None:
+        img = np.ascontiguousarray(handle.asset.images[image], np.uint8)
+        h, w = img.shape[:2]
+        # image row 0 goes to t = 0: glTF's UV origin is the image's top-left corner
+        tex = ctx.texture((w, h), 4, img.tobytes(), internal_format=GL_SRGB8_ALPHA8 if srgb else None)
+        tex.build_mipmaps()
+        tex.filter = (ctx.LINEAR_MIPMAP_LINEAR, ctx.NEAREST if nearest else ctx.LINEAR)
+        tex.anisotropy = 8.0
+        handle.textures[key] = tex
+    return tex
+
+
+__all__ = ["AssetHandle", "GpuPrimitive", "upload_asset", "texture_for", "TEXTURE_SLOTS", "SRGB_SLOTS",
+           "ALPHA_MODES", "GL_NEAREST"]

@@ -1,0 +1,58 @@
+"""The cameras the renderer draws with: cube faces around the camera centre, perspective views,
+their OpenGL view and projection matrices (column vectors, right-handed eye space looking along −z)."""
+from __future__ import annotations
+
+import numpy as np
+
+from panocomp.engine.geometry import view_rotation
+
+#: view-to-camera rotations of the six 90° cube faces: forward, right, back, left, up, down
+CUBE_FACES = np.stack([view_rotation(0.0, 0.0), view_rotation(0.5 * np.pi, 0.0), view_rotation(np.pi, 0.0),
+                       view_rotation(-0.5 * np.pi, 0.0), view_rotation(0.0, 0.5 * np.pi),
+                       view_rotation(0.0, -0.5 * np.pi)])
+#: texels of overlap beyond each face edge, so bilinear lookups near an edge stay inside the face
+FACE_GUARD_PX = 2
+
+
+def face_size_for(width: int) -> int:
+    """Cube face size (texels, guard excluded) for an equirect ``width``: a face texel at the face
+    centre (2/F rad) is a little finer than an equirect pixel at the equator (2π/W rad)."""
+    return max(8, int(np.ceil(width / 3.0)))
+
+
+def view_matrix(rotation: np.ndarray, centre: np.ndarray) -> np.ndarray:
+    """(4, 4) world-to-eye of an eye with eye-to-world ``rotation`` at ``centre``."""
+    r = np.asarray(rotation, np.float64).reshape(3, 3)
+    m = np.eye(4)
+    m[:3, :3] = r.T
+    m[:3, 3] = -r.T @ np.asarray(centre, np.float64).reshape(3)
+    return m
+
+
+def projection_matrix(tan_half_x: float, aspect: float, near: float, far: float) -> np.ndarray:
+    """(4, 4) OpenGL perspective projection; ``aspect`` = width / height, square pixels."""
+    tx = float(tan_half_x)
+    ty = tx / float(aspect)
+    p = np.zeros((4, 4))
+    p[0, 0] = 1.0 / tx
+    p[1, 1] = 1.0 / ty
+    p[2, 2] = (far + near) / (near - far)
+    p[2, 3] = 2.0 * far * near / (near - far)
+    p[3, 2] = -1.0
+    return p
+
+
+def depth_range(spheres: list[tuple[np.ndarray, float]], centre: np.ndarray, tan_x: float,
+                tan_y: float) -> tuple[float, float]:
+    """(near, far) eye depths enclosing bounding spheres (world centre, radius) seen from
+    ``centre`` in a view of half-angle tangents ``tan_x``, ``tan_y``: inside the frustum a point at
+    distance d has an eye depth between d / √(1 + tan_x² + tan_y²) and d."""
+    c = np.asarray(centre, np.float64).reshape(3)
+    if not spheres:
+        return 0.01, 1.0
+    far = max(float(np.linalg.norm(s - c)) + r for s, r in spheres) * 1.01
+    near = min(float(np.linalg.norm(s - c)) - r for s, r in spheres) / np.sqrt(1.0 + tan_x**2 + tan_y**2)
+    return max(near * 0.99, far * 1e-4), far
+
+
+__all__ = ["CUBE_FACES", "FACE_GUARD_PX", "face_size_for", "view_matrix", "projection_matrix", "depth_range"]
