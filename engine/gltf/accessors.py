@@ -39,8 +39,6 @@ class AccessorInfo:
         self.normalized = get_bool(doc, entry, "normalized", where, False)
         if self.normalized and self.component_type in (FLOAT, UNSIGNED_INT):
             doc.fail(f"{where}: normalized is only allowed for 8- and 16-bit integers")
-        if self.count * self.components * 8 > doc.limits.max_buffer_bytes:
-            doc.fail(f"{where}: {self.count} elements are over the buffer limit")
 
 
 def read_accessor(doc: Document, index: int, where: str,
@@ -83,7 +81,10 @@ def _element_layout(info: AccessorInfo) -> tuple[int, list[int]]:
 
 
 def _dense(doc: Document, info: AccessorInfo) -> np.ndarray:
-    if "bufferView" not in info.entry:
+    if "bufferView" not in info.entry:   # zeros (sparse or Draco data follow): capped here
+        if info.count * info.components * info.dtype.itemsize > doc.limits.max_buffer_bytes:
+            doc.fail(f"{info.where}: {info.count} elements without a buffer view are over the "
+                     f"buffer limit")
         return np.zeros((info.count, info.components), info.dtype)
     view_index = doc.index(info.entry, "bufferView", "bufferViews", info.where)
     view, stride = doc.buffer_view(view_index)

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from .animation import Animation, sample_channel
+from .document import GltfError
 from .materials import Material
 from .meshes import Mesh
 from .nodes import Hierarchy, Node, world_from_local
@@ -48,7 +49,7 @@ class GltfAsset:
         animated = set()
         if animation is not None:
             anim = self.animations[animation]
-            time = float(np.clip(time, 0.0, anim.duration))
+            time = float(np.clip(np.nan_to_num(time), 0.0, anim.duration))
             trs = {"translation": t, "rotation": r, "scale": s}
             for channel in anim.channels:
                 trs[channel.path][channel.node] = sample_channel(channel, time)
@@ -89,7 +90,7 @@ class GltfAsset:
 
     def bounds(self, animation: int | None = None, time: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
         """Axis-aligned (lo, hi) of every drawn vertex (skinned where skinned), model space.
-        Raises ValueError when the default scene draws nothing."""
+        A ``GltfError`` when the default scene draws nothing."""
         world = self.world_matrices(animation, time)
         lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
         for item in self.draw_list(world):
@@ -105,5 +106,5 @@ class GltfAsset:
                 pts = prim.positions[used].astype(np.float64) @ m[:3, :3].T + m[:3, 3]
             lo, hi = np.minimum(lo, pts.min(axis=0)), np.maximum(hi, pts.max(axis=0))
         if not np.all(np.isfinite(lo)):
-            raise ValueError(f"{self.path}: the default scene draws no triangles")
+            raise GltfError("the default scene draws no triangles", self.path)
         return lo, hi

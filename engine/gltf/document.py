@@ -277,9 +277,9 @@ def get_number(doc: Document, obj: dict, key: str, where: str, default: float,
 
 def get_numbers(doc: Document, obj: dict, key: str, where: str, n: int,
                 default: list[float] | None) -> list[float] | None:
-    value = obj.get(key, default)
-    if value is None:
-        return None
+    if key not in obj:
+        return default
+    value = obj[key]
     if not isinstance(value, list) or len(value) != n or not all(_is_number(v) for v in value):
         doc.fail(f"{where}.{key}: expected {n} numbers, got {value!r}"[:200])
     return [float(v) for v in value]

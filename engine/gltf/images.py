@@ -16,13 +16,15 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
 def read_images(doc: Document, used: set[int]) -> list[np.ndarray]:
-    """Every image decoded; one no texture uses and that cannot be decoded becomes a 1×1 white
-    placeholder with a warning, one a texture uses is an error."""
+    """Every image decoded. One that no texture uses and that cannot be decoded (a format only an
+    unsupported extension reads) becomes a 1×1 white placeholder with a warning; an unsafe URI or
+    an oversized file is an error either way."""
     images = []
     for i, entry in enumerate(doc.items("images")):
         where = f"images[{i}]"
+        data = _image_bytes(doc, entry, where)
         try:
-            images.append(_decode(doc, where, _image_bytes(doc, entry, where)))
+            images.append(_decode(doc, where, data))
         except GltfError:
             if i in used:
                 raise

@@ -25,7 +25,7 @@ def load_gltf(path: str | os.PathLike, limits: GltfLimits | None = None) -> Gltf
             MemoryError) as exc:
         # a check this reader lacks: still one line naming the file, never a traceback
         detail = f"{type(exc).__name__}: {exc}".splitlines()[0][:160] if str(exc) else type(exc).__name__
-        raise GltfError(f"malformed glTF ({detail})", doc.path) from None
+        raise GltfError(f"malformed glTF ({detail})", doc.path) from exc
 
 
 def _build(doc: Document) -> GltfAsset:
