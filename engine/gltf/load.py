@@ -16,6 +16,7 @@ from .skins import read_skins
 
 
 def load_gltf(path: str | os.PathLike, limits: GltfLimits | None = None) -> GltfAsset:
+    """Read a model; its external files must lie in its folder. Raises ``GltfError``."""
     doc = read_document(path, limits or GltfLimits())
     try:
         return _build(doc)
