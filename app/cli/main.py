@@ -186,6 +186,9 @@ def build_parser() -> argparse.ArgumentParser:
     from . import scene as cli_scene
 
     cli_scene.register(sub)
+    from . import render as cli_render
+
+    cli_render.register(sub)
     return p
 
 

@@ -1,0 +1,231 @@
+"""Compositing a project's objects into its footage, one frame at a time (the CLI's ``render`` and,
+next, ``export`` and the editor's viewport): which pose, which probes and lights, which background.
+
+The world is the light stage's levelled world in its units (``trajectory_levelled.tum``: one
+camera-to-world pose per video frame). A frame comes out in the footage's own orientation (the
+camera's rotation: the original video plus the objects) or, ``stabilised``, world-aligned (the
+levelled video). The probes light the objects; the key lights of ``lights.json`` are punctual
+lights. Both come from the same shot, so a key light is already in the probes' maps: its share
+of their SH9 irradiance is taken out (the punctual light puts it back with its exact direction,
+and with its shadow once that pass exists) and its highlight stays with the GGX maps
+(``specular=False``): nothing is counted twice.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from panocomp.engine.errors import InputError, UsageError
+from panocomp.engine.geometry import perspective_grid_bearings, read_tum, rotate_equirect, sample_equirect
+from panocomp.engine.render import (DirectionalLight, FrameScene, ObjectDraw, ObjectStyle, PointLight, Probe,
+                                    ProbeSet, Renderer, composite_over)
+
+from .light_stage import light_result
+
+PROBE_BLEND_M = 0.5          # metres over which two neighbouring probes cross-fade
+_SH_CHECK_DIRS = 256         # directions where the irradiance left after taking a light out must stay ≥ 0
+
+
+@dataclass(frozen=True)
+class View:
+    """What to render: the equirect frame at the video's size (``size`` None) or another, or a
+    perspective view (radians; ``yaw`` 0 forward, +right; ``pitch`` up) of ``size`` (w, h)."""
+
+    projection: str = "equirect"       # "equirect" | "perspective"
+    size: tuple[int, int] | None = None
+    yaw: float = 0.0
+    pitch: float = 0.0
+    fov: float = np.deg2rad(90.0)
+    stabilised: bool = False
+
+
+def _fibonacci_sphere(n: int) -> np.ndarray:
+    i = np.arange(n) + 0.5
+    y = 1.0 - 2.0 * i / n
+    r = np.sqrt(1.0 - y * y)
+    phi = np.pi * (3.0 - np.sqrt(5.0)) * i
+    return np.stack([r * np.cos(phi), y, r * np.sin(phi)], axis=-1)
+
+
+def without_light(sh9: np.ndarray, direction: np.ndarray, irradiance: np.ndarray) -> np.ndarray:
+    """SH9 radiance coefficients with a distant light of ``irradiance`` from ``direction`` taken
+    out (a delta's coefficients are E · Y_lm(d)); never more than leaves every irradiance ≥ 0."""
+    from panocomp.lighting.sh import irradiance_sh9, sh_basis
+
+    d = np.asarray(direction, np.float64) / np.linalg.norm(direction)
+    light = np.asarray(irradiance, np.float64)[None, :] * sh_basis(d)[:, None]          # (9, 3)
+    dirs = _fibonacci_sphere(_SH_CHECK_DIRS)
+    have, take = irradiance_sh9(sh9, dirs), irradiance_sh9(light, dirs)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(take > 1e-12, np.maximum(have, 0.0) / take, np.inf)
+    return np.asarray(sh9, np.float64) - min(1.0, float(ratio.min())) * light
+
+
+def _lamp_intensity(entry: dict, probe_positions: np.ndarray) -> np.ndarray:
+    """A lamp's radiant intensity I: its floor-falloff fit, else its irradiance at the probes × d²."""
+    if entry.get("radiant_intensity") is not None:
+        return np.asarray(entry["radiant_intensity"], np.float64)
+    d2 = np.sum((probe_positions - np.asarray(entry["position"], np.float64)) ** 2, axis=1)
+    return np.asarray(entry["intensity"], np.float64) * float(np.median(d2))
+
+
+def shot_lighting(entry: Path) -> tuple[ProbeSet, list]:
+    """The probes and key lights of a light entry, as the renderer takes them."""
+    from panocomp.lighting.prefilter import GGXChain
+    from panocomp.lighting.probes import load_probes
+
+    doc = load_probes(entry / "probes")
+    ground = _read_json(entry / "ground.json")
+    lights_doc = _read_json(entry / "lights.json")
+    positions = np.array([pr["position"] for pr in doc["probes"]], np.float64)
+    lights, taken = [], []          # per light: (direction from each probe, irradiance at each probe)
+    for lt in lights_doc.get("lights", []):
+        if lt.get("kind") == "lamp" and lt.get("position") is not None:
+            pos = np.asarray(lt["position"], np.float64)
+            intensity = _lamp_intensity(lt, positions)
+            lights.append(PointLight(position=pos, intensity=intensity, specular=False))
+            to = pos - positions
+            d2 = np.maximum(np.sum(to * to, axis=1), 1e-12)
+            taken.append((to, intensity[None, :] / d2[:, None]))
+        else:
+            d = np.asarray(lt["direction"], np.float64)
+            e = np.asarray(lt["intensity"], np.float64)
+            lights.append(DirectionalLight(direction=d / np.linalg.norm(d), irradiance=e, specular=False))
+            taken.append((np.tile(d, (len(positions), 1)), np.tile(e, (len(positions), 1))))
+    probes = []
+    for k, pr in enumerate(doc["probes"]):
+        chain = GGXChain.load(entry / "probes" / pr["ggx"])
+        sh = np.asarray(pr["sh9"], np.float64)
+        for dirs, irr in taken:
+            sh = without_light(sh, dirs[k], irr[k])
+        probes.append(Probe(position=positions[k], sh9=sh, mips=tuple(chain.mips), roughness=chain.roughness))
+    mpu = ground.get("metres_per_unit")
+    return ProbeSet(probes, blend_distance=PROBE_BLEND_M / float(mpu) if mpu else PROBE_BLEND_M), lights
+
+
+def _read_json(path: Path) -> dict:
+    try:
+        return json.loads(path.read_text("utf-8"))
+    except FileNotFoundError:
+        raise InputError("missing: run `panocomp process PROJECT` first", path) from None
+    except ValueError as exc:
+        raise InputError(f"not valid JSON ({exc})", path) from None
+
+
+def object_style(obj, asset) -> ObjectStyle:
+    """The renderer's style of a project object: its animation clip (by name) and overrides."""
+    clip = obj.animation.clip
+    index = None
+    if clip is not None:
+        names = [a.name for a in asset.animations]
+        if clip not in names:
+            raise InputError(f"object {obj.id!r}: the model has no animation {clip!r} (it has: "
+                             f"{', '.join(names) or 'none'})", asset.path)
+        index = names.index(clip)
+    m = obj.material
+    return ObjectStyle(animation=index, speed=float(obj.animation.speed),
+                       tint=None if m.tint is None else tuple(m.tint), roughness=m.roughness,
+                       metallic=m.metallic, cast_shadows=bool(obj.cast_shadows))
+
+
+class Compositor:
+    """A project's shot ready to composite frame after frame: its poses, probes, lights and the
+    objects' models uploaded once. ``renderer``: one to share (default: its own)."""
+
+    def __init__(self, project, renderer: Renderer | None = None):
+        from panocomp.engine.gltf import load_gltf
+        from panocomp.engine.scene import asset_path
+
+        entry = light_result(project)
+        if entry is None:
+            raise InputError("no light stage result for the current settings: run `panocomp process "
+                             "PROJECT` first", project.json_path)
+        self.project = project
+        self.trajectory = read_tum(entry / "trajectory_levelled.tum")
+        self.probes, self.lights = shot_lighting(entry)
+        self._own_renderer = renderer is None
+        self.renderer = Renderer() if renderer is None else renderer
+        self.objects = []
+        for obj in project.objects:
+            if not obj.visible:
+                continue
+            asset = load_gltf(asset_path(project, obj))
+            self.objects.append((obj, self.renderer.load_asset(asset), object_style(obj, asset)))
+
+    @property
+    def fps(self) -> float:
+        return float(self.project.video_info["fps"])
+
+    def frame_scene(self, frame: int, stabilised: bool = False) -> FrameScene:
+        """The objects, lights and camera of video frame ``frame``."""
+        from panocomp.engine.scene import object_transform
+
+        n = len(self.trajectory.timestamps)
+        if not 0 <= frame < n:
+            raise UsageError(f"frame {frame} is outside the video (frames 0–{n - 1})")
+        time = frame / self.fps
+        rotation = np.eye(3) if stabilised else self.trajectory.rotations[frame]
+        draws = [ObjectDraw(handle, object_transform(obj, time), style) for obj, handle, style in self.objects]
+        return FrameScene(draws, rotation=rotation, centre=self.trajectory.centres[frame], probes=self.probes,
+                          lights=list(self.lights), time=time)
+
+    def composite(self, frame: int, video_frame: np.ndarray, view: View = View()) -> np.ndarray:
+        """(H, W, 3) uint8: the objects over ``video_frame`` (the footage's frame ``frame``, RGB)."""
+        scene = self.frame_scene(frame, view.stabilised)
+        # a pixel whose bearing is d in the rendered frame shows the footage's camera bearing to_camera · d
+        to_camera = self.trajectory.rotations[frame].T @ scene.rotation
+        if view.projection == "perspective":
+            w, h = view.size or (1280, 720)
+            bearings = perspective_grid_bearings(view.yaw, view.pitch, view.fov, w, h)
+            background = sample_equirect(video_frame, bearings @ to_camera.T)
+            objects = self.renderer.render_perspective(scene, view.yaw, view.pitch, view.fov, w, h)
+        elif view.projection == "equirect":
+            size = tuple(view.size) if view.size is not None else video_frame.shape[1::-1]
+            background = video_frame
+            if view.stabilised or size != video_frame.shape[1::-1]:
+                background = rotate_equirect(video_frame, to_camera, out_size=size)
+            objects = self.renderer.render_equirect(scene, size[0], size[1])
+        else:
+            raise UsageError(f"projection must be 'equirect' or 'perspective', not {view.projection!r}")
+        return composite_over(objects, background)
+
+    def close(self) -> None:
+        if self._own_renderer:
+            self.renderer.release()
+
+    def __enter__(self) -> "Compositor":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def render_still(project, frame: int, out: str | Path, view: View = View()) -> Path:
+    """Frame ``frame`` composited, written to ``out`` (PNG, atomically)."""
+    import cv2
+
+    from panocomp.engine.atomic import atomic_write_bytes
+    from panocomp.engine.video import VideoReader
+
+    reader = VideoReader(project.video_path)
+    try:
+        video_frame = reader.read(frame) if 0 <= frame < reader.frame_count else None
+    finally:
+        reader.close()
+    if video_frame is None:
+        raise UsageError(f"frame {frame} is outside the video (frames 0–{reader.frame_count - 1})")
+    with Compositor(project) as comp:
+        img = comp.composite(frame, video_frame, view)
+    ok, data = cv2.imencode(".png", np.ascontiguousarray(img[..., ::-1]))
+    if not ok:
+        raise InputError("cannot encode the PNG", out)
+    out = Path(out)
+    atomic_write_bytes(out, data.tobytes())
+    return out
+
+
+__all__ = ["View", "Compositor", "render_still", "shot_lighting", "without_light", "object_style",
+           "PROBE_BLEND_M"]

@@ -1,0 +1,153 @@
+"""Compositing a project's frame: probes and key lights read from the light entry without counting a
+light twice, probes cross-faded without a jump, the camera response, and ``panocomp render``
+putting an object where the camera sees it and leaving every other pixel of the frame as it was."""
+import json
+
+import numpy as np
+import pytest
+
+from gl_skip import gl
+from scene_inputs import CAMERA_HEIGHT, FPS, camera_path, make_project, write_box_gltf
+
+from panocomp.engine.geometry import bearing_to_pixel, write_tum
+from panocomp.engine.io import write_ply
+from panocomp.engine.project import StageCache, load_project, save_project
+from panocomp.engine.render import Probe, ProbeSet, composite_over, decode_footage, encode_like_footage
+from panocomp.lighting.sh import irradiance_sh9, project_sh9
+from panocomp.app import pipeline
+
+
+def test_footage_codes_round_trip_and_no_objects_leave_the_frame_as_it_is():
+    codes = np.arange(256, dtype=np.uint8)
+    assert np.array_equal(encode_like_footage(decode_footage(codes)), codes)
+    frame = np.random.default_rng(1).integers(0, 256, (16, 32, 3), dtype=np.uint8)
+    assert np.array_equal(composite_over(np.zeros((16, 32, 4), np.float32), frame), frame)
+    half = np.zeros((16, 32, 4), np.float32)
+    half[..., 3] = 0.5                       # half coverage of black: half the light of the frame
+    out = composite_over(half, frame)
+    assert np.allclose(decode_footage(out), 0.5 * decode_footage(frame), atol=0.01)
+
+
+def test_probes_cross_fade_without_a_jump():
+    probes = [Probe(np.array([x, 0.0, 0.0]), np.zeros((9, 3)), (np.zeros((4, 8, 3), np.float32),), np.zeros(1))
+              for x in (0.0, 2.0, 5.0)]
+    ps = ProbeSet(probes, blend_distance=0.5)
+    xs = np.linspace(-1.0, 6.0, 2801)
+
+    def weight_of(k, x):
+        return dict(ps.weights([x, 0.3, 0.0])).get(k, 0.0)
+
+    for k in range(3):
+        w = np.array([weight_of(k, x) for x in xs])
+        assert np.max(np.abs(np.diff(w))) < 0.01            # 2.5 mm steps: no jump anywhere
+    assert weight_of(0, 0.2) == 1.0 and weight_of(1, 2.0) == 1.0   # the nearest alone away from a bisector
+    assert abs(weight_of(0, 1.0) - 0.5) < 1e-9                      # equal on the bisector
+
+
+def test_a_key_light_is_taken_out_of_the_probe_irradiance_once():
+    from panocomp.app.pipeline.composite import without_light
+
+    rng = np.random.default_rng(3)
+    env = np.full((32, 64, 3), 0.2, np.float32) + 0.05 * rng.random((32, 64, 3), np.float32)
+    sun_dir, sun_e = np.array([0.3, 0.8, -0.52]), np.array([2.0, 1.8, 1.5])
+    from panocomp.lighting.sh import sh_basis
+    with_sun = project_sh9(env) + sun_e[None, :] * sh_basis(sun_dir / np.linalg.norm(sun_dir))[:, None]
+    assert np.allclose(without_light(with_sun, sun_dir, sun_e), project_sh9(env), atol=1e-9)
+    # a light brighter than what the probe holds: taken out only as far as irradiance stays ≥ 0
+    rest = without_light(project_sh9(env), sun_dir, 50 * sun_e)
+    dirs = rng.normal(size=(500, 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    assert irradiance_sh9(rest, dirs).min() > -1e-6
+
+
+def write_shot(project, probe_radiance=0.4, lights=()):
+    """Track and light entries for the project's current key: the scene_inputs camera path, a floor at
+    y = 0, one uniform probe, ``lights`` (lights.json entries)."""
+    from panocomp.lighting.prefilter import prefilter_ggx
+
+    traj = camera_path()
+    cache = StageCache(project.cache_dir)
+    tkey = pipeline.track_key(project)
+    with cache.write("track", tkey) as tmp:
+        write_tum(tmp / "trajectory.tum", traj)
+        write_ply(tmp / "points.ply", np.zeros((3, 3)))
+        (tmp / "cameras.json").write_text(json.dumps({
+            "schema_version": 1, "video": str(project.video_path), "fps": FPS, "first_frame": 0,
+            "frames": len(traj), "scale": "metric"}))
+        (tmp / "report.json").write_text("{}")
+        pipeline.record_track_source(cache, tmp, project.video_path)
+    with cache.write("light", pipeline.light_key(project, tkey)) as tmp:
+        (tmp / "ground.json").write_text(json.dumps({
+            "schema_version": 1, "camera_height": CAMERA_HEIGHT, "metres_per_unit": 1.0, "floor_y_levelled": 0.0}))
+        write_tum(tmp / "trajectory_levelled.tum", traj)
+        (tmp / "probes").mkdir()
+        env = np.full((32, 64, 3), probe_radiance, np.float32)
+        chain = prefilter_ggx(env, levels=3, base_width=32)
+        chain.save(tmp / "probes" / "probe_00_ggx.npz")
+        (tmp / "probes" / "probes.json").write_text(json.dumps({"schema_version": 1, "itm": ["test"], "probes": [
+            {"frame": 0, "position": [0.0, CAMERA_HEIGHT, 0.0], "exr": "probe_00.exr", "ggx": "probe_00_ggx.npz",
+             "sh9": project_sh9(chain.mips[0]).tolist()}]}))
+        (tmp / "lights.json").write_text(json.dumps({"schema_version": 1, "source": "test", "lights": list(lights)}))
+        (tmp / "report.json").write_text("{}")
+    return cache.lookup("light", pipeline.light_key(project, tkey))
+
+
+def test_shot_lighting_reads_probes_and_lights(tmp_path):
+    from panocomp.app.pipeline.composite import shot_lighting
+    from panocomp.engine.render import DirectionalLight, PointLight
+
+    project = make_project(tmp_path)
+    entry = write_shot(project, lights=[
+        {"kind": "sun", "direction": [0.0, 2.0, 0.0], "intensity": [0.1, 0.1, 0.1]},
+        {"kind": "lamp", "direction": [0.0, 1.0, 0.0], "position": [0.0, 3.5, 0.0], "intensity": [0.5, 0.5, 0.5]}])
+    probes, lights = shot_lighting(entry)
+    assert len(probes.probes) == 1 and probes.blend_distance == pytest.approx(0.5)
+    sun, lamp = lights
+    assert isinstance(sun, DirectionalLight) and np.allclose(sun.direction, [0, 1, 0]) and not sun.specular
+    # the lamp's irradiance at the probe (2 m below it) times d²
+    assert isinstance(lamp, PointLight) and np.allclose(lamp.intensity, 0.5 * 4.0)
+    doc = json.loads((entry / "probes" / "probes.json").read_text())
+    up, before = (irradiance_sh9(sh, [0.0, 1.0, 0.0]) for sh in (probes.probes[0].sh9, doc["probes"][0]["sh9"]))
+    # both lights' share taken out: a delta's order-2 SH irradiance in its own direction is 1.0625 E
+    assert np.allclose(up, before - 1.0625 * (0.1 + 0.5), atol=1e-6)
+
+
+@gl
+def test_render_command_draws_the_object_where_the_camera_sees_it(tmp_path):
+    from panocomp.app.cli.main import main
+    from panocomp.app.pipeline.scene_edit import add_object
+    from panocomp.engine.video import VideoReader
+
+    import cv2
+
+    project = make_project(tmp_path)
+    write_shot(project, probe_radiance=0.6)
+    frame = 3
+    before = tmp_path / "before.png"
+    assert main(["render", str(project.root), str(before), "--frame", str(frame)]) == 0
+    with VideoReader(project.video_path) as reader:
+        video = reader.read(frame)
+    assert np.array_equal(cv2.imread(str(before))[..., ::-1], video)          # no objects: the frame itself
+
+    model = write_box_gltf(project.root / "models" / "box.glb", lo=(-0.15, -0.15, -0.15), hi=(0.15, 0.15, 0.15))
+    traj = camera_path()
+    target = traj.centres[frame] + traj.rotations[frame] @ np.array([0.5, -0.3, -2.0])
+    add_object(project, model, at=target)
+    save_project(project)
+    out = tmp_path / "after.png"
+    assert main(["render", str(project.root), str(out), "--frame", str(frame)]) == 0
+    img = cv2.imread(str(out))[..., ::-1]
+    changed = np.any(img != video, axis=2)
+    assert changed.any()
+    h, w = video.shape[:2]
+    ys, xs = np.nonzero(changed)
+    u, v = bearing_to_pixel(traj.rotations[frame].T @ (target - traj.centres[frame]), w, h)
+    assert abs(xs.mean() + 0.5 - u) < 1.5 and abs(ys.mean() + 0.5 - v) < 1.5
+    assert changed.sum() < 0.05 * w * h                                        # the rest of the frame as it was
+
+    persp = tmp_path / "view.png"
+    assert main(["render", str(project.root), str(persp), "--frame", str(frame), "--perspective", "10,-5,90",
+                 "--size", "64x48"]) == 0
+    assert cv2.imread(str(persp)).shape == (48, 64, 3)
+    assert main(["render", str(project.root), str(tmp_path / "s.png"), "--frame", str(frame), "--stabilised"]) == 0
+    assert main(["render", str(project.root), str(tmp_path / "x.png"), "--frame", "999"]) == 2
