@@ -39,7 +39,6 @@ class AssetHandle:
     asset: Any
     primitives: dict[tuple[int, int], GpuPrimitive] = field(default_factory=dict)
     textures: dict[tuple[int, bool, bool], Any] = field(default_factory=dict)
-    rest_bounds: tuple[np.ndarray, np.ndarray] | None = None
 
     def release(self) -> None:
         for prim in self.primitives.values():
