@@ -189,6 +189,9 @@ def build_parser() -> argparse.ArgumentParser:
     from . import render as cli_render
 
     cli_render.register(sub)
+    from . import export as cli_export
+
+    cli_export.register(sub)
     return p
 
 

@@ -6,9 +6,9 @@
 from .probe import ProjectionGuess, VideoInfo, check_projection, format_info, probe_video
 from .reader import VideoReader
 from .spherical_metadata import inject_spherical_metadata, read_spherical_metadata
-from .writer import VideoWriter
+from .writer import AudioSource, VideoWriter
 
 __all__ = [
     "VideoInfo", "ProjectionGuess", "check_projection", "probe_video", "format_info",
-    "VideoReader", "VideoWriter", "inject_spherical_metadata", "read_spherical_metadata",
+    "VideoReader", "VideoWriter", "AudioSource", "inject_spherical_metadata", "read_spherical_metadata",
 ]
