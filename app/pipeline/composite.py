@@ -6,9 +6,10 @@ camera-to-world pose per video frame). A frame comes out in the footage's own or
 camera's rotation: the original video plus the objects) or, ``stabilised``, world-aligned (the
 levelled video). The probes light the objects; the key lights of ``lights.json`` are punctual
 lights. Both come from the same shot, so a key light is already in the probes' maps: its share
-of their SH9 irradiance is taken out (the punctual light puts it back with its exact direction,
-and with its shadow once that pass exists) and its highlight stays with the GGX maps
-(``specular=False``): nothing is counted twice.
+of their SH9 irradiance is taken out (the punctual light puts it back with its exact direction
+and its shadow) and its highlight stays with the GGX maps (``specular=False``): nothing is counted
+twice. The ground plane of ``ground.json`` is the local scene the objects shadow (differential
+rendering: the video under it is its colour).
 """
 from __future__ import annotations
 
@@ -146,6 +147,8 @@ class Compositor:
         self.project = project
         self.trajectory = read_tum(entry / "trajectory_levelled.tum")
         self.probes, self.lights = shot_lighting(entry)
+        floor = _read_json(entry / "ground.json").get("floor_y_levelled")
+        self.ground_y = None if floor is None else float(floor)
         self._own_renderer = renderer is None
         self.renderer = Renderer() if renderer is None else renderer
         self.objects = []
@@ -170,10 +173,11 @@ class Compositor:
         rotation = np.eye(3) if stabilised else self.trajectory.rotations[frame]
         draws = [ObjectDraw(handle, object_transform(obj, time), style) for obj, handle, style in self.objects]
         return FrameScene(draws, rotation=rotation, centre=self.trajectory.centres[frame], probes=self.probes,
-                          lights=list(self.lights), time=time)
+                          lights=list(self.lights), time=time, ground_y=self.ground_y)
 
     def composite(self, frame: int, video_frame: np.ndarray, view: View = View()) -> np.ndarray:
-        """(H, W, 3) uint8: the objects over ``video_frame`` (the footage's frame ``frame``, RGB)."""
+        """(H, W, 3) uint8: the objects over ``video_frame`` (the footage's frame ``frame``, RGB), their
+        shadows on the ground plane; the video as it is wherever they change nothing."""
         scene = self.frame_scene(frame, view.stabilised)
         # a pixel whose bearing is d in the rendered frame shows the footage's camera bearing to_camera · d
         to_camera = self.trajectory.rotations[frame].T @ scene.rotation
@@ -181,16 +185,16 @@ class Compositor:
             w, h = view.size or (1280, 720)
             bearings = perspective_grid_bearings(view.yaw, view.pitch, view.fov, w, h)
             background = sample_equirect(video_frame, bearings @ to_camera.T)
-            objects = self.renderer.render_perspective(scene, view.yaw, view.pitch, view.fov, w, h)
+            layers = self.renderer.perspective_layers(scene, view.yaw, view.pitch, view.fov, w, h)
         elif view.projection == "equirect":
             size = tuple(view.size) if view.size is not None else video_frame.shape[1::-1]
             background = video_frame
             if view.stabilised or size != video_frame.shape[1::-1]:
                 background = rotate_equirect(video_frame, to_camera, out_size=size)
-            objects = self.renderer.render_equirect(scene, size[0], size[1])
+            layers = self.renderer.equirect_layers(scene, size[0], size[1])
         else:
             raise UsageError(f"projection must be 'equirect' or 'perspective', not {view.projection!r}")
-        return composite_over(objects, background)
+        return composite_over(layers.objects, background, layers.plane_change)
 
     def close(self) -> None:
         if self._own_renderer:

@@ -99,7 +99,8 @@ class ObjectDraw(NamedTuple):
 @dataclass
 class FrameScene:
     """A frame to render: objects, probes, lights, the camera pose (camera-to-world ``rotation``
-    and ``centre``, docs/conventions.md) and the video time in seconds (animations)."""
+    and ``centre``, docs/conventions.md), the video time in seconds (animations) and the height of
+    the ground plane, the local scene the objects shadow (None: no plane)."""
 
     objects: list[ObjectDraw]
     rotation: np.ndarray
@@ -107,6 +108,7 @@ class FrameScene:
     probes: ProbeSet | None = None
     lights: list[Light] = field(default_factory=list)
     time: float = 0.0
+    ground_y: float | None = None
 
 
 __all__ = ["ObjectStyle", "Probe", "ProbeSet", "DirectionalLight", "PointLight", "Light", "ObjectDraw",

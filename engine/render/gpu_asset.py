@@ -30,6 +30,18 @@ class GpuPrimitive:
     centroid: np.ndarray         # model space, for sorting blended primitives
     double_sided: bool
     blend: bool
+    content: list = field(default_factory=list)      # (buffer, format, attribute) of the vertex buffers
+    index_buffer: Any = None
+    other_vaos: dict = field(default_factory=dict)   # program glo → vertex array (the shadow pass)
+
+    def vao_for(self, ctx, program):
+        """A vertex array of this primitive's buffers for another program (the shadow pass)."""
+        vao = self.other_vaos.get(program.glo)
+        if vao is None:
+            vao = ctx.vertex_array(program, self.content, index_buffer=self.index_buffer,
+                                   index_element_size=4, skip_errors=True)
+            self.other_vaos[program.glo] = vao
+        return vao
 
 
 @dataclass
@@ -43,6 +55,8 @@ class AssetHandle:
     def release(self) -> None:
         for prim in self.primitives.values():
             prim.vao.release()
+            for vao in prim.other_vaos.values():
+                vao.release()
             for b in prim.buffers:
                 b.release()
         for tex in self.textures.values():
@@ -79,7 +93,8 @@ def upload_asset(ctx, program, asset) -> AssetHandle:
                 vao=vao, buffers=buffers, material=mat, has_tangents=prim.tangents is not None,
                 has_colours=prim.colours is not None,
                 centroid=np.asarray(prim.positions, np.float64).mean(axis=0),
-                double_sided=bool(mat.double_sided), blend=mat.alpha_mode == "BLEND")
+                double_sided=bool(mat.double_sided), blend=mat.alpha_mode == "BLEND", content=content,
+                index_buffer=ibo)
     return handle
 
 

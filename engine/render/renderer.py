@@ -9,7 +9,7 @@ what it needs: no GL work without an object, and only the cube faces an object's
 from __future__ import annotations
 
 import math
-from importlib import resources as _res
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -18,37 +18,44 @@ from panocomp.engine.synth.renderer import create_context
 
 from .brdf_lut import load_split_sum_lut
 from .frame_scene import DirectionalLight, FrameScene, ObjectStyle, Probe
+from .gl_program import gl_matrix as _mat
+from .gl_program import set_uniform as _uniform
+from .gl_program import shader_source
 from .gpu_asset import ALPHA_MODES, GL_NEAREST, SRGB_SLOTS, TEXTURE_SLOTS, AssetHandle, texture_for, upload_asset
-from .views import CUBE_FACES, FACE_GUARD_PX, depth_range, face_size_for, projection_matrix, view_matrix
+from .local_scene import Caster, PlanePatch, plane_patch
+from .plane_pass import PlanePass
+from .shadows import ShadowAtlas
+from .views import (CUBE_FACES, FACE_GUARD_PX, depth_range, face_size_for, polygon_in_view, projection_matrix,
+                    view_matrix)
 
-_GLSL_VERSION = "#version 330 core\n"
 MAX_LIGHTS = 4
+SHADOW_TILE = 1024
 _UNIT = {"tex_base": 0, "tex_mr": 1, "tex_normal": 2, "tex_occlusion": 3, "tex_emissive": 4, "ggx_a": 5,
-         "ggx_b": 6, "brdf_lut": 7, "joint_tex": 8}
+         "ggx_b": 6, "brdf_lut": 7, "joint_tex": 8, "shadow_atlas": 9}
+_PBR_SHADERS = ("render_brdf.glsl", "render_material.glsl", "render_ibl.glsl", "render_lights.glsl",
+                "render_shadow.glsl", "render_punctual.glsl", "render_pbr.frag")
 
 
-def shader_source(*names: str) -> str:
-    """The GLSL version line and the named files of ``resources/shaders``, in order."""
-    folder = _res.files("panocomp.resources") / "shaders"
-    return _GLSL_VERSION + "".join((folder / n).read_text(encoding="utf-8") for n in names)
+@dataclass
+class PassCounters:
+    """What the renderer drew and what it skipped, since it was made (the skip rules, observable).
+    A view is a cube face of an equirect frame or a perspective frame."""
+
+    shadow_maps_drawn: int = 0
+    shadow_maps_reused: int = 0
+    object_views: int = 0          # views the objects were drawn into
+    plane_views: int = 0           # views the local scene's plane was drawn into
+    views_skipped: int = 0         # views with neither: the frame is copied through there
 
 
-def _mat(m: np.ndarray) -> bytes:
-    """A matrix (or a stack of them) as GLSL reads it: column-major float32."""
-    m = np.asarray(m, np.float32)
-    return np.ascontiguousarray(np.swapaxes(m, -1, -2)).tobytes()
+@dataclass
+class FrameLayers:
+    """A view's layers for ``camera_response.composite_over``: the objects (H, W, 4) premultiplied
+    linear RGBA, and the relative change (H, W, 3) they make to the ground plane's light (its
+    shadows and occlusion; None: no plane pass), 0 where they change nothing."""
 
-
-def _uniform(prog, name: str, value) -> None:
-    """Set a uniform the compiler kept (scalars, tuples, or raw bytes for matrices and arrays)."""
-    try:
-        u = prog[name]
-    except KeyError:
-        return
-    if isinstance(value, bytes):
-        u.write(value)
-    else:
-        u.value = value
+    objects: np.ndarray
+    plane_change: np.ndarray | None = None
 
 
 def sphere_in_view(centre_eye: np.ndarray, radius: float, tan_x: float, tan_y: float) -> bool:
@@ -63,6 +70,11 @@ def sphere_in_view(centre_eye: np.ndarray, radius: float, tan_x: float, tan_y: f
     return True
 
 
+def _read(fbo, width: int, height: int) -> np.ndarray:
+    """(height, width, 4) float32 of a framebuffer, rows as GL stores them (bottom first)."""
+    return np.frombuffer(fbo.read(components=4, dtype="f4"), np.float32).reshape(height, width, 4)
+
+
 class _Draw:
     """One primitive of one object, ready to draw this frame."""
 
@@ -73,22 +85,41 @@ class _Draw:
         self.style, self.probe, self.centroid = style, probe, centroid
 
 
+@dataclass
+class _Prepared:
+    """A frame's per-view-independent work: what to draw, bounding spheres, casters, GL temporaries."""
+
+    draws: list[_Draw]
+    spheres: list[tuple[np.ndarray, float]]
+    casters: list[Caster]
+    casters_key: tuple
+    temps: list
+
+
 class Renderer:
     """Renders :class:`FrameScene` s; ``ctx``: an OpenGL 3.3 context to share (default: its own,
-    headless). ``samples``: MSAA samples (clamped to what the driver offers)."""
+    headless). ``samples``: MSAA samples (clamped to what the driver offers); ``shadow_size``: texels
+    of a light's shadow map. ``counters``: the passes drawn and skipped."""
 
-    def __init__(self, ctx=None, samples: int = 4, lut_cache_dir=None):
+    def __init__(self, ctx=None, samples: int = 4, lut_cache_dir=None, shadow_size: int = SHADOW_TILE):
         import moderngl
 
         self._own_ctx = ctx is None
         self.ctx = create_context() if ctx is None else ctx
         self.samples = max(0, min(int(samples), int(self.ctx.max_samples)))
-        self.prog = self.ctx.program(
-            vertex_shader=shader_source("render_mesh.vert"),
-            fragment_shader=shader_source("render_brdf.glsl", "render_material.glsl", "render_ibl.glsl",
-                                          "render_punctual.glsl", "render_pbr.frag"))
-        for name, unit in _UNIT.items():
-            _uniform(self.prog, name, unit)
+        self.prog = self.ctx.program(vertex_shader=shader_source("render_mesh.vert"),
+                                     fragment_shader=shader_source(*_PBR_SHADERS))
+        self.depth_prog = self.ctx.program(vertex_shader=shader_source("render_mesh.vert"),
+                                           fragment_shader=shader_source("render_depth.frag"))
+        self.plane = PlanePass(self.ctx)
+        for prog in (self.prog, self.depth_prog, self.plane.prog):
+            for name, unit in _UNIT.items():
+                _uniform(prog, name, unit)
+        self.shadow_size = int(shadow_size)
+        self._atlas: ShadowAtlas | None = None
+        self.no_shadow = self.ctx.depth_texture((1, 1))
+        self.no_shadow.compare_func = "<="
+        self.counters = PassCounters()
         self.resample = self.ctx.program(vertex_shader=shader_source("synth_fullscreen.vert"),
                                          fragment_shader=shader_source("render_cube_to_equirect.frag"))
         self.resample_vao = self.ctx.vertex_array(self.resample, [])
@@ -151,21 +182,24 @@ class Renderer:
         duration = float(asset.animations[anim].duration)
         return anim, (t % duration) if duration > 0 else 0.0
 
-    def _prepare(self, scene: FrameScene) -> tuple[list[_Draw], list[tuple[np.ndarray, float]], list]:
-        """Per-frame work shared by every view: node and joint matrices, probe choice, bounds."""
-        draws, spheres, temps = [], [], []
+    def _prepare(self, scene: FrameScene) -> _Prepared:
+        """Per-frame work shared by every view: node and joint matrices, probe choice, bounds, casters."""
+        draws, spheres, casters, key, temps = [], [], [], [], []
         for handle, model, *rest in scene.objects:
             style = rest[0] if rest else ObjectStyle()
             asset = handle.asset
             model = np.asarray(model, np.float64).reshape(4, 4)
             anim, t = self._object_time(asset, style, scene.time)
             world = asset.world_matrices(anim, t)
-            lo, hi = asset.bounds(anim, t)
-            centre_m = 0.5 * (np.asarray(lo) + np.asarray(hi))
-            centre = (model @ np.append(centre_m, 1.0))[:3]
-            radius = 0.5 * float(np.linalg.norm(np.asarray(hi) - np.asarray(lo))) \
-                * float(np.max(np.linalg.norm(model[:3, :3], axis=0)))
+            lo, hi = (np.asarray(b, np.float64) for b in asset.bounds(anim, t))
+            centre = (model @ np.append(0.5 * (lo + hi), 1.0))[:3]
+            radius = 0.5 * float(np.linalg.norm(hi - lo)) * float(np.max(np.linalg.norm(model[:3, :3], axis=0)))
             spheres.append((centre, max(radius, 1e-6)))
+            if style.cast_shadows:
+                corners = np.stack(np.meshgrid(*zip(lo, hi), indexing="ij"), axis=-1).reshape(-1, 3)
+                corners = corners @ model[:3, :3].T + model[:3, 3]
+                casters.append(Caster(centre, max(radius, 1e-6), corners.min(axis=0), corners.max(axis=0)))
+                key.append((id(handle), model.tobytes(), anim, t))
             probe = self._probe_binding(scene, centre)
             skins: dict[int, object] = {}
             for item in asset.draw_list(world):
@@ -182,7 +216,7 @@ class Renderer:
                     skin_tex = skins[item.skin]
                 m = model if item.skin is not None else model @ np.asarray(item.model_matrix, np.float64)
                 draws.append(_Draw(handle, prim, m, skin_tex, style, probe, (m @ np.append(prim.centroid, 1.0))[:3]))
-        return draws, spheres, temps
+        return _Prepared(draws, spheres, casters, tuple(key), temps)
 
     def _probe_binding(self, scene: FrameScene, position: np.ndarray):
         """(sh9 blended, [(texture, top level, weight)]) of the probes lighting ``position``."""
@@ -192,13 +226,22 @@ class Renderer:
         sh = sum(w * np.asarray(scene.probes.probes[k].sh9, np.float64) for k, w in ws)
         return sh, [(*self._probe_texture(scene.probes.probes[k]), w) for k, w in ws]
 
-    def _frame_uniforms(self, scene: FrameScene) -> None:
-        prog = self.prog
+    def _begin_frame(self, scene: FrameScene, prep: _Prepared, plane: bool) -> PlanePatch | None:
+        """The shadow maps (drawn or kept) and the lights of the frame on every program; the local
+        scene's patch when the plane pass has something to draw (``plane``: wanted at all)."""
         lights = list(scene.lights)[:MAX_LIGHTS]
+        frusta = [None] * len(lights)
+        if lights and prep.casters:
+            if self._atlas is None:
+                self._atlas = ShadowAtlas(self.ctx, self.shadow_size)
+            frusta = self._atlas.update(lights, [(c.centre, c.radius) for c in prep.casters], prep.casters_key,
+                                        lambda vp: self._draw_depth(prep.draws, vp), self.counters)
         where = np.zeros((MAX_LIGHTS, 4), np.float32)
         power = np.zeros((MAX_LIGHTS, 3), np.float32)
-        spec = np.zeros(MAX_LIGHTS, np.int32)
-        for i, lt in enumerate(lights):
+        spec, on = np.zeros(MAX_LIGHTS, np.int32), np.zeros(MAX_LIGHTS, np.int32)
+        mats = np.tile(np.eye(4, dtype=np.float32), (MAX_LIGHTS, 1, 1))
+        tiles, spans = np.zeros((MAX_LIGHTS, 4), np.float32), np.ones(MAX_LIGHTS, np.float32)
+        for i, (lt, fr) in enumerate(zip(lights, frusta)):
             if isinstance(lt, DirectionalLight):
                 d = np.asarray(lt.direction, np.float64)
                 where[i] = [*(d / np.linalg.norm(d)), 0.0]
@@ -207,12 +250,43 @@ class Renderer:
                 where[i] = [*np.asarray(lt.position, np.float64), 1.0]
                 power[i] = lt.intensity
             spec[i] = int(lt.specular)
-        _uniform(prog, "n_lights", len(lights))
-        _uniform(prog, "light_where", where.tobytes())
-        _uniform(prog, "light_power", power.tobytes())
-        _uniform(prog, "light_specular", spec.tobytes())
-        _uniform(prog, "cam_pos", tuple(float(v) for v in np.asarray(scene.centre, np.float64).reshape(3)))
+            if fr is not None:
+                on[i], mats[i], tiles[i], spans[i] = 1, fr.matrix, self._atlas.tile_rect(i), fr.span
+        for prog in (self.prog, self.plane.prog):
+            _uniform(prog, "n_lights", len(lights))
+            _uniform(prog, "light_where", where.tobytes())
+            _uniform(prog, "light_power", power.tobytes())
+            _uniform(prog, "light_specular", spec.tobytes())
+            _uniform(prog, "shadow_on", on.tobytes())
+            _uniform(prog, "shadow_matrix", _mat(mats))
+            _uniform(prog, "shadow_tile", tiles.tobytes())
+            _uniform(prog, "shadow_span", spans.tobytes())
+            _uniform(prog, "shadow_texel", 1.0 / self.shadow_size)
+        _uniform(self.prog, "cam_pos", tuple(float(v) for v in np.asarray(scene.centre, np.float64).reshape(3)))
         self.lut.use(_UNIT["brdf_lut"])
+        (self._atlas.texture if self._atlas is not None else self.no_shadow).use(_UNIT["shadow_atlas"])
+        if not plane or scene.ground_y is None or float(np.asarray(scene.centre).reshape(3)[1]) <= scene.ground_y:
+            return None
+        patch = plane_patch(scene.ground_y, prep.casters, [lt for lt, fr in zip(lights, frusta) if fr is not None])
+        if patch is not None:
+            x0, z0, x1, z1 = patch.rect
+            probe = self._probe_binding(scene, np.array([0.5 * (x0 + x1), patch.y, 0.5 * (z0 + z1)]))
+            self.plane.set_patch(patch, None if probe is None else probe[0])
+        return patch
+
+    def _draw_depth(self, draws: list[_Draw], view_proj: np.ndarray) -> None:
+        """The casters' depth through ``view_proj`` (the shadow pass; every caster taken as opaque)."""
+        import moderngl
+
+        prog = self.depth_prog
+        _uniform(prog, "view_proj", _mat(view_proj))
+        for d in draws:
+            if not d.style.cast_shadows:
+                continue
+            _uniform(prog, "model", _mat(d.model))
+            _uniform(prog, "skinned", int(d.skin_tex is not None))
+            (d.skin_tex or self.no_joints).use(_UNIT["joint_tex"])
+            d.prim.vao_for(self.ctx, prog).render(moderngl.TRIANGLES)
 
     def _draw_uniforms(self, d: _Draw) -> None:
         prog, mat, style = self.prog, d.prim.material, d.style
@@ -315,69 +389,116 @@ class Renderer:
             self._targets[key] = (tex, self.ctx.framebuffer(color_attachments=[tex]))
         return self._targets[key]
 
-    def _render_view(self, draws, spheres, rotation, centre, tan_x, width, height, slot=0):
-        """Draw through eye-to-world ``rotation`` into the resolved target ``slot`` of (width, height);
-        (texture, framebuffer), or None when no object reaches the view."""
+    def _render_view(self, prep: _Prepared, rotation, centre, tan_x, width, height, slot=0):
+        """Draw the objects through eye-to-world ``rotation`` into the resolved target ``slot`` of
+        (width, height); (texture, framebuffer), or None when no object reaches the view."""
         view = view_matrix(rotation, centre)
         tan_y = tan_x * height / width
-        if not any(sphere_in_view((view @ np.append(c, 1.0))[:3], r, tan_x, tan_y) for c, r in spheres):
+        if not any(sphere_in_view((view @ np.append(c, 1.0))[:3], r, tan_x, tan_y) for c, r in prep.spheres):
             return None
         msaa = self._msaa(width, height)
-        near_far = depth_range(spheres, centre, tan_x, tan_y)
-        self._draw(draws, view, projection_matrix(tan_x, width / height, *near_far), centre, msaa)
+        near_far = depth_range(prep.spheres, centre, tan_x, tan_y)
+        self._draw(prep.draws, view, projection_matrix(tan_x, width / height, *near_far), centre, msaa)
         tex, fbo = self._resolved(width, height, slot)
         self.ctx.copy_framebuffer(fbo, msaa)
         return tex, fbo
 
+    def _render_plane_view(self, patch: PlanePatch | None, rotation, centre, tan_x, width, height, slot):
+        """The plane pass through the same camera into target ``slot``; (texture, framebuffer), or
+        None when there is no patch or it lies outside the view."""
+        if patch is None:
+            return None
+        view = view_matrix(rotation, centre)
+        tan_y = tan_x * height / width
+        corners = patch.corners() @ view[:3, :3].T + view[:3, 3]
+        if not polygon_in_view(corners, tan_x, tan_y):
+            return None
+        height_above = float(np.asarray(centre).reshape(3)[1]) - patch.y
+        far = float(np.max(np.linalg.norm(corners, axis=1))) * 1.01
+        near = max(0.99 * height_above / math.sqrt(1.0 + tan_x ** 2 + tan_y ** 2), 1e-6 * far)
+        tex, fbo = self._resolved(width, height, slot)
+        self.plane.draw(projection_matrix(tan_x, width / height, near, far) @ view, fbo)
+        return tex, fbo
+
+    def _count(self, objects, plane) -> None:
+        self.counters.object_views += objects is not None
+        self.counters.plane_views += plane is not None
+        self.counters.views_skipped += objects is None and plane is None
+
     def render_perspective(self, scene: FrameScene, yaw: float, pitch: float, fov: float, width: int,
                            height: int) -> np.ndarray:
-        """(H, W, 4) float32 premultiplied linear RGBA of a view at ``yaw``, ``pitch`` (radians, the
-        camera frame) with horizontal field of view ``fov``; pixels per engine.geometry.perspective."""
+        """(H, W, 4) float32 premultiplied linear RGBA of the objects alone in a view at ``yaw``,
+        ``pitch`` (radians, the camera frame) with horizontal field of view ``fov``; pixels per
+        engine.geometry.perspective."""
+        return self.perspective_layers(scene, yaw, pitch, fov, width, height, plane=False).objects
+
+    def perspective_layers(self, scene: FrameScene, yaw: float, pitch: float, fov: float, width: int,
+                           height: int, plane: bool = True) -> FrameLayers:
+        """The objects and (``plane``) the ground plane's change of a perspective view."""
         width, height = int(width), int(height)
-        out = np.zeros((height, width, 4), np.float32)
+        out = FrameLayers(np.zeros((height, width, 4), np.float32))
         if not scene.objects:
+            self.counters.views_skipped += 1
             return out
         rot = np.asarray(scene.rotation, np.float64).reshape(3, 3) @ view_rotation(yaw, pitch)
         centre = np.asarray(scene.centre, np.float64).reshape(3)
-        draws, spheres, temps = self._prepare(scene)
+        tan_x = math.tan(0.5 * fov)
+        prep = self._prepare(scene)
         try:
-            self._frame_uniforms(scene)
-            got = self._render_view(draws, spheres, rot, centre, math.tan(0.5 * fov), width, height)
+            patch = self._begin_frame(scene, prep, plane)
+            got = self._render_view(prep, rot, centre, tan_x, width, height)
             if got is not None:   # rows come back bottom first
-                out = np.frombuffer(got[1].read(components=4, dtype="f4"), np.float32).reshape(height, width, 4)
-                out = out[::-1].copy()
+                out.objects = _read(got[1], width, height)[::-1].copy()
+            flat = self._render_plane_view(patch, rot, centre, tan_x, width, height, slot=1)
+            if flat is not None:
+                out.plane_change = _read(flat[1], width, height)[::-1, :, :3].copy()
+            self._count(got, flat)
         finally:
-            for t in temps:
+            for t in prep.temps:
                 t.release()
         return out
 
     def render_equirect(self, scene: FrameScene, width: int, height: int) -> np.ndarray:
-        """(H, W, 4) float32 premultiplied linear RGBA in the camera's own frame, equirect mapping of
-        docs/conventions.md: six 90° cube faces (each with a guard band, so lookups never cross a
-        face edge) resampled at every pixel's bearing (engine.geometry.pixel_grid_bearings); faces
-        no object reaches are not drawn."""
+        """(H, W, 4) float32 premultiplied linear RGBA of the objects alone in the camera's own frame,
+        equirect mapping of docs/conventions.md (see :meth:`equirect_layers`)."""
+        return self.equirect_layers(scene, width, height, plane=False).objects
+
+    def equirect_layers(self, scene: FrameScene, width: int, height: int, plane: bool = True) -> FrameLayers:
+        """The objects and (``plane``) the ground plane's change in the camera's own frame: six 90°
+        cube faces (each with a guard band, so lookups never cross a face edge) resampled at every
+        pixel's bearing (engine.geometry.pixel_grid_bearings); a face that neither an object nor the
+        plane's changed patch reaches is not drawn, and a layer no face holds is not resampled."""
         width, height = int(width), int(height)
+        out = FrameLayers(np.zeros((height, width, 4), np.float32))
         if not scene.objects:
-            return np.zeros((height, width, 4), np.float32)
+            self.counters.views_skipped += 6
+            return out
         rot = np.asarray(scene.rotation, np.float64).reshape(3, 3)
         centre = np.asarray(scene.centre, np.float64).reshape(3)
         face = face_size_for(width)
         size = face + 2 * FACE_GUARD_PX
-        draws, spheres, temps = self._prepare(scene)
+        prep = self._prepare(scene)
+        objects, planes = [], []
         try:
-            self._frame_uniforms(scene)
-            faces = [self._render_view(draws, spheres, rot @ CUBE_FACES[k], centre, size / face, size, size,
-                                       slot=k) for k in range(6)]
+            patch = self._begin_frame(scene, prep, plane)
+            for k in range(6):
+                r = rot @ CUBE_FACES[k]
+                objects.append(self._render_view(prep, r, centre, size / face, size, size, slot=k))
+                planes.append(self._render_plane_view(patch, r, centre, size / face, size, size, slot=7 + k))
+                self._count(objects[-1], planes[-1])
         finally:
-            for t in temps:
+            for t in prep.temps:
                 t.release()
-        if all(f is None for f in faces):
-            return np.zeros((height, width, 4), np.float32)
-        return self._resample([None if f is None else f[0] for f in faces], width, height, face / size)
+        if any(f is not None for f in objects):
+            out.objects = self._resample([f and f[0] for f in objects], width, height, face / size, slot=6)
+        if any(f is not None for f in planes):
+            out.plane_change = self._resample([f and f[0] for f in planes], width, height, face / size,
+                                              slot=13)[..., :3].copy()
+        return out
 
-    def _resample(self, faces, width: int, height: int, face_scale: float) -> np.ndarray:
+    def _resample(self, faces, width: int, height: int, face_scale: float, slot: int) -> np.ndarray:
         key = (width, height)
-        _, fbo = self._resolved(width, height, slot=6)
+        _, fbo = self._resolved(width, height, slot)
         if key not in self._bearings:
             b = np.ascontiguousarray(pixel_grid_bearings(width, height), np.float32)
             tex = self.ctx.texture(key, 3, b.tobytes(), dtype="f4")
@@ -392,7 +513,7 @@ class Renderer:
         self.ctx.disable(self.ctx.BLEND | self.ctx.DEPTH_TEST)
         self.resample_vao.render(vertices=3)
         # rows come back bottom first, which is where row 0 of the bearings went: the image's top
-        return np.frombuffer(fbo.read(components=4, dtype="f4"), np.float32).reshape(height, width, 4).copy()
+        return _read(fbo, width, height)
 
     def release(self) -> None:
         for h in self._handles:
@@ -404,9 +525,13 @@ class Renderer:
             tex.release()
         for _, tex, _ in self._probe_tex.values():
             tex.release()
-        for o in (self.lut, self.white, self.black_env, self.no_joints, self.clear_face, self.resample_vao,
-                  self.resample, self.prog):
+        if self._atlas is not None:
+            self._atlas.release()
+        self.plane.release()
+        for o in (self.lut, self.white, self.black_env, self.no_joints, self.clear_face, self.no_shadow,
+                  self.resample_vao, self.resample, self.depth_prog, self.prog):
             o.release()
+        self._atlas = None
         self._handles, self._targets, self._bearings, self._probe_tex = [], {}, {}, {}
         if self._own_ctx:
             self.ctx.release()

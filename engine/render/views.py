@@ -55,4 +55,25 @@ def depth_range(spheres: list[tuple[np.ndarray, float]], centre: np.ndarray, tan
     return max(near * 0.99, far * 1e-4), far
 
 
-__all__ = ["CUBE_FACES", "FACE_GUARD_PX", "face_size_for", "view_matrix", "projection_matrix", "depth_range"]
+def polygon_in_view(points_eye: np.ndarray, tan_x: float, tan_y: float) -> bool:
+    """Whether a convex polygon (eye-space vertices, in order) reaches the view frustum
+    |x| ≤ −z·tan_x, |y| ≤ −z·tan_y, z < 0: it is clipped by each side plane in turn."""
+    poly = [np.asarray(p, np.float64) for p in points_eye]
+    planes = (np.array([-1.0, 0.0, -tan_x]), np.array([1.0, 0.0, -tan_x]), np.array([0.0, -1.0, -tan_y]),
+              np.array([0.0, 1.0, -tan_y]), np.array([0.0, 0.0, -1.0]))
+    for n in planes:             # inside: n · p ≥ 0
+        out = []
+        for a, b in zip(poly, poly[1:] + poly[:1]):
+            fa, fb = float(n @ a), float(n @ b)
+            if fa >= 0.0:
+                out.append(a)
+            if (fa >= 0.0) != (fb >= 0.0):
+                out.append(a + (b - a) * (fa / (fa - fb)))
+        poly = out
+        if not poly:
+            return False
+    return True
+
+
+__all__ = ["CUBE_FACES", "FACE_GUARD_PX", "face_size_for", "view_matrix", "projection_matrix", "depth_range",
+           "polygon_in_view"]

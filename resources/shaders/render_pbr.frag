@@ -1,5 +1,5 @@
-// glTF metallic-roughness shading in linear light (render_brdf, render_material, render_ibl and
-// render_punctual are prepended). Output: premultiplied linear RGBA, alpha = coverage.
+// glTF metallic-roughness shading in linear light (render_brdf, render_material, render_ibl,
+// render_lights, render_shadow and render_punctual are prepended). Output: premultiplied linear RGBA, alpha = coverage.
 in vec3 v_world;
 in vec3 v_normal;
 in vec4 v_tangent;
@@ -30,6 +30,7 @@ uniform vec3 cam_pos;
 out vec4 frag_colour;
 
 void main() {
+    float footprint = max(length(dFdx(v_world)), length(dFdy(v_world)));   // before any discard
     vec4 base = base_colour_factor * v_colour;
     if (tex_on[TEX_BASE] != 0) base *= material_texture(tex_base, TEX_BASE, v_uv0, v_uv1);
     base.rgb *= tint;
@@ -72,7 +73,7 @@ void main() {
     if (tex_on[TEX_OCCLUSION] != 0)
         ao = 1.0 + occlusion_strength * (material_texture(tex_occlusion, TEX_OCCLUSION, v_uv0, v_uv1).r - 1.0);
     vec3 colour = ao * image_based_light(n, v, n_v, roughness, diffuse_colour, f0)
-                + punctual_lights(v_world, n, v, n_v, roughness * roughness, diffuse_colour, f0);
+                + punctual_lights(v_world, n, v, n_v, roughness * roughness, diffuse_colour, f0, footprint);
     vec3 emissive = emissive_factor;
     if (tex_on[TEX_EMISSIVE] != 0) emissive *= material_texture(tex_emissive, TEX_EMISSIVE, v_uv0, v_uv1).rgb;
     colour += emissive;
