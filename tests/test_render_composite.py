@@ -151,3 +151,35 @@ def test_render_command_draws_the_object_where_the_camera_sees_it(tmp_path):
     assert cv2.imread(str(persp)).shape == (48, 64, 3)
     assert main(["render", str(project.root), str(tmp_path / "s.png"), "--frame", str(frame), "--stabilised"]) == 0
     assert main(["render", str(project.root), str(tmp_path / "x.png"), "--frame", "999"]) == 2
+
+
+@gl
+def test_the_compositor_shadows_the_ground_plane_of_the_shot_away_from_its_sun(tmp_path):
+    from panocomp.app.pipeline.composite import Compositor
+    from panocomp.engine.geometry import pixel_grid_bearings
+    from panocomp.engine.video import VideoReader
+
+    project = make_project(tmp_path)
+    sun = np.array([-1.0, 1.2, 0.0]) / np.linalg.norm([-1.0, 1.2, 0.0])
+    write_shot(project, probe_radiance=0.3, lights=[{"kind": "sun", "direction": sun.tolist(),
+                                                    "intensity": [1.0, 1.0, 1.0]}])
+    model = write_box_gltf(project.root / "models" / "box.glb", lo=(-0.15, 0.0, -0.15), hi=(0.15, 0.3, 0.15))
+    foot = np.array([0.0, 0.0, -2.0])
+    from panocomp.app.pipeline.scene_edit import add_object
+    add_object(project, model, at=foot + [0.0, 0.5, 0.0])           # floating 0.5 above the floor
+    save_project(project)
+    with VideoReader(project.video_path) as reader:
+        video = np.full_like(reader.read(0), 128)        # a grey floor (the clip's is black: no shadow shows)
+    with Compositor(project) as comp:
+        assert comp.ground_y == 0.0
+        out = comp.composite(0, video)
+        covered = comp.renderer.render_equirect(comp.frame_scene(0), video.shape[1], video.shape[0])[..., 3] > 0
+    h, w = video.shape[:2]
+    dark = ((out.astype(int) - video.astype(int)).sum(axis=2) < -3) & ~covered
+    traj = camera_path()
+    d = pixel_grid_bearings(w, h) @ traj.rotations[0].T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        pts = traj.centres[0] + (-traj.centres[0][1] / d[..., 1])[..., None] * d
+    shadow = foot + [0.0, 0.65, 0.0] - sun * (0.65 / sun[1])           # the box's centre along the sun
+    assert dark.sum() > 5 and np.linalg.norm(pts[dark].mean(axis=0) - shadow) < 0.15
+    assert np.abs(out[~dark & ~covered].astype(int) - video[~dark & ~covered]).max() <= 3
