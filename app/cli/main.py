@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import tempfile
 import traceback
@@ -238,6 +239,10 @@ def main(argv: list[str] | None = None) -> int:
     except PanocompError as exc:
         print(f"panocomp: error: {exc}", file=sys.stderr)
         return exc.exit_code
+    except BrokenPipeError:
+        # the reader of our output went away (`panocomp info clip.mp4 | head`): nothing to say
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except OSError as exc:
         # the system refused (unwritable folder, disk full …): the user can fix it
         print(f"panocomp: error: {_one_line(exc)}", file=sys.stderr)
