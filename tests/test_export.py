@@ -163,6 +163,28 @@ def test_an_object_changes_its_pixels_only(project, tmp_path):
             assert changed[alpha > 0.99].mean() > 0.9
 
 
+@gl
+def test_one_renderer_and_one_upload_per_export(project, tmp_path, monkeypatch):
+    from panocomp.engine.render import Renderer
+
+    with_box(project, tmp_path)
+    calls = {"renderer": 0, "load_asset": 0}
+    init, load = Renderer.__init__, Renderer.load_asset
+
+    def counted_init(self, *a, **kw):
+        calls["renderer"] += 1
+        init(self, *a, **kw)
+
+    def counted_load(self, *a, **kw):
+        calls["load_asset"] += 1
+        return load(self, *a, **kw)
+
+    monkeypatch.setattr(Renderer, "__init__", counted_init)
+    monkeypatch.setattr(Renderer, "load_asset", counted_load)
+    export_video(project, plan_export(project, tmp_path / "out.mp4", frames=(0, 4)))
+    assert calls == {"renderer": 1, "load_asset": 1}
+
+
 def test_read_ahead_keeps_order_and_stops_its_thread():
     import threading
 

@@ -2,8 +2,9 @@
 every frame of a range composited with one renderer, encoded as H.264 with the source's audio.
 
 The frames are decoded in order in a thread of their own while the compositor renders the
-previous one (decoding and rendering release the GIL; on two cores this hides most of the
-decode). The output is written to a temp file renamed into place only when the last frame is in:
+previous one (PyAV and GL release the GIL). Measured at 960×480 on two shared cores: without
+objects (decode ≈ composite ≈ encode ≈ 5 ms a frame) this is ≈ 20 % faster than decoding in turn;
+with an object the render dominates (≈ 90 ms) and it makes no measurable difference. The output is written to a temp file renamed into place only when the last frame is in:
 cancel (``Progress.cancel()``, Ctrl+C) or any error leaves no file behind.
 """
 from __future__ import annotations
@@ -44,6 +45,8 @@ class ExportPlan:
 
 @dataclass(frozen=True)
 class ExportResult:
+    """What was written; ``seconds``: the whole export's wall time, loading the shot included."""
+
     path: Path
     frames: int
     size: tuple[int, int]
@@ -99,6 +102,11 @@ def _even(x: float) -> int:
 
 
 def _frame_count(project) -> int:
+    """From the project's cached video info (a scan of a long file takes seconds); the export
+    checks the range against the reader's own count again."""
+    count = project.video_info.get("frame_count")
+    if count:
+        return int(count)
     from panocomp.engine.video import VideoReader
 
     with VideoReader(project.video_path) as reader:
