@@ -3,8 +3,9 @@ every frame of a range composited with one renderer, encoded as H.264 with the s
 
 The frames are decoded in order in a thread of their own while the compositor renders the
 previous one (PyAV and GL release the GIL). Measured at 960×480 on two shared cores: without
-objects (decode ≈ composite ≈ encode ≈ 5 ms a frame) this is ≈ 20 % faster than decoding in turn;
-with an object the render dominates (≈ 90 ms) and it makes no measurable difference. The output is written to a temp file renamed into place only when the last frame is in:
+objects (decode ≈ composite ≈ encode ≈ 5 ms a frame) 37–42 frames/s against 30–34 decoding in
+turn on a quiet machine, no difference under load; with an object the render dominates (≈ 90 ms a
+frame) and it makes none either. The output is written to a temp file renamed into place only when the last frame is in:
 cancel (``Progress.cancel()``, Ctrl+C) or any error leaves no file behind.
 """
 from __future__ import annotations
