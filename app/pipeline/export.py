@@ -5,8 +5,8 @@ The frames are decoded in order in a thread of their own while the compositor re
 previous one (PyAV and GL release the GIL). Measured at 960×480 on two shared cores: without
 objects (decode ≈ composite ≈ encode ≈ 5 ms a frame) 37–42 frames/s against 30–34 decoding in
 turn on a quiet machine, no difference under load; with an object the render dominates (≈ 90 ms a
-frame) and it makes none either. The output is written to a temp file renamed into place only when the last frame is in:
-cancel (``Progress.cancel()``, Ctrl+C) or any error leaves no file behind.
+frame) and it makes none either. The output is written to a temp file renamed into place only
+when the last frame is in: cancel (``Progress.cancel()``, Ctrl+C) or any error leaves no file.
 """
 from __future__ import annotations
 
