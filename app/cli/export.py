@@ -46,8 +46,8 @@ def _flag(parse, flag: str, text: str | None):
 def cmd_export(args) -> int:
     from panocomp.app.pipeline.export import export_video, plan_export
 
-    from .lighting import _load_project
-    from .main import _progress
+    from .common import open_project
+    from .common import cli_progress
     from .render import _size, _view_angles
 
     if args.equirect and args.view is not None:
@@ -55,12 +55,12 @@ def cmd_export(args) -> int:
     if args.perspective and args.view is None:
         raise UsageError("--perspective needs --view YAW,PITCH,FOV")
     crf = None if args.crf is None else _flag(_crf, "--crf", args.crf)
-    project = _load_project(args.project)
+    project = open_project(args.project)
     plan = plan_export(project, args.out, projection="equirect" if args.equirect else None,
                        size=_flag(_size, "--size", args.size), view_deg=_flag(_view_angles, "--view", args.view),
                        stabilised=args.stabilised, crf=crf,
                        frames=None if args.frames is None else parse_frames(args.frames))
-    progress, listener = _progress(args)
+    progress, listener = cli_progress(args)
     try:
         result = export_video(project, plan, progress.sub("export"))
     finally:

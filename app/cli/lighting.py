@@ -4,30 +4,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-PROJECT_FILE = "project.json"
-
-
-def _progress(args):
-    from .main import _progress as progress
-
-    return progress(args)
-
-
-def _is_project(path: str) -> bool:
-    p = Path(path)
-    return (p.is_dir() and (p / PROJECT_FILE).is_file()) or (p.is_file() and p.name == PROJECT_FILE)
-
-
-def _load_project(path: str):
-    from panocomp.engine.errors import InputError
-    from panocomp.engine.project import load_project
-
-    if not _is_project(path):
-        p = Path(path)
-        what = "folder has no project.json" if p.is_dir() else ("not found" if not p.exists() else
-                                                              "is not a project folder")
-        raise InputError(f"{what}; create one with `panocomp new PROJECT VIDEO`", p)
-    return load_project(path)
+from .common import cli_progress, is_project, open_project, positive_int
 
 
 def _fmt_vec(v) -> str:
@@ -42,13 +19,13 @@ def cmd_stabilise(args) -> int:
     from panocomp.engine.errors import InputError
     from panocomp.lighting.stabilise import stabilise_video
 
-    if _is_project(args.input):
+    if is_project(args.input):
         from panocomp.app.pipeline import stabilisation_for_project
 
         if args.trajectory or args.up or args.points:
             raise InputError("--trajectory, --up and --points are for a bare video; a project "
                              "uses its own SfM results and ground plane")
-        project = _load_project(args.input)
+        project = open_project(args.input)
         rotations = stabilisation_for_project(project)
         video, up_text = project.video_path, "from the project's ground plane / light stage"
     else:
@@ -68,7 +45,7 @@ def cmd_stabilise(args) -> int:
             video, traj, points, None if not args.up else np.asarray(args.up, float))
         for w in warnings:
             print(f"warning: {w}")
-    progress, listener = _progress(args)
+    progress, listener = cli_progress(args)
     try:
         out = stabilise_video(video, None, args.out, progress=progress, crf=args.crf, rotations=rotations)
     finally:
@@ -132,8 +109,8 @@ def _print_stage(res) -> None:
 
 def _run_on_project(args, stage):
     """``stage(project, progress)`` on the project named in ``args``, with the CLI's progress bar."""
-    project = _load_project(args.project)
-    progress, listener = _progress(args)
+    project = open_project(args.project)
+    progress, listener = cli_progress(args)
     try:
         return stage(project, progress)
     finally:
@@ -215,7 +192,7 @@ def cmd_settings(args) -> int:
     from panocomp.engine.errors import InputError
     from panocomp.engine.project import Settings, save_project, validated
 
-    project = _load_project(args.project)
+    project = open_project(args.project)
     current = project.settings.model_dump()
     if not args.assignments:
         print(json.dumps(current, indent=2, sort_keys=True))
@@ -259,7 +236,6 @@ def _three_floats(text: str):
 
 def register(sub) -> None:
     """Add the lighting subcommands to the main parser's subparsers."""
-    from .main import _positive_int
     from panocomp.engine.project import ITM_METHODS
 
     s = sub.add_parser("stabilise", help="write the video rotated into the levelled world frame")
@@ -280,7 +256,7 @@ def register(sub) -> None:
     s = sub.add_parser("sun", help="find the sun / dominant light in one equirect image")
     s.add_argument("image", help="LDR (PNG/JPEG) or HDR (EXR/HDR) equirect image")
     s.add_argument("--json", action="store_true", help="machine-readable output")
-    s.add_argument("--max-lights", type=_positive_int, default=1, help="report up to N lights")
+    s.add_argument("--max-lights", type=positive_int, default=1, help="report up to N lights")
     s.set_defaults(func=cmd_sun)
 
     s = sub.add_parser("light", help="lighting stage of a project: ground, stabilisation, probes, key light")

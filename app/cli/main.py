@@ -18,15 +18,9 @@ from pathlib import Path
 from panocomp.engine.errors import Cancelled, PanocompError
 from panocomp.sfm.params import DEFAULT_WORKING_WIDTH
 
+from .common import cli_progress, positive_float, positive_int
+
 PATH_CHOICES = "line | line_jitter | circle | circle_jitter | tumble | tum:FILE"
-
-
-def _progress(args):
-    """A Progress wired to a tqdm bar (silent with --quiet); returns (progress, listener)."""
-    from panocomp.engine.progress import Progress, TqdmListener
-
-    listener = TqdmListener(disable=getattr(args, "quiet", False))
-    return Progress(listener), listener
 
 
 # --- subcommands ---------------------------------------------------------------------------------
@@ -60,7 +54,7 @@ def cmd_new(args) -> int:
 def cmd_synth(args) -> int:
     from panocomp.engine.synth import render_synthetic
 
-    progress, listener = _progress(args)
+    progress, listener = cli_progress(args)
     try:
         result = render_synthetic(args.out, path=args.path, frames=args.frames, width=args.width,
                                   seed=args.seed, fps=args.fps, light=args.light,
@@ -80,7 +74,7 @@ def cmd_track(args) -> int:
                         mask_path=args.mask, start=args.start, stop=args.stop, force=args.force)
     if args.features:
         opts.tracking.max_features = args.features
-    progress, listener = _progress(args)
+    progress, listener = cli_progress(args)
     try:
         rec = track_video(args.video, args.out, opts, progress)
     finally:
@@ -99,7 +93,7 @@ def cmd_track(args) -> int:
 def cmd_demo(args) -> int:
     from panocomp.engine.demo import make_demo_project
 
-    progress, listener = _progress(args)
+    progress, listener = cli_progress(args)
     try:
         project = make_demo_project(args.dir, force=args.force, progress=progress)
     finally:
@@ -141,14 +135,14 @@ def build_parser() -> argparse.ArgumentParser:
     s = sub.add_parser("synth", help="render a synthetic moving-camera 360° video with ground truth")
     s.add_argument("out", help="output folder")
     s.add_argument("--path", default="circle", help=f"camera path: {PATH_CHOICES}")
-    s.add_argument("--frames", type=_positive_int, default=60)
-    s.add_argument("--width", type=_positive_int, default=960, help="equirect width (height = width/2)")
+    s.add_argument("--frames", type=positive_int, default=60)
+    s.add_argument("--width", type=positive_int, default=960, help="equirect width (height = width/2)")
     s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--fps", type=_positive_float, default=30.0)
+    s.add_argument("--fps", type=positive_float, default=30.0)
     s.add_argument("--light", choices=["sun", "lamp"], default="sun")
-    s.add_argument("--samples", type=_positive_int, default=2,
+    s.add_argument("--samples", type=positive_int, default=2,
                    help="anti-aliasing: samples×samples rays per pixel")
-    s.add_argument("--env-width", type=_positive_int, default=256,
+    s.add_argument("--env-width", type=positive_int, default=256,
                    help="width of the per-frame ground-truth HDR environment maps")
     s.add_argument("--quiet", action="store_true")
     s.set_defaults(func=cmd_synth)
@@ -159,12 +153,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--working-width", type=int, default=DEFAULT_WORKING_WIDTH,
                    help=f"decode and track at this width (0 = full size; default {DEFAULT_WORKING_WIDTH}, "
                         "chosen on the benchmark's speed/error Pareto front)")
-    s.add_argument("--camera-height", type=_positive_float, default=None,
+    s.add_argument("--camera-height", type=positive_float, default=None,
                    help="camera height above the ground in metres (gives metric scale)")
     s.add_argument("--nadir-mask", type=float, default=0.0, metavar="DEG",
                    help="ignore features within DEG of the nadir (operator, tripod)")
     s.add_argument("--mask", default=None, help="mask image: white = usable, black = ignored")
-    s.add_argument("--features", type=_positive_int, default=None,
+    s.add_argument("--features", type=positive_int, default=None,
                    help="target number of tracked features at 1024×512")
     s.add_argument("--start", type=int, default=0, help="first frame")
     s.add_argument("--stop", type=int, default=None, help="frame after the last one")
@@ -194,26 +188,6 @@ def build_parser() -> argparse.ArgumentParser:
 
     cli_export.register(sub)
     return p
-
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {value}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (value > 0 and value < float("inf")):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
-    return value
 
 
 def _version() -> str:

@@ -38,9 +38,9 @@ def _frame(text: str) -> int:
 def cmd_render(args) -> int:
     from panocomp.app.pipeline.composite import View, render_still
 
-    from .lighting import _load_project
+    from .common import open_project
 
-    project = _load_project(args.project)
+    project = open_project(args.project)
     if args.perspective is not None:
         yaw, pitch, fov = args.perspective
         view = View("perspective", args.size or (1280, 720), math.radians(yaw), math.radians(pitch),

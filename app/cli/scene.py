@@ -53,9 +53,9 @@ def _edit(args, edit):
     """Load the project, apply ``edit(project)``, save; returns (project, edit's result)."""
     from panocomp.engine.project import save_project
 
-    from .lighting import _load_project
+    from .common import open_project
 
-    project = _load_project(args.project)
+    project = open_project(args.project)
     result = edit(project)
     save_project(project)
     return project, result
@@ -94,9 +94,9 @@ def cmd_remove(args) -> int:
 def cmd_scene(args) -> int:
     from panocomp.app.pipeline.scene_edit import scene_listing
 
-    from .lighting import _load_project
+    from .common import open_project
 
-    listing = scene_listing(_load_project(args.project))
+    listing = scene_listing(open_project(args.project))
     if args.json:
         print(json.dumps(listing, indent=2, ensure_ascii=False))
         return 0
@@ -117,7 +117,7 @@ def cmd_scene(args) -> int:
 
 def register(sub) -> None:
     """Add the scene subcommands to the main parser's subparsers."""
-    from .main import _positive_float
+    from .common import positive_float
 
     xyz, ypr = _numbers(3, "X,Y,Z"), _numbers(3, "YAW,PITCH,ROLL")
 
@@ -136,7 +136,7 @@ def register(sub) -> None:
                         "pixel coordinates of the video: column i's centre is i + 0.5)")
     s.add_argument("--frame", type=_frame, default=0, metavar="N",
                    help="with --on-ground: the frame whose camera places it (default 0)")
-    s.add_argument("--scale", type=_positive_float, default=1.0, metavar="S", help="uniform scale")
+    s.add_argument("--scale", type=positive_float, default=1.0, metavar="S", help="uniform scale")
     s.add_argument("--rotate", type=ypr, metavar="YAW,PITCH,ROLL", help=ROTATE_HELP)
     s.add_argument("--name", metavar="N", help="unique name (default: the model's file name)")
     s.set_defaults(func=cmd_add)
@@ -151,7 +151,7 @@ def register(sub) -> None:
     s.add_argument("--frame", type=_frame, required=True, metavar="N")
     s.add_argument("--at", type=xyz, metavar="X,Y,Z", help="position")
     s.add_argument("--rotate", type=ypr, metavar="YAW,PITCH,ROLL", help=ROTATE_HELP)
-    s.add_argument("--scale", type=_positive_float, metavar="S", help="uniform scale")
+    s.add_argument("--scale", type=positive_float, metavar="S", help="uniform scale")
     s.set_defaults(func=cmd_key)
 
     s = sub.add_parser("remove", help="take an object out of the scene")

@@ -1,0 +1,53 @@
+"""What every subcommand shares: opening the project a user names, the progress bar, argument types."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+PROJECT_FILE = "project.json"
+
+
+def cli_progress(args):
+    """A Progress wired to a tqdm bar (silent with --quiet); returns (progress, listener)."""
+    from panocomp.engine.progress import Progress, TqdmListener
+
+    listener = TqdmListener(disable=getattr(args, "quiet", False))
+    return Progress(listener), listener
+
+
+def is_project(path: str) -> bool:
+    p = Path(path)
+    return (p.is_dir() and (p / PROJECT_FILE).is_file()) or (p.is_file() and p.name == PROJECT_FILE)
+
+
+def open_project(path: str):
+    """The project at ``path`` (its folder or its project.json), or one line saying what is wrong."""
+    from panocomp.engine.errors import InputError
+    from panocomp.engine.project import load_project
+
+    if not is_project(path):
+        p = Path(path)
+        what = "folder has no project.json" if p.is_dir() else ("not found" if not p.exists() else
+                                                              "is not a project folder")
+        raise InputError(f"{what}; create one with `panocomp new PROJECT VIDEO`", p)
+    return load_project(path)
+
+
+def positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {value}")
+    return value
+
+
+def positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
+    return value
