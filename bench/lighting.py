@@ -29,7 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 from common import machine  # noqa: E402
 
 from panocomp.engine.io import read_hdr_image  # noqa: E402
-from panocomp.engine.synth.tone import srgb_oetf  # noqa: E402
+from panocomp.engine.colour import srgb_oetf  # noqa: E402
 from panocomp.engine.colour import LUMA  # noqa: E402
 from panocomp.lighting.hdr_metrics import lighting_errors  # noqa: E402
 
@@ -57,7 +57,8 @@ def make_ldr(hdr: np.ndarray, key: float = 0.18) -> np.ndarray:
 
 
 def synth_maps() -> list[tuple[str, np.ndarray]]:
-    from panocomp.engine.synth import gl_unavailable_reason, render_synthetic
+    from panocomp.engine.gl_context import gl_unavailable_reason
+    from panocomp.engine.synth import render_synthetic
 
     if gl_unavailable_reason():
         return []

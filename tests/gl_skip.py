@@ -4,7 +4,7 @@ import pytest
 
 def _gl_reason():
     try:
-        from panocomp.engine.synth.renderer import gl_unavailable_reason
+        from panocomp.engine.gl_context import gl_unavailable_reason
     except Exception as exc:  # pragma: no cover
         return str(exc)
     return gl_unavailable_reason()

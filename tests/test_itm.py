@@ -8,7 +8,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from panocomp.engine.errors import InputError
-from panocomp.engine.synth.tone import srgb_eotf, srgb_oetf
+from panocomp.engine.colour import srgb_eotf, srgb_oetf
 from panocomp.lighting.itm import itm_file, load_ldr, recover_hdr
 from panocomp.lighting.itm.classical import classical_itm, inverse_gamma
 from panocomp.lighting.itm.learned import MODEL_PATH, learned_itm, model_available

@@ -11,7 +11,7 @@ from render_inputs import emissive_material, env_probe, mesh_asset, primitive, q
 from panocomp.engine.geometry import pixel_grid_bearings
 from panocomp.engine.gltf import Material, Node, Skin, TextureRef, uv_transform_matrix
 from panocomp.engine.gltf.nodes import Hierarchy
-from panocomp.engine.synth.tone import srgb_eotf
+from panocomp.engine.colour import srgb_eotf
 
 FOV, SIZE = 1.0, 48
 FACING_CAMERA = np.array([[1, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]], np.float64)  # +y → +z

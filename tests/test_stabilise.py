@@ -270,7 +270,7 @@ def test_up_from_vertical_lines_of_a_tilted_world(tumble_render):
 @gl
 @pytest.mark.gl
 def test_glsl_snippet_matches_numpy_reference():
-    from panocomp.engine.synth.renderer import create_context
+    from panocomp.engine.gl_context import create_context
 
     snippet = (ROOT / "resources" / "shaders" / "stabilise_sample.glsl").read_text(encoding="utf-8")
     vert = """#version 330 core

@@ -16,7 +16,7 @@ from panocomp.engine.geometry import (angular_distance, bearing_to_pixel, lonlat
 from panocomp.engine.progress import Progress
 from panocomp.engine.synth import (PATH_NAMES, SynthRenderer, make_path, make_path_info, make_scene,
                           render_frame_hdr, render_synthetic)
-from panocomp.engine.synth.renderer import gl_unavailable_reason
+from panocomp.engine.gl_context import gl_unavailable_reason
 
 _GL_REASON = gl_unavailable_reason()
 gl = pytest.mark.skipif(_GL_REASON is not None, reason=f"no headless OpenGL 3.3 context: {_GL_REASON}")

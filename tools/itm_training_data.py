@@ -37,7 +37,8 @@ def load_maps(use_synth: bool, log, exclude: tuple[str, ...] = ()) -> list[tuple
         maps.append((p.name, img))
     log(f"real training maps: {[n for n, _ in maps]}")
     if use_synth:
-        from panocomp.engine.synth import gl_unavailable_reason, render_synthetic
+        from panocomp.engine.gl_context import gl_unavailable_reason
+        from panocomp.engine.synth import render_synthetic
 
         why = gl_unavailable_reason()
         if why:

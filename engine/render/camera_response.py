@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from panocomp.engine.synth.tone import srgb_eotf, srgb_oetf
+from panocomp.engine.colour import srgb_eotf, srgb_oetf
 
 _DECODE = srgb_eotf(np.arange(256) / 255.0).astype(np.float32)
 

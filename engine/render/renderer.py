@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from panocomp.engine.geometry import pixel_grid_bearings, view_rotation
-from panocomp.engine.synth.renderer import create_context
+from panocomp.engine.gl_context import create_context
 
 from .brdf_lut import load_split_sum_lut
 from .frame_scene import DirectionalLight, FrameScene, ObjectStyle, Probe

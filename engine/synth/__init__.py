@@ -7,12 +7,12 @@ scene.json (see :mod:`engine.synth.render`); ``make_path`` builds the camera pat
 """
 from .paths import PATH_NAMES, make_path, make_path_info
 from .render import SynthResult, area_downsample, render_synthetic
-from .renderer import SynthRenderer, create_context, gl_unavailable_reason, render_frame_hdr
+from .renderer import SynthRenderer, render_frame_hdr
 from .scene import Box, Marker, Scene, make_scene
 from .tone import ToneCurve
 
 __all__ = [
     "render_synthetic", "SynthResult", "make_path", "make_path_info", "PATH_NAMES",
-    "render_frame_hdr", "SynthRenderer", "create_context", "gl_unavailable_reason",
+    "render_frame_hdr", "SynthRenderer",
     "make_scene", "Scene", "Box", "Marker", "ToneCurve", "area_downsample",
 ]

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from .scene import N_ROOM_SURFACES, Scene, _rng
-from .tone import srgb_oetf
+from panocomp.engine.colour import srgb_oetf
 
 TOUCH = 0.02        # m: box faces closer than this to another box are buried
 ROOM_TOUCH = 0.04   # m: room points this close to a box (e.g. behind a shelf) are dropped

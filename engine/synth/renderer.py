@@ -13,6 +13,7 @@ from importlib import resources as _res
 import numpy as np
 
 from panocomp.engine.errors import UsageError
+from panocomp.engine.gl_context import create_context
 
 from .scene import MAX_BOXES, N_ROOM_SURFACES, Scene, sky_radiance_np
 
@@ -21,29 +22,6 @@ _GLSL_VERSION = "#version 330 core\n"
 
 def _shader_source(name: str) -> str:
     return (_res.files("panocomp.resources") / "shaders" / name).read_text(encoding="utf-8")
-
-
-def create_context():
-    """A headless OpenGL context (EGL first, then the platform default)."""
-    import moderngl
-
-    errors = []
-    for kwargs in ({"backend": "egl"}, {}):
-        try:
-            return moderngl.create_standalone_context(require=330, **kwargs)
-        except Exception as exc:  # no EGL / no driver: try the next one
-            errors.append(f"{kwargs or 'default'}: {exc}")
-    raise RuntimeError("cannot create a headless OpenGL 3.3 context (" + "; ".join(errors) + ")")
-
-
-def gl_unavailable_reason() -> str | None:
-    """None when a headless GL context can be made, else why not (for test skips)."""
-    try:
-        ctx = create_context()
-    except Exception as exc:
-        return str(exc)
-    ctx.release()
-    return None
 
 
 def _set(prog, name: str, value) -> None:

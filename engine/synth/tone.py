@@ -16,17 +16,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from panocomp.engine.colour import LUMA
-
-
-def srgb_oetf(y: np.ndarray) -> np.ndarray:
-    y = np.asarray(y, np.float64)
-    return np.where(y <= 0.0031308, 12.92 * y, 1.055 * np.power(np.maximum(y, 0.0031308), 1 / 2.4) - 0.055)
-
-
-def srgb_eotf(e: np.ndarray) -> np.ndarray:
-    e = np.asarray(e, np.float64)
-    return np.where(e <= 0.04045, e / 12.92, np.power((e + 0.055) / 1.055, 2.4))
+from panocomp.engine.colour import LUMA, srgb_eotf, srgb_oetf
 
 
 @dataclass(frozen=True)

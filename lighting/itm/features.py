@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from panocomp.engine.synth.tone import srgb_eotf
+from panocomp.engine.colour import srgb_eotf
 from panocomp.engine.geometry import row_solid_angles
 from panocomp.lighting.hdr_metrics import downsample_env
 
