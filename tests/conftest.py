@@ -14,3 +14,13 @@ def mp4(tmp_path_factory) -> Path:
         for i in range(40):
             w.write(pattern(i))
     return path
+
+
+@pytest.fixture(scope="module")
+def renderer(tmp_path_factory):
+    """One compositing renderer per test module (its split-sum table cached in a temp folder)."""
+    from panocomp.engine.render import Renderer
+
+    r = Renderer(lut_cache_dir=tmp_path_factory.mktemp("lut"))
+    yield r
+    r.release()

@@ -37,8 +37,10 @@ def camera_path(n: int = FRAMES) -> Trajectory:
     return Trajectory(np.arange(n) / FPS, rots, centres)
 
 
-def write_entries(project, metres_per_unit=1.0, floor_y=0.0, traj: Trajectory | None = None) -> Path:
-    """A track entry (for the keys) and a light entry with ground.json and trajectory_levelled.tum."""
+def write_entries(project, metres_per_unit=1.0, floor_y=0.0, traj: Trajectory | None = None,
+                  more_light_files=None) -> Path:
+    """A track entry (for the keys) and a light entry with ground.json and trajectory_levelled.tum;
+    ``more_light_files(folder)`` writes what else the light entry should hold (probes, lights)."""
     traj = camera_path() if traj is None else traj
     cache = StageCache(project.cache_dir)
     tkey = pipeline.track_key(project)
@@ -56,6 +58,8 @@ def write_entries(project, metres_per_unit=1.0, floor_y=0.0, traj: Trajectory | 
             "floor_y_levelled": floor_y}))
         write_tum(tmp / "trajectory_levelled.tum", traj)
         (tmp / "report.json").write_text("{}")
+        if more_light_files is not None:
+            more_light_files(tmp)
     return cache.lookup("light", pipeline.light_key(project, tkey))
 
 

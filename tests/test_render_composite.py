@@ -7,14 +7,12 @@ import numpy as np
 import pytest
 
 from gl_skip import gl
-from scene_inputs import CAMERA_HEIGHT, FPS, camera_path, make_project, write_box_gltf
+from scene_inputs import CAMERA_HEIGHT, camera_path, make_project, write_box_gltf, write_entries
 
-from panocomp.engine.geometry import bearing_to_pixel, write_tum
-from panocomp.engine.io import write_ply
-from panocomp.engine.project import StageCache, load_project, save_project
+from panocomp.engine.geometry import bearing_to_pixel
+from panocomp.engine.project import save_project
 from panocomp.engine.render import Probe, ProbeSet, composite_over, decode_footage, encode_like_footage
 from panocomp.lighting.sh import irradiance_sh9, project_sh9
-from panocomp.app import pipeline
 
 
 def test_footage_codes_round_trip_and_no_objects_leave_the_frame_as_it_is():
@@ -65,31 +63,18 @@ def write_shot(project, probe_radiance=0.4, lights=()):
     y = 0, one uniform probe, ``lights`` (lights.json entries)."""
     from panocomp.lighting.prefilter import prefilter_ggx
 
-    traj = camera_path()
-    cache = StageCache(project.cache_dir)
-    tkey = pipeline.track_key(project)
-    with cache.write("track", tkey) as tmp:
-        write_tum(tmp / "trajectory.tum", traj)
-        write_ply(tmp / "points.ply", np.zeros((3, 3)))
-        (tmp / "cameras.json").write_text(json.dumps({
-            "schema_version": 1, "video": str(project.video_path), "fps": FPS, "first_frame": 0,
-            "frames": len(traj), "scale": "metric"}))
-        (tmp / "report.json").write_text("{}")
-        pipeline.record_track_source(cache, tmp, project.video_path)
-    with cache.write("light", pipeline.light_key(project, tkey)) as tmp:
-        (tmp / "ground.json").write_text(json.dumps({
-            "schema_version": 1, "camera_height": CAMERA_HEIGHT, "metres_per_unit": 1.0, "floor_y_levelled": 0.0}))
-        write_tum(tmp / "trajectory_levelled.tum", traj)
-        (tmp / "probes").mkdir()
+    def probes_and_lights(folder):
+        (folder / "probes").mkdir()
         env = np.full((32, 64, 3), probe_radiance, np.float32)
         chain = prefilter_ggx(env, levels=3, base_width=32)
-        chain.save(tmp / "probes" / "probe_00_ggx.npz")
-        (tmp / "probes" / "probes.json").write_text(json.dumps({"schema_version": 1, "itm": ["test"], "probes": [
+        chain.save(folder / "probes" / "probe_00_ggx.npz")
+        (folder / "probes" / "probes.json").write_text(json.dumps({"schema_version": 1, "itm": ["test"], "probes": [
             {"frame": 0, "position": [0.0, CAMERA_HEIGHT, 0.0], "exr": "probe_00.exr", "ggx": "probe_00_ggx.npz",
              "sh9": project_sh9(chain.mips[0]).tolist()}]}))
-        (tmp / "lights.json").write_text(json.dumps({"schema_version": 1, "source": "test", "lights": list(lights)}))
-        (tmp / "report.json").write_text("{}")
-    return cache.lookup("light", pipeline.light_key(project, tkey))
+        (folder / "lights.json").write_text(json.dumps({"schema_version": 1, "source": "test",
+                                                        "lights": list(lights)}))
+
+    return write_entries(project, more_light_files=probes_and_lights)
 
 
 def test_shot_lighting_reads_probes_and_lights(tmp_path):

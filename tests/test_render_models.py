@@ -12,15 +12,6 @@ SHARED = Path(__file__).resolve().parents[2] / "shared" / "assets" / "gltf"
 MODELS = ["Box.glb", "BoxTextured.glb", "DamagedHelmet.glb", "Duck.glb", "Fox.glb", "suzi.glb"]
 
 
-@pytest.fixture(scope="module")
-def renderer(tmp_path_factory):
-    from panocomp.engine.render import Renderer
-
-    r = Renderer(lut_cache_dir=tmp_path_factory.mktemp("lut"))
-    yield r
-    r.release()
-
-
 @gl
 @pytest.mark.shared
 @pytest.mark.parametrize("name", MODELS)

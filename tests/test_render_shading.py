@@ -3,7 +3,6 @@ radiance (and encodes like the footage would), a mirror reflects the probe the r
 material inputs (sRGB / linear textures, UV sets and transforms, vertex colours, alpha modes,
 double-sided, normal maps, overrides) and GPU skinning, the key lights, the split-sum table."""
 import numpy as np
-import pytest
 
 from gl_skip import gl
 from render_inputs import emissive_material, env_probe, mesh_asset, primitive, quad, translation, uv_sphere
@@ -15,15 +14,6 @@ from panocomp.engine.colour import srgb_eotf
 
 FOV, SIZE = 1.0, 48
 FACING_CAMERA = np.array([[1, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]], np.float64)  # +y → +z
-
-
-@pytest.fixture(scope="module")
-def renderer(tmp_path_factory):
-    from panocomp.engine.render import Renderer
-
-    r = Renderer(lut_cache_dir=tmp_path_factory.mktemp("lut"))
-    yield r
-    r.release()
 
 
 def uniform_probe(radiance, position=(0.0, 0.0, 0.0)):

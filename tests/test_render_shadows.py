@@ -20,15 +20,6 @@ BALL_R = 0.2
 
 
 @pytest.fixture(scope="module")
-def renderer(tmp_path_factory):
-    from panocomp.engine.render import Renderer
-
-    r = Renderer(lut_cache_dir=tmp_path_factory.mktemp("lut"))
-    yield r
-    r.release()
-
-
-@pytest.fixture(scope="module")
 def ball(renderer):
     white = Material(base_color_factor=np.ones(4), metallic_factor=0.0, roughness_factor=1.0)
     return renderer.load_asset(mesh_asset([primitive(uv_sphere(BALL_R, 16, 32))], [white]))

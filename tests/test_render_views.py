@@ -13,15 +13,6 @@ W, H = 128, 64
 
 
 @pytest.fixture(scope="module")
-def renderer(tmp_path_factory):
-    from panocomp.engine.render import Renderer
-
-    r = Renderer(lut_cache_dir=tmp_path_factory.mktemp("lut"))
-    yield r
-    r.release()
-
-
-@pytest.fixture(scope="module")
 def ball(renderer):
     return renderer.load_asset(mesh_asset([primitive(uv_sphere(1.0, 12, 24))], [emissive_material()]))
 

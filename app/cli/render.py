@@ -4,6 +4,8 @@ from __future__ import annotations
 import argparse
 import math
 
+from .common import frame_number, open_project
+
 
 def _size(text: str) -> tuple[int, int]:
     try:
@@ -25,20 +27,9 @@ def _view_angles(text: str) -> tuple[float, float, float]:
     return yaw, pitch, fov
 
 
-def _frame(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a frame number, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"frames count from 0, got {value}")
-    return value
-
-
 def cmd_render(args) -> int:
     from panocomp.app.pipeline.composite import View, render_still
 
-    from .common import open_project
 
     project = open_project(args.project)
     if args.perspective is not None:
@@ -57,7 +48,7 @@ def register(sub) -> None:
     s = sub.add_parser("render", help="one frame with the scene's objects composited in (PNG)")
     s.add_argument("project")
     s.add_argument("out", metavar="OUT.png")
-    s.add_argument("--frame", type=_frame, default=0, metavar="N", help="video frame (default 0)")
+    s.add_argument("--frame", type=frame_number, default=0, metavar="N", help="video frame (default 0)")
     s.add_argument("--perspective", type=_view_angles, metavar="YAW,PITCH,FOV",
                    help="a perspective view (degrees: yaw 0 forward, 90 right; pitch up; horizontal fov) "
                         "instead of the 360° frame")

@@ -6,6 +6,8 @@ import argparse
 import json
 import math
 
+from .common import frame_number, open_project, positive_float
+
 UNITS_HELP = ("Lengths (--at, --scale) are metres when the project has a metric scale "
               "(settings.camera_height_m, measured by `panocomp process`), else the scene's own "
               "units; the scene is the levelled world of the light stage: y up.")
@@ -27,16 +29,6 @@ def _numbers(n: int, names: str):
     return parse
 
 
-def _frame(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a frame number, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"frames count from 0, got {value}")
-    return value
-
-
 def _rotation(ypr_deg):
     if ypr_deg is None:
         return None
@@ -53,7 +45,6 @@ def _edit(args, edit):
     """Load the project, apply ``edit(project)``, save; returns (project, edit's result)."""
     from panocomp.engine.project import save_project
 
-    from .common import open_project
 
     project = open_project(args.project)
     result = edit(project)
@@ -94,7 +85,6 @@ def cmd_remove(args) -> int:
 def cmd_scene(args) -> int:
     from panocomp.app.pipeline.scene_edit import scene_listing
 
-    from .common import open_project
 
     listing = scene_listing(open_project(args.project))
     if args.json:
@@ -117,7 +107,6 @@ def cmd_scene(args) -> int:
 
 def register(sub) -> None:
     """Add the scene subcommands to the main parser's subparsers."""
-    from .common import positive_float
 
     xyz, ypr = _numbers(3, "X,Y,Z"), _numbers(3, "YAW,PITCH,ROLL")
 
@@ -134,7 +123,7 @@ def register(sub) -> None:
     s.add_argument("--pixel", type=_numbers(2, "U,V"), metavar="U,V",
                    help="on the ground under the ray through this point of the frame (continuous "
                         "pixel coordinates of the video: column i's centre is i + 0.5)")
-    s.add_argument("--frame", type=_frame, default=0, metavar="N",
+    s.add_argument("--frame", type=frame_number, default=0, metavar="N",
                    help="with --on-ground: the frame whose camera places it (default 0)")
     s.add_argument("--scale", type=positive_float, default=1.0, metavar="S", help="uniform scale")
     s.add_argument("--rotate", type=ypr, metavar="YAW,PITCH,ROLL", help=ROTATE_HELP)
@@ -148,7 +137,7 @@ def register(sub) -> None:
                                    "values. " + UNITS_HELP)
     s.add_argument("project")
     s.add_argument("name")
-    s.add_argument("--frame", type=_frame, required=True, metavar="N")
+    s.add_argument("--frame", type=frame_number, required=True, metavar="N")
     s.add_argument("--at", type=xyz, metavar="X,Y,Z", help="position")
     s.add_argument("--rotate", type=ypr, metavar="YAW,PITCH,ROLL", help=ROTATE_HELP)
     s.add_argument("--scale", type=positive_float, metavar="S", help="uniform scale")
