@@ -253,7 +253,7 @@ def cmd_lock(args):
 
 def gl_info() -> dict:
     """The OpenGL renderer the benchmark ran on (llvmpipe: Mesa's CPU rasteriser)."""
-    from panocomp.engine.synth.renderer import create_context
+    from panocomp.engine.gl_context import create_context
 
     ctx = create_context()
     try:
