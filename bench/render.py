@@ -8,10 +8,11 @@ composited, and what a real clip looks like with objects in it.
 
 Run by hand (minutes on 2 cores). Results go to bench/results/ with the machine, the command and
 the date. Lock: ``panocomp synth`` clips made projects and processed; markers are placed at
-ground-truth scene points mapped into the levelled world through the Sim(3) (Umeyama, camera
-centres) between ``trajectory_levelled.tum`` and ``groundtruth.tum``; each frame's drawn centre
-(coverage- and solid-angle-weighted mean bearing of the pixels the marker changes) is measured
-against the ground-truth camera's projection of the point (``engine.geometry.bearing_to_pixel``).
+ground-truth scene points mapped into the levelled world through the Sim(3) between
+``trajectory_levelled.tum`` and ``groundtruth.tum`` (rotation from the orientations, scale and
+translation from the centres: see ``sim3_from_poses``); each frame's drawn centre (coverage- and
+solid-angle-weighted mean bearing of the pixels the marker changes) is measured against the
+ground-truth camera's projection of the point (``engine.geometry.bearing_to_pixel``).
 """
 from __future__ import annotations
 
