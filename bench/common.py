@@ -1,5 +1,6 @@
-"""What every benchmark result records (the machine, the command and the date), and the processed
-synthetic room the light benchmarks share."""
+"""What every benchmark result records (the machine, the command and the date), the synthetic
+sequences the SfM and render benchmarks share, and the processed synthetic room the light
+benchmarks share."""
 from __future__ import annotations
 
 import os
@@ -21,6 +22,23 @@ def machine() -> dict:
     return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
             "platform": platform.platform(), "date": date.today().isoformat(),
             "command": " ".join(["python", Path(sys.argv[0]).as_posix()] + sys.argv[1:])}
+
+
+SHARED_TUM = Path(__file__).resolve().parents[2] / "shared" / "assets" / "trajectories" / "tum_fr1_xyz_groundtruth.txt"
+
+
+def ensure_sequence(data: Path, name: str, frames: int, width: int, seed: int) -> Path:
+    out = data / f"{name}_{width}_{frames}_s{seed}"
+    if (out / "video.mp4").is_file() and (out / "groundtruth.tum").is_file():
+        return out
+    from panocomp.engine.synth import render_synthetic
+
+    path = f"tum:{SHARED_TUM}" if name == "tum" else name
+    if name == "tum" and not SHARED_TUM.is_file():
+        raise SystemExit(f"{SHARED_TUM} is missing: skip the tum row with --paths")
+    print(f"rendering {out.name} …", flush=True)
+    render_synthetic(out, path=path, frames=frames, width=width, seed=seed)
+    return out
 
 
 def processed_synthetic_room(root: Path, seed: int, light: str, frames: int, width: int,

@@ -33,10 +33,9 @@ LOCK_TARGET_PX = {"median": 0.5, "max": 2.0}
 SHEET_FOV_DEG = 50.0          # the contact sheet's perspective views towards the helmet
 MARKER_ANGLE = 0.012          # a marker's radius over its nearest camera distance (≈ 3.7 px at 1920)
 
-from common import machine  # noqa: E402
+from common import ensure_sequence, machine  # noqa: E402
 from gltf_sphere import write_sphere_glb  # noqa: E402
 from render_report import write_report  # noqa: E402
-from sfm import ensure_sequence  # noqa: E402
 
 
 # --------------------------------------------------------------------------------------------

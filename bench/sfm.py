@@ -23,28 +23,13 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 
-from common import machine  # noqa: E402
+from common import ensure_sequence, machine  # noqa: E402
 
 from panocomp.engine.geometry import read_tum, rotation_angle, umeyama  # noqa: E402
 
-SHARED_TUM = ROOT.parent / "shared" / "assets" / "trajectories" / "tum_fr1_xyz_groundtruth.txt"
 PATHS = ["line", "line_jitter", "circle", "circle_jitter", "tum", "tumble"]
 PAPER_MM = {"line": 5.4, "line_jitter": 4.0, "circle": 8.6, "circle_jitter": 18.9, "tum": 2.9}
 RESULTS = ROOT / "bench" / "results"
-
-
-def ensure_sequence(data: Path, name: str, frames: int, width: int, seed: int) -> Path:
-    out = data / f"{name}_{width}_{frames}_s{seed}"
-    if (out / "video.mp4").is_file() and (out / "groundtruth.tum").is_file():
-        return out
-    from panocomp.engine.synth import render_synthetic
-
-    path = f"tum:{SHARED_TUM}" if name == "tum" else name
-    if name == "tum" and not SHARED_TUM.is_file():
-        raise SystemExit(f"{SHARED_TUM} is missing: skip the tum row with --paths")
-    print(f"rendering {out.name} …", flush=True)
-    render_synthetic(out, path=path, frames=frames, width=width, seed=seed)
-    return out
 
 
 def _proj_so3(m):
