@@ -14,7 +14,9 @@ uniform ivec2 tex_wrap[5];    // GL enums: 10497 repeat, 33071 clamp to edge, 33
 float wrap_coord(float x, int mode, float half_texel) {
     if (mode == 33071) return clamp(x, half_texel, 1.0 - half_texel);
     if (mode == 33648) return 1.0 - abs(mod(x, 2.0) - 1.0);
-    return x;                 // repeat: the sampler's own wrap
+    // repeat: fract first, the sampler's own wrap does the rest (filtering across the edge); huge
+    // UVs (MSAA extrapolation outside sub-pixel triangles) made llvmpipe's sampling stall for a minute.
+    return fract(x);
 }
 
 vec4 material_texture(sampler2D tex, int k, vec2 uv0, vec2 uv1) {
