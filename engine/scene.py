@@ -23,7 +23,7 @@ from typing import Sequence
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .geometry import quat_canonical, quat_to_matrix, slerp
+from .geometry import quat_canonical, slerp, trs_matrix
 from .project import Keyframe, SceneObject
 
 _CHANNELS = ("position", "rotation", "scale")
@@ -54,15 +54,6 @@ def channel_at(obj: SceneObject, channel: str, time: float) -> np.ndarray:
     return values[i] * (1.0 - a) + values[i + 1] * a
 
 
-def trs_matrix(position: Sequence[float], rotation: Sequence[float],
-               scale: Sequence[float]) -> np.ndarray:
-    """(4, 4) T · R · S from a position, a quaternion x,y,z,w and a per-axis scale."""
-    m = np.eye(4)
-    m[:3, :3] = quat_to_matrix(rotation) * np.asarray(scale, np.float64)[None, :]
-    m[:3, 3] = position
-    return m
-
-
 def object_transform(obj: SceneObject, time: float) -> np.ndarray:
     """(4, 4) float64 model-to-world matrix of ``obj`` at video time ``time`` (seconds)."""
     return trs_matrix(*(channel_at(obj, c, time) for c in _CHANNELS))
@@ -86,5 +77,5 @@ def yaw_pitch_roll(rotation: Sequence[float]) -> tuple[float, float, float]:
     return float(yaw), float(pitch), float(-neg_roll)
 
 
-__all__ = ["object_transform", "channel_at", "trs_matrix", "asset_path",
+__all__ = ["object_transform", "channel_at", "asset_path",
            "quat_from_yaw_pitch_roll", "yaw_pitch_roll"]

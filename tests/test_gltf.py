@@ -11,9 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gltf_builder import GltfBuilder
-from panocomp.engine.geometry import quat_to_matrix
-from panocomp.engine.gltf import (decompose_matrix, default_material, load_gltf, trs_matrix,
-                                  triangulate, uv_transform_matrix)
+from panocomp.engine.geometry import decompose_matrix, quat_to_matrix, trs_matrix
+from panocomp.engine.gltf import default_material, load_gltf, triangulate, uv_transform_matrix
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "assets" / "gltf"
 MODELS = ["Box.glb", "BoxTextured.glb", "DamagedHelmet.glb", "Duck.glb", "Fox.glb", "suzi.glb"]

@@ -26,6 +26,7 @@ from .rotations import (
 )
 from .poses import Trajectory, read_tum, write_tum
 from .alignment import umeyama
+from .transforms import decompose_matrix, safe_quaternions, trs_matrix
 from .triangulation import triangulate_point, triangulate_rays
 
 __all__ = [name for name in dir() if not name.startswith("_")]

@@ -9,6 +9,5 @@ from .materials import Material, TextureRef, default_material, uv_transform_matr
 from .meshes import Mesh, Primitive, generate_tangents, smooth_normals, triangulate
 from .nodes import Node
 from .skins import Skin
-from .transforms import decompose_matrix, trs_matrix
 
 __all__ = [name for name in dir() if not name.startswith("_")]

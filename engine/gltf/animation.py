@@ -14,7 +14,7 @@ import numpy as np
 from ..geometry import slerp
 from .accessors import BYTE, FLOAT, SHORT, UNSIGNED_BYTE, UNSIGNED_SHORT, read_accessor
 from .document import Document, get_dict, get_list, get_str
-from .transforms import safe_quaternions
+from ..geometry import safe_quaternions
 
 PATH_COMPONENTS = {"translation": 3, "rotation": 4, "scale": 3}
 INTERPOLATIONS = ("LINEAR", "STEP", "CUBICSPLINE")

@@ -13,7 +13,7 @@ from .materials import Material
 from .meshes import Mesh
 from .nodes import Hierarchy, Node, world_from_local
 from .skins import Skin, joint_matrices, skin_positions
-from .transforms import trs_matrix
+from ..geometry import trs_matrix
 
 
 @dataclass

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .document import Document, get_list, get_numbers, get_str
-from .transforms import decompose_matrix, safe_quaternions
+from ..geometry import decompose_matrix, safe_quaternions
 
 
 @dataclass

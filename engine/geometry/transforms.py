@@ -1,12 +1,10 @@
-"""Node transforms: translation · rotation · scale to a matrix and back, vectorised, float64.
-
-Rotations are glTF's unit quaternions (x, y, z, w), converted by ``engine.geometry``.
-"""
+"""Affine transforms as translation · rotation · scale (glTF nodes, scene objects): to a matrix and
+back, vectorised, float64. Rotations are unit quaternions (x, y, z, w), docs/conventions.md."""
 from __future__ import annotations
 
 import numpy as np
 
-from ..geometry import matrix_to_quat, quat_to_matrix
+from .rotations import matrix_to_quat, quat_to_matrix
 
 
 def safe_quaternions(q) -> np.ndarray:
