@@ -61,3 +61,25 @@ def frame_number(text: str) -> int:
     if value < 0:
         raise argparse.ArgumentTypeError(f"frames count from 0, got {value}")
     return value
+
+
+def image_size(text: str) -> tuple[int, int]:
+    """``WxH`` in pixels."""
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT, got {text!r}") from None
+    if w < 2 or h < 2 or w > 16384 or h > 16384:
+        raise argparse.ArgumentTypeError(f"expected a size between 2x2 and 16384x16384, got {text!r}")
+    return w, h
+
+
+def view_angles(text: str) -> tuple[float, float, float]:
+    """``YAW,PITCH,FOV`` of a perspective view, degrees."""
+    try:
+        yaw, pitch, fov = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected YAW,PITCH,FOV in degrees, got {text!r}") from None
+    if not (-180 <= yaw <= 180 and -90 <= pitch <= 90 and 0 < fov < 180):
+        raise argparse.ArgumentTypeError("yaw must be in [-180, 180], pitch in [-90, 90], fov in (0, 180)")
+    return yaw, pitch, fov

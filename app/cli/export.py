@@ -46,9 +46,7 @@ def _flag(parse, flag: str, text: str | None):
 def cmd_export(args) -> int:
     from panocomp.app.pipeline.export import export_video, plan_export
 
-    from .common import open_project
-    from .common import cli_progress
-    from .render import _size, _view_angles
+    from .common import cli_progress, image_size, open_project, view_angles
 
     if args.equirect and args.view is not None:
         raise UsageError("--equirect and --view exclude each other")
@@ -57,7 +55,7 @@ def cmd_export(args) -> int:
     crf = None if args.crf is None else _flag(_crf, "--crf", args.crf)
     project = open_project(args.project)
     plan = plan_export(project, args.out, projection="equirect" if args.equirect else None,
-                       size=_flag(_size, "--size", args.size), view_deg=_flag(_view_angles, "--view", args.view),
+                       size=_flag(image_size, "--size", args.size), view_deg=_flag(view_angles, "--view", args.view),
                        stabilised=args.stabilised, crf=crf,
                        frames=None if args.frames is None else parse_frames(args.frames))
     progress, listener = cli_progress(args)

@@ -26,6 +26,7 @@ from panocomp.engine.render import (DirectionalLight, FrameScene, ObjectDraw, Ob
 
 from .light_stage import light_result
 
+PERSPECTIVE_SIZE = (1280, 720)   # a perspective view's size when none is given
 PROBE_BLEND_M = 0.5          # metres over which two neighbouring probes cross-fade
 _SH_CHECK_DIRS = 256         # directions where the irradiance left after taking a light out must stay ≥ 0
 
@@ -182,7 +183,7 @@ class Compositor:
         # a pixel whose bearing is d in the rendered frame shows the footage's camera bearing to_camera · d
         to_camera = self.trajectory.rotations[frame].T @ scene.rotation
         if view.projection == "perspective":
-            w, h = view.size or (1280, 720)
+            w, h = view.size or PERSPECTIVE_SIZE
             bearings = perspective_grid_bearings(view.yaw, view.pitch, view.fov, w, h)
             background = sample_equirect(video_frame, bearings @ to_camera.T)
             layers = self.renderer.perspective_layers(scene, view.yaw, view.pitch, view.fov, w, h)

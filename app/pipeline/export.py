@@ -23,9 +23,8 @@ import numpy as np
 from panocomp.engine.errors import UsageError
 from panocomp.engine.progress import Progress, report
 
-from .composite import Compositor, View
+from .composite import PERSPECTIVE_SIZE, Compositor, View
 
-PERSPECTIVE_SIZE = (1280, 720)     # a perspective export's size when neither settings nor flags give one
 READ_AHEAD = 4                     # frames decoded ahead of the one being composited
 
 
@@ -207,4 +206,4 @@ def _output_size(view: View, reader) -> tuple[int, int]:
 
 
 __all__ = ["ExportPlan", "ExportResult", "plan_export", "export_video", "composited_frames", "read_ahead",
-           "PERSPECTIVE_SIZE", "READ_AHEAD"]
+           "READ_AHEAD"]
