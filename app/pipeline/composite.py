@@ -13,7 +13,6 @@ rendering: the video under it is its colour).
 """
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,7 +23,7 @@ from panocomp.engine.geometry import perspective_grid_bearings, read_tum, rotate
 from panocomp.engine.render import (DirectionalLight, FrameScene, ObjectDraw, ObjectStyle, PointLight, Probe,
                                     ProbeSet, Renderer, composite_over)
 
-from .light_stage import light_result
+from .light_stage import light_result, read_entry_json
 
 PERSPECTIVE_SIZE = (1280, 720)   # a perspective view's size when none is given
 PROBE_BLEND_M = 0.5          # metres over which two neighbouring probes cross-fade
@@ -80,8 +79,8 @@ def shot_lighting(entry: Path) -> tuple[ProbeSet, list]:
     from panocomp.lighting.probes import load_probes
 
     doc = load_probes(entry / "probes")
-    ground = _read_json(entry / "ground.json")
-    lights_doc = _read_json(entry / "lights.json")
+    ground = read_entry_json(entry / "ground.json")
+    lights_doc = read_entry_json(entry / "lights.json")
     positions = np.array([pr["position"] for pr in doc["probes"]], np.float64)
     lights, taken = [], []          # per light: (direction from each probe, irradiance at each probe)
     for lt in lights_doc.get("lights", []):
@@ -106,15 +105,6 @@ def shot_lighting(entry: Path) -> tuple[ProbeSet, list]:
         probes.append(Probe(position=positions[k], sh9=sh, mips=tuple(chain.mips), roughness=chain.roughness))
     mpu = ground.get("metres_per_unit")
     return ProbeSet(probes, blend_distance=PROBE_BLEND_M / float(mpu) if mpu else PROBE_BLEND_M), lights
-
-
-def _read_json(path: Path) -> dict:
-    try:
-        return json.loads(path.read_text("utf-8"))
-    except FileNotFoundError:
-        raise InputError("missing: run `panocomp process PROJECT` first", path) from None
-    except ValueError as exc:
-        raise InputError(f"not valid JSON ({exc})", path) from None
 
 
 def object_style(obj, asset) -> ObjectStyle:
@@ -148,7 +138,7 @@ class Compositor:
         self.project = project
         self.trajectory = read_tum(entry / "trajectory_levelled.tum")
         self.probes, self.lights = shot_lighting(entry)
-        floor = _read_json(entry / "ground.json").get("floor_y_levelled")
+        floor = read_entry_json(entry / "ground.json").get("floor_y_levelled")
         self.ground_y = None if floor is None else float(floor)
         self._own_renderer = renderer is None
         self.renderer = Renderer() if renderer is None else renderer

@@ -105,6 +105,16 @@ def read_report(entry: Path) -> dict:
         return {}
 
 
+def read_entry_json(path: Path) -> dict:
+    """A JSON file of a light entry (ground.json, lights.json), or one line saying what to do."""
+    try:
+        return json.loads(path.read_text("utf-8"))
+    except FileNotFoundError:
+        raise InputError("missing: run `panocomp process PROJECT` first", path) from None
+    except ValueError as exc:
+        raise InputError(f"not valid JSON ({exc})", path) from None
+
+
 def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress | None = None,
                         probes_key: str | None = None) -> dict:
     """Everything of the light stage into ``out`` (a fresh folder); returns the report.

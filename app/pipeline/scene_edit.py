@@ -12,7 +12,6 @@ object's stored scale is the user's scale over ``metres_per_unit`` (a 1 m model 
 """
 from __future__ import annotations
 
-import json
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,7 +25,7 @@ from panocomp.engine.project import Keyframe, SceneObject
 from panocomp.engine.project.model import ASSET_SUFFIXES
 from panocomp.engine.scene import channel_at, yaw_pitch_roll
 
-from .light_stage import light_result
+from .light_stage import light_result, read_entry_json
 from .stage_inputs import RUN_FIRST
 
 GROUND_DISTANCE_HEIGHTS = 1.5   # "in front of the camera": this many camera heights away
@@ -60,12 +59,7 @@ def scene_world(project) -> SceneWorld | None:
     entry = light_result(project)
     if entry is None:
         return None
-    ground_file = entry / "ground.json"
-    try:
-        ground = json.loads(ground_file.read_text("utf-8"))
-    except (OSError, ValueError):
-        raise InputError(f"missing or unreadable; rerun `panocomp process {project.root}`",
-                         ground_file) from None
+    ground = read_entry_json(entry / "ground.json")
     floor, mpu = ground.get("floor_y_levelled"), ground.get("metres_per_unit")
     return SceneWorld(entry, None if floor is None else float(floor), None if not mpu else float(mpu),
                       read_tum(entry / "trajectory_levelled.tum"))
