@@ -94,5 +94,28 @@ def rotate_sh9(coeffs, rotation) -> np.ndarray:
     return np.linalg.lstsq(a, b, rcond=None)[0]
 
 
-__all__ = ["COSINE_LOBE", "sh_basis", "project_sh9", "irradiance_sh9", "radiance_sh9",
+_SH_CHECK_DIRS = 256         # directions where the irradiance left after taking a light out must stay ≥ 0
+
+
+def _fibonacci_sphere(n: int) -> np.ndarray:
+    i = np.arange(n) + 0.5
+    y = 1.0 - 2.0 * i / n
+    r = np.sqrt(1.0 - y * y)
+    phi = np.pi * (3.0 - np.sqrt(5.0)) * i
+    return np.stack([r * np.cos(phi), y, r * np.sin(phi)], axis=-1)
+
+
+def without_light(sh9: np.ndarray, direction: np.ndarray, irradiance: np.ndarray) -> np.ndarray:
+    """SH9 radiance coefficients with a distant light of ``irradiance`` from ``direction`` taken
+    out (a delta's coefficients are E · Y_lm(d)); never more than leaves every irradiance ≥ 0."""
+    d = np.asarray(direction, np.float64) / np.linalg.norm(direction)
+    light = np.asarray(irradiance, np.float64)[None, :] * sh_basis(d)[:, None]          # (9, 3)
+    dirs = _fibonacci_sphere(_SH_CHECK_DIRS)
+    have, take = irradiance_sh9(sh9, dirs), irradiance_sh9(light, dirs)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(take > 1e-12, np.maximum(have, 0.0) / take, np.inf)
+    return np.asarray(sh9, np.float64) - min(1.0, float(ratio.min())) * light
+
+
+__all__ = ["COSINE_LOBE", "without_light", "sh_basis", "project_sh9", "irradiance_sh9", "radiance_sh9",
            "irradiance_map", "rotate_sh9"]

@@ -43,7 +43,7 @@ def test_probes_cross_fade_without_a_jump():
 
 
 def test_a_key_light_is_taken_out_of_the_probe_irradiance_once():
-    from panocomp.app.pipeline.composite import without_light
+    from panocomp.lighting.sh import without_light
 
     rng = np.random.default_rng(3)
     env = np.full((32, 64, 3), 0.2, np.float32) + 0.05 * rng.random((32, 64, 3), np.float32)

@@ -27,7 +27,6 @@ from .light_stage import light_result, read_entry_json
 
 PERSPECTIVE_SIZE = (1280, 720)   # a perspective view's size when none is given
 PROBE_BLEND_M = 0.5          # metres over which two neighbouring probes cross-fade
-_SH_CHECK_DIRS = 256         # directions where the irradiance left after taking a light out must stay ≥ 0
 
 
 @dataclass(frozen=True)
@@ -43,28 +42,6 @@ class View:
     stabilised: bool = False
 
 
-def _fibonacci_sphere(n: int) -> np.ndarray:
-    i = np.arange(n) + 0.5
-    y = 1.0 - 2.0 * i / n
-    r = np.sqrt(1.0 - y * y)
-    phi = np.pi * (3.0 - np.sqrt(5.0)) * i
-    return np.stack([r * np.cos(phi), y, r * np.sin(phi)], axis=-1)
-
-
-def without_light(sh9: np.ndarray, direction: np.ndarray, irradiance: np.ndarray) -> np.ndarray:
-    """SH9 radiance coefficients with a distant light of ``irradiance`` from ``direction`` taken
-    out (a delta's coefficients are E · Y_lm(d)); never more than leaves every irradiance ≥ 0."""
-    from panocomp.lighting.sh import irradiance_sh9, sh_basis
-
-    d = np.asarray(direction, np.float64) / np.linalg.norm(direction)
-    light = np.asarray(irradiance, np.float64)[None, :] * sh_basis(d)[:, None]          # (9, 3)
-    dirs = _fibonacci_sphere(_SH_CHECK_DIRS)
-    have, take = irradiance_sh9(sh9, dirs), irradiance_sh9(light, dirs)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = np.where(take > 1e-12, np.maximum(have, 0.0) / take, np.inf)
-    return np.asarray(sh9, np.float64) - min(1.0, float(ratio.min())) * light
-
-
 def _lamp_intensity(entry: dict, probe_positions: np.ndarray) -> np.ndarray:
     """A lamp's radiant intensity I: its floor-falloff fit, else its irradiance at the probes × d²."""
     if entry.get("radiant_intensity") is not None:
@@ -76,6 +53,7 @@ def _lamp_intensity(entry: dict, probe_positions: np.ndarray) -> np.ndarray:
 def shot_lighting(entry: Path) -> tuple[ProbeSet, list]:
     """The probes and key lights of a light entry, as the renderer takes them."""
     from panocomp.lighting.prefilter import GGXChain
+    from panocomp.lighting.sh import without_light
     from panocomp.lighting.probes import load_probes
 
     doc = load_probes(entry / "probes")
@@ -222,5 +200,5 @@ def render_still(project, frame: int, out: str | Path, view: View = View()) -> P
     return out
 
 
-__all__ = ["View", "Compositor", "render_still", "shot_lighting", "without_light", "object_style",
+__all__ = ["View", "Compositor", "render_still", "shot_lighting", "object_style",
            "PROBE_BLEND_M"]
