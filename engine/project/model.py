@@ -154,7 +154,7 @@ class Keyframe(Document):
     comes from the neighbouring keyframes that key it, else from the object itself."""
 
     time: Annotated[Number, Field(ge=0)]  # seconds into the video
-    position: Vec3 | None = None          # metres, world frame
+    position: Vec3 | None = None          # levelled world, its units (metres once it has a scale)
     rotation: Quaternion | None = None    # x, y, z, w
     scale: Scale3 | None = None
 
@@ -184,7 +184,8 @@ class Animation(Document):
 
 
 class SceneObject(Document):
-    """A glTF asset placed in the world frame (y up, metres), optionally animated."""
+    """A glTF asset placed in the levelled world of the light stage (y up; metres once the project
+    has a scale, else the SfM units), optionally animated."""
 
     id: Name                              # unique in the project: what the scene refers to
     name: Text = ""                       # shown in the editor; unique when given
