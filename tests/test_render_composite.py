@@ -168,3 +168,51 @@ def test_the_compositor_shadows_the_ground_plane_of_the_shot_away_from_its_sun(t
     shadow = foot + [0.0, 0.65, 0.0] - sun * (0.65 / sun[1])           # the box's centre along the sun
     assert dark.sum() > 5 and np.linalg.norm(pts[dark].mean(axis=0) - shadow) < 0.15
     assert np.abs(out[~dark & ~covered].astype(int) - video[~dark & ~covered]).max() <= 3
+
+
+@gl
+def test_set_objects_uploads_each_model_once_and_composite_follows_edits(tmp_path, monkeypatch):
+    import os
+
+    from panocomp.app.pipeline.composite import Compositor
+    from panocomp.app.pipeline.scene_edit import add_object
+    from panocomp.engine.render import Renderer
+    from panocomp.engine.video import VideoReader
+
+    project = make_project(tmp_path)
+    write_shot(project, probe_radiance=0.6)
+    model = write_box_gltf(project.root / "models" / "box.glb", lo=(-0.15, -0.15, -0.15), hi=(0.15, 0.15, 0.15))
+    traj = camera_path()
+    at = traj.centres[0] + np.array([0.0, -0.3, -2.0])
+    first = add_object(project, model, at=at).obj
+    second = add_object(project, model, at=at + [1.0, 0.0, 0.0]).obj
+    loads = []
+    load = Renderer.load_asset
+    monkeypatch.setattr(Renderer, "load_asset", lambda self, asset: loads.append(asset) or load(self, asset))
+    with VideoReader(project.video_path) as reader:
+        video = np.full_like(reader.read(0), 90)
+    h, w = video.shape[:2]
+
+    def drawn_at(comp):
+        changed = np.any(comp.composite(0, video) != video, axis=2)
+        ys, xs = np.nonzero(changed)
+        return changed.sum(), (xs.mean() + 0.5, ys.mean() + 0.5)
+
+    with Compositor(project) as comp:
+        assert len(loads) == 1 and len(comp.objects) == 2            # one model file: one upload
+        second.visible = False
+        comp.set_objects(project.objects)
+        assert len(comp.objects) == 1
+        n_before, _ = drawn_at(comp)
+        first.position = (at + [0.8, 0.0, 0.0]).tolist()              # an edit, no set_objects
+        n_after, (u, v) = drawn_at(comp)
+        want = bearing_to_pixel(traj.rotations[0].T @ (np.asarray(first.position) - traj.centres[0]), w, h)
+        assert n_before > 0 and n_after > 0 and abs(u - want[0]) < 1.5 and abs(v - want[1]) < 1.5
+        comp.set_objects([first, first, second])                      # again: nothing reloaded
+        assert len(loads) == 1 and len(comp.objects) == 2
+        comp.set_objects([])
+        assert np.array_equal(comp.composite(0, video), video)
+        st = os.stat(model)
+        os.utime(model, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))   # the file changed: loaded again
+        comp.set_objects([first])
+        assert len(loads) == 2 and len(comp.renderer._handles) == 1

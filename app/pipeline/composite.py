@@ -106,9 +106,6 @@ class Compositor:
     objects' models uploaded once. ``renderer``: one to share (default: its own)."""
 
     def __init__(self, project, renderer: Renderer | None = None):
-        from panocomp.engine.gltf import load_gltf
-        from panocomp.engine.scene import asset_path
-
         entry = light_result(project)
         if entry is None:
             raise InputError("no light stage result for the current settings: run `panocomp process "
@@ -120,12 +117,36 @@ class Compositor:
         self.ground_y = None if floor is None else float(floor)
         self._own_renderer = renderer is None
         self.renderer = Renderer() if renderer is None else renderer
-        self.objects = []
-        for obj in project.objects:
+        self._assets: dict[str, tuple[int, object]] = {}     # resolved path → (mtime_ns, handle)
+        self.objects: list[tuple] = []                         # (SceneObject, handle) drawn
+        self.set_objects(project.objects)
+
+    def set_objects(self, objects) -> None:
+        """Draw these ``engine.project.SceneObject`` s (the visible ones) from now on. Each model file
+        is loaded and uploaded once and kept by (resolved path, mtime): adding an object again or
+        editing a transform, material or keyframe costs nothing, and :meth:`composite` reads them
+        from the objects themselves every frame; a model file that changed on disk is reloaded."""
+        from panocomp.engine.gltf import load_gltf
+        from panocomp.engine.scene import asset_path
+
+        drawn = []
+        for obj in objects:
             if not obj.visible:
                 continue
-            asset = load_gltf(asset_path(project, obj))
-            self.objects.append((obj, self.renderer.load_asset(asset), object_style(obj, asset)))
+            path = asset_path(self.project, obj)
+            try:
+                key, mtime = str(path.resolve()), path.stat().st_mtime_ns
+            except OSError as exc:
+                raise InputError(f"object {obj.id!r}: cannot read its model ({exc.strerror or exc})", path) from None
+            hit = self._assets.get(key)
+            if hit is None or hit[0] != mtime:
+                handle = self.renderer.load_asset(load_gltf(path))
+                if hit is not None:
+                    self.renderer.unload_asset(hit[1])
+                hit = self._assets[key] = (mtime, handle)
+            object_style(obj, hit[1].asset)             # an unknown animation clip: its error now
+            drawn.append((obj, hit[1]))
+        self.objects = drawn
 
     @property
     def fps(self) -> float:
@@ -140,7 +161,8 @@ class Compositor:
             raise UsageError(f"frame {frame} is outside the video (frames 0–{n - 1})")
         time = frame / self.fps
         rotation = np.eye(3) if stabilised else self.trajectory.rotations[frame]
-        draws = [ObjectDraw(handle, object_transform(obj, time), style) for obj, handle, style in self.objects]
+        draws = [ObjectDraw(handle, object_transform(obj, time), object_style(obj, handle.asset))
+                 for obj, handle in self.objects]
         return FrameScene(draws, rotation=rotation, centre=self.trajectory.centres[frame], probes=self.probes,
                           lights=list(self.lights), time=time, ground_y=self.ground_y)
 

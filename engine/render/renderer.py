@@ -147,6 +147,12 @@ class Renderer:
         self._handles.append(handle)
         return handle
 
+    def unload_asset(self, handle: AssetHandle) -> None:
+        """Release an uploaded asset before the renderer (a model file that changed on disk)."""
+        if any(h is handle for h in self._handles):
+            self._handles = [h for h in self._handles if h is not handle]
+            handle.release()
+
     def _probe_texture(self, probe: Probe):
         """(texture, top mip level) of a probe's GGX chain, uploaded on first use."""
         hit = self._probe_tex.get(id(probe))
