@@ -42,14 +42,14 @@ def _vec(v) -> str:
 
 
 def _edit(args, edit):
-    """Load the project, apply ``edit(project)``, save; returns (project, edit's result)."""
-    from panocomp.engine.project import save_project
+    """Open the project as a SceneDocument (the editor's model), apply ``edit(document)``, save;
+    returns (project, edit's result)."""
+    from panocomp.app.pipeline.document import SceneDocument
 
-
-    project = open_project(args.project)
-    result = edit(project)
-    save_project(project)
-    return project, result
+    doc = SceneDocument(open_project(args.project))
+    result = edit(doc)
+    doc.save()
+    return doc.project, result
 
 
 # --- subcommands ---------------------------------------------------------------------------------

@@ -25,6 +25,8 @@ from panocomp.engine.project import Keyframe, SceneObject
 from panocomp.engine.project.model import ASSET_SUFFIXES
 from panocomp.engine.scene import channel_at, yaw_pitch_roll
 
+from . import edits
+from .document import as_document
 from .light_stage import light_result, read_entry_json
 from .stage_inputs import RUN_FIRST
 
@@ -87,22 +89,29 @@ def find_object(project, name: str) -> SceneObject:
     raise InputError(f"no object named {name!r} ({names})", project.json_path)
 
 
-def _free_name(project, wanted: str | None, model: Path) -> str:
+def free_name(project, wanted: str) -> str:
+    """``wanted``, or ``wanted_2``, ``wanted_3`` … (a trailing ``_N`` replaced), whichever no object
+    of the scene uses as its id or name."""
     taken = {o.id for o in project.objects} | {o.name for o in project.objects if o.name}
+    if wanted not in taken:
+        return wanted
+    stem = re.sub(r"_\d+$", "", wanted) or wanted
+    n = 2
+    while f"{stem}_{n}" in taken:
+        n += 1
+    return f"{stem}_{n}"
+
+
+def _object_name(project, wanted: str | None, model: Path) -> str:
     if wanted is not None:
         if not wanted.strip():
             raise UsageError("--name must not be empty")
-        if wanted in taken:
+        if free_name(project, wanted) != wanted:
             raise InputError(f"an object named {wanted!r} already exists; choose another name or "
                              f"remove it first (`panocomp remove {project.root} {wanted}`)",
                              project.json_path)
         return wanted
-    stem = re.sub(r"\W+", "_", model.stem).strip("_") or "object"
-    name, n = stem, 1
-    while name in taken:
-        n += 1
-        name = f"{stem}_{n}"
-    return name
+    return free_name(project, re.sub(r"\W+", "_", model.stem).strip("_") or "object")
 
 
 def _load_model(path: str | Path):
@@ -198,11 +207,12 @@ def _floats(v) -> list[float]:
     return [float(x) for x in v]
 
 
-def add_object(project, model: str | Path, *, at: Sequence[float] | None = None,
-               on_ground: bool | None = None, pixel: tuple[float, float] | None = None,
-               frame: int = 0, scale: float = 1.0, rotation: Sequence[float] | None = None,
-               name: str | None = None) -> Placement:
-    """Append the glTF ``model`` to the scene (stored relative to the project where possible).
+def place_object(project, model: str | Path, *, at: Sequence[float] | None = None,
+                 on_ground: bool | None = None, pixel: tuple[float, float] | None = None,
+                 frame: int = 0, scale: float = 1.0, rotation: Sequence[float] | None = None,
+                 name: str | None = None) -> Placement:
+    """The glTF ``model`` as a new scene object (stored relative to the project where possible),
+    not yet in the scene (``add_object`` puts it there; the editor pushes ``edits.AddObjects``).
 
     ``at``: its origin there (user units). ``on_ground``: resting on the ground plane in front of
     the camera of ``frame``, or under the ray through ``pixel`` (continuous equirect coordinates)
@@ -235,21 +245,29 @@ def add_object(project, model: str | Path, *, at: Sequence[float] | None = None,
     else:
         position = np.zeros(3)
         where = f"at the origin (no ground plane to rest it on yet: {RUN_FIRST})"
-    name = _free_name(project, name, path)
+    name = _object_name(project, name, path)
     obj = SceneObject(id=name, name=name, asset=project.store_path(path), position=_floats(position),
                       rotation=rotation, scale=scale3)
-    project.objects.append(obj)
     return Placement(obj, where)
 
 
-def key_object(project, name: str, frame: int, *, at: Sequence[float] | None = None,
+def add_object(target, model: str | Path, **placement) -> Placement:
+    """``place_object`` and put it into the scene of ``target`` (a SceneDocument or a Project)."""
+    doc = as_document(target)
+    placed = place_object(doc.project, model, **placement)
+    doc.apply(edits.AddObjects([placed.obj], f"Add {placed.obj.id}"))
+    return placed
+
+
+def key_object(target, name: str, frame: int, *, at: Sequence[float] | None = None,
                rotation: Sequence[float] | None = None, scale: float | None = None) -> Keyframe:
     """Key the object's channels at ``frame`` (time frame / fps): those given (user units), or,
     given none, all three at their current values there. A keyframe already at that frame keeps
     the channels not given; keyframes stay in time order."""
-    obj = find_object(project, name)
-    t = frame_time(project, frame)
-    world = scene_world(project)
+    doc = as_document(target)
+    obj = find_object(doc.project, name)
+    t = frame_time(doc.project, frame)
+    world = scene_world(doc.project)
     if scale is not None and not (scale > 0 and np.isfinite(scale)):
         raise UsageError(f"the scale must be a positive number, got {scale}")
     channels = {
@@ -259,20 +277,19 @@ def key_object(project, name: str, frame: int, *, at: Sequence[float] | None = N
     }
     if all(v is None for v in channels.values()):
         channels = {c: _floats(channel_at(obj, c, t)) for c in channels}
-    half_frame = 0.5 / float(_video_info(project)["fps"])
-    keys = [k for k in obj.keyframes if abs(k.time - t) >= half_frame]
-    old = next((k for k in obj.keyframes if abs(k.time - t) < half_frame), None)
-    if old is not None:
-        channels = {c: v if v is not None else getattr(old, c) for c, v in channels.items()}
-    key = Keyframe(time=t, **channels)
-    obj.keyframes = sorted(keys + [key], key=lambda k: k.time)
-    return key
+    half_frame = 0.5 / float(_video_info(doc.project)["fps"])
+    keyed = edits.ReplaceObject(obj, obj.model_copy(update={
+        "keyframes": [Keyframe(**k) for k in edits.keyframes_with(obj, t, half_frame, channels)]}),
+        f"Key {name} at frame {frame}")
+    doc.apply(keyed)
+    return next(k for k in keyed.after.keyframes if abs(k.time - t) < half_frame)
 
 
-def remove_object(project, name: str) -> SceneObject:
+def remove_object(target, name: str) -> SceneObject:
     """Take the object called ``name`` out of the scene; returns it."""
-    obj = find_object(project, name)
-    project.objects = [o for o in project.objects if o is not obj]
+    doc = as_document(target)
+    obj = find_object(doc.project, name)
+    doc.apply(edits.RemoveObjects([obj.id], f"Delete {obj.id}"))
     return obj
 
 
@@ -309,6 +326,6 @@ def scene_listing(project) -> dict:
             "metres_per_unit": None if world is None else world.metres_per_unit, "objects": objects}
 
 
-__all__ = ["SceneWorld", "Placement", "scene_world", "units_text", "find_object", "frame_time",
-           "ground_point", "resting_position", "add_object", "key_object", "remove_object",
+__all__ = ["SceneWorld", "Placement", "scene_world", "units_text", "find_object", "frame_time", "free_name",
+           "ground_point", "resting_position", "place_object", "add_object", "key_object", "remove_object",
            "scene_listing", "GROUND_DISTANCE_HEIGHTS"]
