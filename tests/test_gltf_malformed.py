@@ -249,6 +249,34 @@ def test_draco_garbage(tmp_path):
     _fails(b.write_glb(tmp_path / "m.glb"), "Draco")
 
 
+def _draco_model(tmp_path, declared_vertices: int):
+    import DracoPy
+
+    rng = np.random.default_rng(0)
+    pos = rng.uniform(-1, 1, (3000, 3))
+    data = DracoPy.encode(pos, rng.integers(0, 3000, (3000, 3)).astype(np.uint32), quantization_bits=8)
+    b = GltfBuilder()
+    b.use_extension("KHR_draco_mesh_compression", required=True)
+    view = b.view(data)
+    accessor = b.accessor(np.zeros((3, 3), np.float32), with_view=False)
+    b.json["accessors"][accessor]["count"] = declared_vertices
+    prim = {"attributes": {"POSITION": accessor},
+            "extensions": {"KHR_draco_mesh_compression": {"bufferView": view, "attributes": {"POSITION": 0}}}}
+    b.node(mesh=b.mesh(prim))
+    return b.write_glb(tmp_path / f"d{declared_vertices}.glb"), len(data)
+
+
+def test_draco_cannot_unpack_past_the_buffer_limit(tmp_path):
+    """A compressed stream under the limit that decodes to more than it, whether its accessors
+    say so (refused before decoding) or understate it (refused once decoded)."""
+    honest, size = _draco_model(tmp_path, 3000)
+    limits = GltfLimits(max_buffer_bytes=max(size + 1, 20_000))
+    _fails(honest, "accessors declare 36000 decoded bytes", limits)
+    lying, _ = _draco_model(tmp_path, 3)
+    _fails(lying, "the Draco data decodes to", limits)
+    assert len(load_gltf(honest).meshes[0].primitives[0].indices) == 2997    # under the default limit
+
+
 def test_model_that_is_not_a_file(tmp_path):
     _fails(tmp_path / "absent.glb", "cannot read")
     _fails(tmp_path, "not a regular file")

@@ -13,11 +13,25 @@ from .accessors import AccessorInfo, to_float
 from .document import Document, get_dict, get_int
 
 
+def _check_declared_size(doc: Document, attributes: dict, where: str) -> None:
+    """The bytes the primitive's accessors declare, checked against the buffer limit before
+    anything is decoded: a small compressed stream must not unpack to more than a plain buffer could
+    hold (a decompression bomb)."""
+    total = 0
+    for semantic in attributes:
+        info = AccessorInfo(doc, doc.index(attributes, semantic, "accessors", f"{where}.attributes"))
+        total += info.count * info.components * info.dtype.itemsize
+    if total > doc.limits.max_buffer_bytes:
+        doc.fail(f"{where}: its accessors declare {total} decoded bytes, over the buffer limit of "
+                 f"{doc.limits.max_buffer_bytes}")
+
+
 def decode_draco(doc: Document, ext: dict, attributes: dict, where: str
                  ) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """(semantic → (N, C) array, (M, 3) int64 triangles) of a compressed primitive."""
     where = f"{where}.extensions.KHR_draco_mesh_compression"
     view_index = doc.index(ext, "bufferView", "bufferViews", where, required=True)
+    _check_declared_size(doc, attributes, where)
     data = bytes(doc.buffer_view(view_index)[0])
     try:
         mesh = DracoPy.decode(data)
@@ -27,6 +41,10 @@ def decode_draco(doc: Document, ext: dict, attributes: dict, where: str
     if faces is None:
         doc.fail(f"{where}: the Draco data is a point cloud, not a mesh")
     triangles = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    points = np.asarray(mesh.points)
+    if points.nbytes + triangles.nbytes > doc.limits.max_buffer_bytes:
+        doc.fail(f"{where}: the Draco data decodes to {len(points)} vertices and {len(triangles)} "
+                 f"triangles, over the buffer limit of {doc.limits.max_buffer_bytes} bytes")
     arrays: dict[str, np.ndarray] = {}
     ids = get_dict(doc, ext, "attributes", where)
     for semantic, uid in ids.items():
