@@ -187,6 +187,9 @@ def build_parser() -> argparse.ArgumentParser:
     from . import export as cli_export
 
     cli_export.register(sub)
+    from . import thumbnail as cli_thumbnail
+
+    cli_thumbnail.register(sub)
     return p
 
 
