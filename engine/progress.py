@@ -126,3 +126,79 @@ def progress_line(stage: str, done: float, total: float, text: str = "") -> str:
 
 def _number(x: float) -> str:
     return str(int(x)) if float(x).is_integer() else f"{x:.3g}"
+
+
+# --- the worker protocol: one JSON object per line -------------------------------------------------
+
+JSON_INTERVAL_S = 0.1   # seconds between one stage's progress lines (first and last always go out)
+
+
+def json_event(event: str, **fields) -> str:
+    """One line of the worker protocol: ``{"event": EVENT, ...}`` (no newline)."""
+    import json
+
+    return json.dumps({"event": event, **fields}, ensure_ascii=False, default=str)
+
+
+def parse_event(line: str) -> dict:
+    """A line of a worker's stdout as an event; anything that is not one (a stray print, a
+    library's warning) becomes ``{"event": "log", "text": line}``."""
+    import json
+
+    text = line.rstrip("\r\n")
+    try:
+        doc = json.loads(text)
+    except ValueError:
+        doc = None
+    if isinstance(doc, dict) and isinstance(doc.get("event"), str):
+        return doc
+    return {"event": "log", "text": text}
+
+
+class JsonListener:
+    """The worker face of :class:`Progress` (``--progress-json``): ``progress`` events, throttled
+    to one per stage every ``interval`` s, and ``log`` / ``done`` / ``error`` / ``cancelled``
+    lines, written whole under a lock (stages report from several threads). ``cancel_event`` is
+    the process's cancel flag (set by SIGTERM / SIGINT): every :meth:`progress` shares it."""
+
+    def __init__(self, stream: TextIO, interval: float = JSON_INTERVAL_S,
+                 clock: Callable[[], float] = time.monotonic):
+        self._stream = stream
+        self._interval = interval
+        self._clock = clock
+        self._lock = threading.Lock()
+        self._last: dict[str, tuple[float, float]] = {}     # stage → (when, done) of its last line
+        self.cancel_event = threading.Event()
+
+    def progress(self, stage: str = "") -> Progress:
+        """A Progress reporting here and cancelled by this listener's cancel flag."""
+        p = Progress(self, stage)
+        p._cancel = self.cancel_event
+        return p
+
+    def __call__(self, stage: str, done: float, total: float, text: str) -> None:
+        line = json_event("progress", stage=stage, done=done, total=total, text=text) + "\n"
+        with self._lock:
+            now = self._clock()
+            last = self._last.get(stage)
+            if last is not None and now - last[0] < self._interval and last[1] <= done < total:
+                return
+            self._last[stage] = (now, done)
+            self._write(line)
+
+    def emit(self, event: str, **fields) -> None:
+        line = json_event(event, **fields) + "\n"
+        with self._lock:
+            self._write(line)
+
+    def _write(self, line: str) -> None:
+        self._stream.write(line)
+        self._stream.flush()
+
+    def log(self, text: str) -> None:
+        self.emit("log", text=text)
+
+    def close(self) -> None:
+        """End of one stage's reporting (the commands call it); the protocol goes on."""
+        with self._lock:
+            self._last.clear()

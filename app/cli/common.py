@@ -8,9 +8,13 @@ PROJECT_FILE = "project.json"
 
 
 def cli_progress(args):
-    """A Progress wired to a tqdm bar (silent with --quiet); returns (progress, listener)."""
+    """A Progress wired to a tqdm bar (silent with --quiet), or with --progress-json to the worker
+    protocol's listener (app.cli.worker); returns (progress, listener)."""
     from panocomp.engine.progress import Progress, TqdmListener
 
+    worker = getattr(args, "json_progress", None)
+    if worker is not None:
+        return worker.progress(), worker
     listener = TqdmListener(disable=getattr(args, "quiet", False))
     return Progress(listener), listener
 

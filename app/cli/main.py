@@ -190,6 +190,9 @@ def build_parser() -> argparse.ArgumentParser:
     from . import thumbnail as cli_thumbnail
 
     cli_thumbnail.register(sub)
+    from .worker import add_flag
+
+    add_flag(sub.choices)
     return p
 
 
@@ -205,31 +208,45 @@ def _version() -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if getattr(args, "progress_json", False):
+        from .worker import run_worker
+
+        return run_worker(args, run_command)
+    code, kind, message = run_command(args)
+    if kind == "cancelled":
+        print(f"panocomp: {message}", file=sys.stderr)
+    elif kind is not None and kind != "ok":
+        print(f"panocomp: {kind}: {message}", file=sys.stderr)
+    return code
+
+
+def run_command(args) -> tuple[int, str | None, str]:
+    """``args.func(args)`` as (exit code, kind, one-line message): kind "ok", "cancelled", "error"
+    (a problem the user can fix), "internal error" (a bug: the traceback goes to a log file), or
+    None (nothing to say: the reader of our output went away)."""
     try:
-        return int(args.func(args) or 0)
+        return int(args.func(args) or 0), "ok", ""
     except Cancelled as exc:
-        print(f"panocomp: {exc}", file=sys.stderr)
-        return exc.exit_code
+        return exc.exit_code, "cancelled", str(exc)
     except KeyboardInterrupt:
-        print("panocomp: cancelled", file=sys.stderr)
-        return 130
+        return 130, "cancelled", "cancelled"
     except PanocompError as exc:
-        print(f"panocomp: error: {exc}", file=sys.stderr)
-        return exc.exit_code
+        return exc.exit_code, "error", str(exc)
     except BrokenPipeError:
         # the reader of our output went away (`panocomp info clip.mp4 | head`): nothing to say
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 0
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (AttributeError, OSError, ValueError):
+            pass
+        return 0, None, ""
     except OSError as exc:
         # the system refused (unwritable folder, disk full …): the user can fix it
-        print(f"panocomp: error: {_one_line(exc)}", file=sys.stderr)
-        return 2
+        return 2, "error", _one_line(exc)
     except Exception as exc:  # a bug: one line for the user, the traceback in a log
         log = Path(tempfile.gettempdir()) / "panocomp-crash.log"
         log.write_text(traceback.format_exc(), encoding="utf-8")
-        print(f"panocomp: internal error: {type(exc).__name__}: {_one_line(exc)} "
-              f"(details in {log}; please report it)", file=sys.stderr)
-        return 1
+        return 1, "internal error", (f"{type(exc).__name__}: {_one_line(exc)} "
+                                     f"(details in {log}; please report it)")
 
 
 def _one_line(exc: BaseException) -> str:
