@@ -91,7 +91,7 @@ class _SegmentSum:
         self.matrix = sp.csr_matrix((np.ones(m), (np.asarray(index, np.int64), np.arange(m))), shape=(n, m))
 
     def __call__(self, values: np.ndarray) -> np.ndarray:
-        flat = values.reshape(len(values), -1)
+        flat = values.reshape(len(values), int(np.prod(values.shape[1:], dtype=np.int64)))  # M may be 0
         return np.asarray(self.matrix @ flat).reshape((self.n,) + values.shape[1:])
 
 

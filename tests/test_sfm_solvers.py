@@ -194,3 +194,12 @@ def test_bundle_pose_only_and_quaternion_sign_free():
     res = bundle_adjust(rot, cen_n, x, cam, pt, b, fixed_cameras=np.array([], int),
                         optimise_points=False, params=BundleParams(max_iterations=20))
     assert np.abs(res.centres - cen).max() < 1e-3 and np.array_equal(res.points, x)
+
+
+def test_bundle_adjustment_without_observations_leaves_the_poses():
+    """A pose-only refinement whose cameras lost every observation (a tiny clip) is a no-op, not a crash."""
+    rot = np.tile(np.eye(3), (3, 1, 1))
+    cen = np.array([[0.0, 0, 0], [1, 0, 0], [2, 0, 0]])
+    none = np.zeros(0, np.int64)
+    res = bundle_adjust(rot, cen, np.zeros((0, 3)), none, none, np.zeros((0, 3)), optimise_points=False)
+    assert np.array_equal(res.rotations, rot) and np.array_equal(res.centres, cen)
