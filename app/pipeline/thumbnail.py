@@ -21,10 +21,11 @@ VIEW_YAW_DEG = -30.0             # looking a little left: the camera stands fron
 VIEW_PITCH_DEG = -22.0           # looking down on it
 VIEW_FOV_DEG = 35.0              # a mild telephoto: little perspective distortion
 FRAME_MARGIN = 1.08              # the bounding sphere's radius is this much inside the view's edge
-BACKGROUND_TOP = (0.95, 0.95, 0.96)     # sRGB
-BACKGROUND_BOTTOM = (0.80, 0.80, 0.82)
-KEY_IRRADIANCE = 1.2             # the directional key light (the probe's softbox direction)
-KEY_DIRECTION = (-0.45, 0.75, 0.48)     # towards the light: above, left, in front
+BACKGROUND_TOP = (0.80, 0.80, 0.81)     # sRGB: a white model still stands out
+BACKGROUND_BOTTOM = (0.66, 0.66, 0.68)
+KEY_IRRADIANCE = 0.8             # the directional key light (the probe's softbox direction)
+KEY_DIRECTION = (-0.3, 0.9, 0.3)        # towards the light: high (short shadows), left, in front
+SHADOW_FLOOR = 0.35              # the darkest the floor gets under the model (never a black hole)
 
 
 def _unit(v) -> np.ndarray:
@@ -33,16 +34,16 @@ def _unit(v) -> np.ndarray:
 
 
 def studio_environment(width: int = 64) -> np.ndarray:
-    """(width/2, width, 3) float32 linear radiance: a grey studio (sky 0.55 fading to a 0.18
+    """(width/2, width, 3) float32 linear radiance: a grey studio (sky 0.45 fading to a 0.12
     floor), a bright softbox where the key light is and a weaker fill behind-right."""
     from panocomp.engine.geometry import pixel_grid_bearings
 
     d = pixel_grid_bearings(width, width // 2)
     y = d[..., 1]
-    env = 0.18 + 0.37 * np.clip(0.5 + 0.5 * np.tanh(4.0 * y), 0.0, 1.0)
+    env = 0.12 + 0.33 * np.clip(0.5 + 0.5 * np.tanh(4.0 * y), 0.0, 1.0)
     key = d @ _unit(KEY_DIRECTION)
     fill = d @ _unit((0.7, 0.3, -0.6))
-    env = env + 6.0 * (key > math.cos(math.radians(18.0))) + 1.5 * (fill > math.cos(math.radians(25.0)))
+    env = env + 3.0 * (key > math.cos(math.radians(18.0))) + 1.0 * (fill > math.cos(math.radians(25.0)))
     return np.repeat(env[..., None], 3, axis=2).astype(np.float32)
 
 
@@ -137,15 +138,20 @@ def render_thumbnail(path: str | os.PathLike, size: int = THUMBNAIL_SIZE, render
             fov = math.radians(VIEW_FOV_DEG)
             scene = FrameScene(objects=[ObjectDraw(handle, np.eye(4))], rotation=np.eye(3),
                                centre=framing(bounds, fov), probes=ProbeSet([studio_probe()]),
-                               lights=[DirectionalLight(_unit(KEY_DIRECTION), np.full(3, KEY_IRRADIANCE))])
-            rgba = renderer.render_perspective(scene, math.radians(VIEW_YAW_DEG), math.radians(VIEW_PITCH_DEG),
-                                               fov, size, size).astype(np.float64)
+                               lights=[DirectionalLight(_unit(KEY_DIRECTION), np.full(3, KEY_IRRADIANCE))],
+                               ground_y=float(bounds[0][1]))   # a floor under it, for its contact shadow
+            layers = renderer.perspective_layers(scene, math.radians(VIEW_YAW_DEG), math.radians(VIEW_PITCH_DEG),
+                                                 fov, size, size)
         finally:
             renderer.unload_asset(handle)
     finally:
         if own:
             renderer.release()
-    rgb = rgba[..., :3] + (1.0 - rgba[..., 3:4]) * _background(size)   # premultiplied over the backdrop
+    rgba = layers.objects.astype(np.float64)
+    backdrop = _background(size)
+    if layers.plane_change is not None:     # the floor darkened by the model's shadow
+        backdrop = backdrop * np.maximum(1.0 + layers.plane_change.astype(np.float64), SHADOW_FLOOR)
+    rgb = rgba[..., :3] + (1.0 - rgba[..., 3:4]) * backdrop   # premultiplied over the backdrop
     return np.round(255.0 * np.clip(srgb_oetf(np.clip(rgb, 0.0, 1.0)), 0.0, 1.0)).astype(np.uint8)
 
 
