@@ -25,12 +25,21 @@ MPU = 2.0            # metres per scene unit: what the inspector shows is twice 
 
 
 def _lights(folder: Path):
+    """A light entry the compositor can read too: one sun, three uniform probes along the path."""
     import json
 
-    (folder / "lights.json").write_text(json.dumps({"schema_version": 1, "source": "estimated", "lights": [
-        {"kind": "sun", "direction": [0.5, 0.7, -0.5], "intensity": [3.0, 3.0, 3.0]}]}))
+    from panocomp.lighting.prefilter import prefilter_ggx
+    from panocomp.lighting.sh import project_sh9
+
     (folder / "probes").mkdir()
-    (folder / "probes" / "probes.json").write_text(json.dumps({"probes": [{"position": [0, 1.5, 0]}] * 3}))
+    chain = prefilter_ggx(np.full((32, 64, 3), 0.4, np.float32), levels=3, base_width=32)
+    chain.save(folder / "probes" / "probe_ggx.npz")
+    sh9 = project_sh9(chain.mips[0]).tolist()
+    (folder / "probes" / "probes.json").write_text(json.dumps({"schema_version": 1, "itm": ["test"], "probes": [
+        {"frame": 4 * i, "position": [0.4 * i, 1.5, 0.0], "exr": "probe.exr", "ggx": "probe_ggx.npz", "sh9": sh9}
+        for i in range(3)]}))
+    (folder / "lights.json").write_text(json.dumps({"schema_version": 1, "source": "estimated", "lights": [
+        {"kind": "sun", "direction": [0.5, 0.7071067811865476, -0.5], "intensity": [3.0, 3.0, 3.0]}]}))
 
 
 @pytest.fixture()
@@ -92,7 +101,7 @@ def test_play_follows_the_clock_and_stops_on_the_last_frame(context, qtbot, tmp_
     pb.frame_ready.connect(lambda i, img, proxy: seen.append((i, time.monotonic(), proxy, img.shape)))
     qtbot.waitUntil(lambda: pb.shown_frame == 0, timeout=5000)
     t0 = time.monotonic()
-    timeline.play_action.trigger()                      # what Space does
+    qtbot.keyClick(win, Qt.Key_Space)                   # the window-level shortcut
     assert pb.is_playing()
     with qtbot.waitSignal(pb.playing_changed, timeout=15000) as stopped:
         pass
@@ -158,7 +167,7 @@ def test_keyframe_markers_follow_the_selection_and_in_out_is_undoable(context, q
     assert timeline.bar.keys == []
     doc.select(["box"])
     doc.set_frame(2)
-    timeline.insert_key_action.trigger()                # I
+    qtbot.keyClick(win, Qt.Key_I)
     doc.set_frame(7)
     assert context.push(edits.transform(doc, "box", position=[0.0, 0.0, -1.0]))   # auto-keyed at 7
     assert [int(round(k.time * FPS)) for k in doc.object("box").keyframes] == [2, 7]
@@ -377,3 +386,36 @@ def test_panels_rebind_to_a_new_document(context, qtbot, tmp_path):
     qtbot.waitUntil(lambda: timeline.playback.shown_frame == 0, timeout=5000)
     assert not timeline.playback.has_proxy
     screenshot(win, tmp_path, "panels_new_document")
+
+
+def test_inspector_lists_the_models_animations_and_sets_clip_and_speed(context, qtbot, tmp_path):
+    from gltf_builder import GltfBuilder
+
+    from panocomp.app.editor.inspector import REST_POSE, Inspector
+
+    b = GltfBuilder()
+    corners = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], np.float32) * 0.5
+    node = b.node(mesh=b.mesh(b.primitive(corners, indices=[[0, 1, 3], [0, 3, 2]])), name="bob")
+    b.scene([node])
+    for name in ("bounce", None):                       # an unnamed animation cannot be chosen by name
+        i = b.animation([(node, "translation", [0.0, 1.0], [[0, 0, 0], [0, 1, 0]], "LINEAR")])
+        if name:
+            b.json["animations"][i]["name"] = name
+    model = b.write_gltf(context.document.project.root / "models" / "bob.gltf")
+    doc = context.document
+    scene_edit.add_object(doc, model, at=[0.0, 0.0, -3.0], name="bob")
+    inspector = Inspector(context)
+    win = window_with(qtbot, inspector, "inspector", (380, 760))
+    doc.select(["bob"])
+    clip = inspector.clip
+    assert [clip.itemText(i) for i in range(clip.count())] == [REST_POSE, "bounce", "animation 1 (unnamed)"]
+    assert clip.isEnabled() and not clip.model().item(2).isEnabled() and not inspector.speed.isEnabled()
+    clip.setCurrentIndex(1)
+    clip.activated.emit(1)                              # what choosing it in the popup does
+    assert doc.object("bob").animation.clip == "bounce" and inspector.speed.isEnabled()
+    inspector.speed.setValue(2.0)
+    assert doc.object("bob").animation.speed == 2.0
+    screenshot(win, tmp_path, "inspector_animation")
+    context.undo_stack.undo()
+    context.undo_stack.undo()
+    assert doc.object("bob").animation.clip is None and clip.currentText() == REST_POSE

@@ -64,7 +64,6 @@ class Inspector(QWidget):
     def __init__(self, context, parent: QWidget | None = None):
         super().__init__(parent)
         self.setObjectName("inspector")
-        self.setMinimumWidth(260)
         self.context = context
         self.info = SceneInfo()
         self.object_id: str | None = None
@@ -85,6 +84,8 @@ class Inspector(QWidget):
         scroll.setWidget(self.page)
         self.stack.addWidget(scroll)
         self._build(self.page)
+        scroll.setHorizontalScrollBarPolicy(Qt.ScrollBarAlwaysOff)      # narrower docks stop at the fields' width
+        scroll.setMinimumWidth(self.page.minimumSizeHint().width() + scroll.verticalScrollBar().sizeHint().width() + 2)
         self._binding = DocumentBinding(context, self, {
             "object_changed": self._object_changed, "object_removed": self._object_removed,
             "object_added": self._object_added, "selection_changed": self._selection_changed,
@@ -239,14 +240,15 @@ class Inspector(QWidget):
 
     def _object_changed(self, object_id: str, fields: tuple) -> None:
         if object_id == self.object_id:
-            self.refresh()
+            self.refresh(fields)
 
     def _frame_changed(self, frame: int) -> None:
         obj = self.current()
         if obj is not None and obj.keyframes:
             self._show_transform(obj)
 
-    def refresh(self) -> None:
+    def refresh(self, fields: tuple | None = None) -> None:
+        """Show the current object (``fields``: only these changed; None: everything may have)."""
         obj = self.current()
         if obj is None:
             self.stack.setCurrentIndex(0)
@@ -268,7 +270,8 @@ class Inspector(QWidget):
             self.tint.show_colour(obj.material.tint)
             self.roughness.show_value(obj.material.roughness)
             self.metallic.show_value(obj.material.metallic)
-            self._show_animation(obj)
+            if fields is None or {"animation", "asset"} & set(fields):
+                self._show_animation(obj)       # (re-reads the model's clip names: not on every drag step)
         finally:
             self._quiet = False
 

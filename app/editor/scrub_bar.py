@@ -34,7 +34,7 @@ class ScrubBar(QWidget):
         super().__init__(parent)
         self.setObjectName("scrub_bar")
         self.setMinimumHeight(46)
-        self.setSizePolicy(QSizePolicy.Expanding, QSizePolicy.Fixed)
+        self.setSizePolicy(QSizePolicy.Expanding, QSizePolicy.Expanding)
         self.setMouseTracking(False)
         self.setCursor(Qt.PointingHandCursor)
         self.setToolTip("drag to scrub (proxy while dragging, full frame on release); right-click: set in / out")

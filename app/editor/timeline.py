@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from PySide6.QtCore import Qt
 from PySide6.QtGui import QAction, QKeySequence
-from PySide6.QtWidgets import (QFrame, QHBoxLayout, QLabel, QSizePolicy, QSpinBox, QStyle, QToolButton,
+from PySide6.QtWidgets import (QFrame, QHBoxLayout, QLabel, QSpinBox, QStyle, QToolButton,
                                QVBoxLayout, QWidget)
 
 from panocomp.app.pipeline import edits
@@ -150,8 +150,7 @@ class Timeline(QWidget):
         layout.setContentsMargins(0, 0, 0, 0)
         layout.setSpacing(0)
         layout.addLayout(bar)
-        layout.addWidget(self.bar)
-        self.setSizePolicy(QSizePolicy.Preferred, QSizePolicy.Fixed)
+        layout.addWidget(self.bar, 1)            # a taller dock gives the bar the room
 
         self.playback.playing_changed.connect(self._playing_changed)
         self.playback.frame_ready.connect(self._frame_ready)
