@@ -9,7 +9,7 @@ import os
 import sys
 from pathlib import Path
 
-from PySide6.QtCore import QFileSystemWatcher, QMimeData, QProcess, QSize, Qt, QTimer, QUrl, Signal
+from PySide6.QtCore import QCoreApplication, QFileSystemWatcher, QMimeData, QProcess, QSize, Qt, QTimer, QUrl, Signal
 from PySide6.QtGui import QColor, QFont, QIcon, QPainter, QPixmap
 from PySide6.QtWidgets import (QAbstractItemView, QFileDialog, QHBoxLayout, QLabel, QListView, QListWidget,
                                QListWidgetItem, QPushButton, QSizePolicy, QVBoxLayout, QWidget)
@@ -25,6 +25,8 @@ ICON_SIZE = 96                       # shown; rendered at THUMBNAIL_SIZE for sha
 WORKERS = 2                          # thumbnail processes at a time (the machine has few cores)
 RESCAN_DELAY_MS = 300                # a copy in progress changes the folder many times: wait for quiet
 MODELS_FOLDER = "models"             # a project's own models, the panel's default folder
+WORKER_TIMEOUT_MS = 60_000           # a model that takes longer is reported, its worker killed
+_SESSION_ERRORS: dict[str, str] = {}  # thumbnail key → why not (crashes, no GL): retried next session
 
 
 def model_files(folder: str | os.PathLike | None) -> list[Path]:
@@ -172,6 +174,9 @@ class AssetsPanel(QWidget):
         self._error_icon = _tile("!", "cannot load", "#f3d6d3", "#a4282c")
         self._binding = DocumentBinding(context, self, {"object_added": self._object_added},
                                         on_document=self._document_replaced)
+        app = QCoreApplication.instance()
+        if app is not None:                  # no worker outlives the editor
+            app.aboutToQuit.connect(self.stop_thumbnails)
 
     @property
     def document(self):
@@ -262,8 +267,9 @@ class AssetsPanel(QWidget):
         item.setData(Qt.UserRole + 3, png.name)
         if png.is_file():
             self._show(item, "ready", QIcon(str(png)), f"{path.name}\n{path.parent}")
-        elif err.is_file():
-            self._show(item, "error", self._error_icon, _read_line(err))
+        elif err.is_file() or png.name in _SESSION_ERRORS:
+            self._show(item, "error", self._error_icon,
+                       _read_line(err) if err.is_file() else _SESSION_ERRORS[png.name])
         else:
             self._show(item, "pending", self._pending_icon, f"{path.name}: drawing its thumbnail…")
             if path not in self._queue:
@@ -288,8 +294,14 @@ class AssetsPanel(QWidget):
             proc.finished.connect(lambda code, status, p=proc: self._finished(p, code, status))
             proc.errorOccurred.connect(lambda error, p=proc: self._failed(p, error))
             self._running[proc] = (path, png, err)
+            QTimer.singleShot(WORKER_TIMEOUT_MS, proc, lambda p=proc: self._timed_out(p))
             proc.start(sys.executable, ["-m", "panocomp.app", "thumbnail", str(path), str(png),
                                         "--size", str(THUMBNAIL_SIZE), "--quiet"])
+
+    def _timed_out(self, proc: QProcess) -> None:
+        if proc in self._running:
+            proc.setProperty("timed_out", True)
+            proc.kill()
 
     def _failed(self, proc: QProcess, error) -> None:
         if error == QProcess.FailedToStart:
@@ -307,11 +319,15 @@ class AssetsPanel(QWidget):
             if item is not None:
                 self._show(item, "ready", QIcon(str(png)), f"{path.name}\n{path.parent}")
         else:
-            reason = _reason(stderr, path, code, status)
-            try:
-                err.write_text(reason + "\n", "utf-8")
-            except OSError:
-                pass
+            reason = ("drawing its thumbnail took too long" if proc.property("timed_out")
+                      else _reason(stderr, path, code, status))
+            if code == 2 and status == QProcess.NormalExit and str(path) in stderr:
+                try:                    # the model's own fault: not re-tried until the file changes
+                    err.write_text(reason + "\n", "utf-8")
+                except OSError:
+                    _SESSION_ERRORS[png.name] = reason
+            else:                       # a crash, a timeout, no OpenGL: re-tried next session
+                _SESSION_ERRORS[png.name] = reason
             if item is not None:
                 self._show(item, "error", self._error_icon, reason)
         self._start_workers()
