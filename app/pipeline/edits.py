@@ -96,6 +96,13 @@ class ChangeSettings:
     def undo(self, doc) -> None:
         doc.replace_settings(self.before)
 
+    def merge(self, other: "ChangeSettings") -> bool:
+        """Take in a later change of the same drag (a light's handle, a spin box held down)."""
+        if other.merge_key is None or other.merge_key != self.merge_key:
+            return False
+        self.after = other.after
+        return True
+
 
 # --------------------------------------------------------------------------------------------
 # builders
@@ -199,11 +206,12 @@ def remove(doc, ids: Sequence[str]) -> RemoveObjects:
     return RemoveObjects(list(ids), f"Delete {', '.join(ids)}")
 
 
-def change_settings(doc, text: str, **changes: Any) -> ChangeSettings:
+def change_settings(doc, text: str, merge_key: str | None = None, **changes: Any) -> ChangeSettings:
     """New values of project settings (validated as project.json's ``settings`` block)."""
     before = doc.project.settings
     data = {**before.model_dump(warnings=False), **changes}
-    return ChangeSettings(before, validated(Settings, data, doc.project.json_path, ("settings",)), text)
+    return ChangeSettings(before, validated(Settings, data, doc.project.json_path, ("settings",)), text,
+                          merge_key)
 
 
 __all__ = ["keyframes_with", "AddObjects", "RemoveObjects", "ReplaceObject", "ChangeSettings", "transform",

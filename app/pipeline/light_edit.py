@@ -170,18 +170,6 @@ def new_light(lights: list[dict]) -> dict:
             "intensity": [strength] * 3}
 
 
-@dataclass
-class MergingSettings(ChangeSettings):
-    """A settings change that takes in the later ones of the same ``merge_key`` (a handle's drag
-    is one undo step)."""
-
-    def merge(self, other) -> bool:
-        if getattr(other, "merge_key", None) is None or other.merge_key != self.merge_key:
-            return False
-        self.after = other.after
-        return True
-
-
 def lights_edit(doc, lights: list[dict], text: str, merge_key: str | None = None) -> ChangeSettings:
     """The undoable change of ``settings.lights`` to ``lights`` (each checked as the light stage
     reads it, so a bad value is refused now, not at the next Process)."""
@@ -192,8 +180,7 @@ def lights_edit(doc, lights: list[dict], text: str, merge_key: str | None = None
             Light.from_dict(d, f"settings.lights[{i}]")
         except InputError as exc:
             raise InputError(exc.message, doc.project.json_path) from None
-    edit = change_settings(doc, text, lights=[dict(d) for d in lights])
-    return MergingSettings(edit.before, edit.after, edit.text, merge_key) if merge_key else edit
+    return change_settings(doc, text, merge_key, lights=[dict(d) for d in lights])
 
 
 def ground_edit(doc, indices: Sequence[int] | None) -> ChangeSettings:
@@ -218,5 +205,5 @@ def light_stale(project) -> tuple[bool, str | None]:
 
 
 __all__ = ["LightingState", "lighting_state", "editable", "direction_from_angles", "angles_of",
-           "split_intensity", "light_label", "lamp_distance", "changed_light", "new_light", "MergingSettings",
+           "split_intensity", "light_label", "lamp_distance", "changed_light", "new_light",
            "lights_edit", "ground_edit", "light_stale", "MIN_GROUND_POINTS"]
