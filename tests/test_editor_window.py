@@ -1,0 +1,328 @@
+"""The editor's main window (pytest-qt under Xvfb, the real window and panels): the title and its
+asterisk, the docks and their remembered layout, Save / Ctrl+S, autosave and the recovery offer,
+the unsaved-changes prompt, New from a video refusing a bad file, a moved video found again,
+recent projects, processing in a worker while the UI thread never stalls, and the export dialog
+writing a file. The dialogs are answered by monkeypatching project_actions' ``ask_*``."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pytestqt")
+# Qt's GL on EGL: the headless EGL contexts other tests make in this process break Qt's GLX contexts
+os.environ.setdefault("QT_XCB_GL_INTEGRATION", "xcb_egl")
+
+from panocomp.app.editor.app import configure_surface_format  # noqa: E402
+
+configure_surface_format()      # before pytest-qt makes the QApplication
+
+from PySide6.QtCore import QSettings, Qt, QTimer
+from PySide6.QtWidgets import QApplication, QDockWidget
+
+from panocomp.app.editor import export_dialog, main_window, project_actions
+from panocomp.app.editor.main_window import DOCKS, MainWindow
+from panocomp.app.pipeline import edits
+from panocomp.app.pipeline.document import autosave_path
+from panocomp.engine.project import load_project
+
+from scene_inputs import make_project, write_entries
+from test_export import write_light_extras
+
+STALL_LIMIT_S = 0.25
+
+
+class Dialogs:
+    """Answers to the window's questions, and what was asked."""
+
+    def __init__(self):
+        self.asked: list[tuple[str, str]] = []
+        self.yes = True
+        self.save_changes = "discard"
+        self.files: list[str] = []          # answers of ask_open_file, in order
+        self.folders: list[str] = []
+
+    def ask_yes_no(self, parent, title, text):
+        self.asked.append((title, text))
+        return self.yes
+
+    def ask_save_changes(self, parent, name):
+        self.asked.append(("save changes", name))
+        return self.save_changes
+
+    def ask_open_file(self, parent, title, filter_, start=""):
+        self.asked.append((title, start))
+        return self.files.pop(0) if self.files else ""
+
+    def ask_folder(self, parent, title, start=""):
+        self.asked.append((title, start))
+        return self.folders.pop(0) if self.folders else ""
+
+
+@pytest.fixture(autouse=True)
+def dialogs(monkeypatch, tmp_path):
+    """No real dialog ever blocks a test; the editor's settings live in the test's folder."""
+    QSettings.setPath(QSettings.IniFormat, QSettings.UserScope, str(tmp_path / "settings"))
+    d = Dialogs()
+    for name in ("ask_yes_no", "ask_save_changes", "ask_open_file", "ask_folder"):
+        monkeypatch.setattr(project_actions, name, getattr(d, name))
+    monkeypatch.setattr(main_window, "ask_yes_no", d.ask_yes_no)
+    return d
+
+
+@pytest.fixture
+def project(tmp_path):
+    p = make_project(tmp_path)
+    write_light_extras(write_entries(p))
+    return p
+
+
+def new_window(qtbot, path=None) -> MainWindow:
+    w = MainWindow()
+    qtbot.addWidget(w)
+    w.show()
+    w.activateWindow()
+    qtbot.waitUntil(lambda: QApplication.activeWindow() is w)    # shortcuts reach the active window only
+    if path is not None:
+        assert w.actions.open_path(path)
+    return w
+
+
+def screenshot(widget, name: str, tmp_path: Path) -> Path:
+    """The window as on screen (the viewport's GL included, which QWidget.grab leaves out), in the
+    test's folder and in $PANOCOMP_SCREENSHOTS when set."""
+    for _ in range(5):
+        QApplication.processEvents()
+        time.sleep(0.05)
+    image = widget.screen().grabWindow(widget.winId())
+    out = tmp_path / f"{name}.png"
+    image.save(str(out))
+    if os.environ.get("PANOCOMP_SCREENSHOTS"):
+        folder = Path(os.environ["PANOCOMP_SCREENSHOTS"])
+        folder.mkdir(parents=True, exist_ok=True)
+        image.save(str(folder / f"{name}.png"))
+    return out
+
+
+def rename(doc, text="Camera height"):
+    return edits.change_settings(doc, text, camera_height_m=1.7)
+
+
+# --- the window ------------------------------------------------------------------------------------
+
+def test_title_docks_and_a_remembered_layout(qtbot, project, tmp_path):
+    w = new_window(qtbot, project.root)
+    assert w.windowTitle() == "panocomp — proj"
+    assert w.centralWidget() is w.viewport and w.viewport.objectName() == "viewport"
+    for name, _title, _area in DOCKS:
+        dock = w.findChild(QDockWidget, name)
+        assert dock is not None and dock.widget() is w.panels[name]
+        assert w.findChild(type(w.docks[name].toggleViewAction()), f"show_{name}") is not None
+    assert w.dockWidgetArea(w.docks["assets"]) == Qt.LeftDockWidgetArea
+    assert w.docks["timeline"].isVisible() and not w.docks["history"].isVisible()
+    screenshot(w, "window_opened", tmp_path)
+
+    w.addDockWidget(Qt.RightDockWidgetArea, w.docks["assets"])     # the user rearranges
+    w.docks["tasks"].hide()
+    w.resize(1100, 760)
+    size = w.size()
+    w.close()
+
+    again = new_window(qtbot)
+    assert again.dockWidgetArea(again.docks["assets"]) == Qt.RightDockWidgetArea
+    assert not again.docks["tasks"].isVisible()
+    assert again.size() == size
+    again.reset_layout()
+    assert again.dockWidgetArea(again.docks["assets"]) == Qt.LeftDockWidgetArea
+    assert again.docks["tasks"].isVisible()
+
+
+def test_edit_marks_the_title_and_ctrl_s_saves(qtbot, project):
+    w = new_window(qtbot, project.root)
+    doc = w.context.document
+    assert w.context.push(rename(doc))
+    assert w.windowTitle() == "panocomp — proj*"
+    qtbot.keyClick(w, Qt.Key_S, Qt.ControlModifier)
+    assert w.windowTitle() == "panocomp — proj"
+    assert load_project(project.root).settings.camera_height_m == pytest.approx(1.7)
+    assert "saved" in w.statusBar().currentMessage()
+    qtbot.keyClick(w, Qt.Key_Z, Qt.ControlModifier)              # undo: back to unsaved
+    assert doc.project.settings.camera_height_m is None and w.windowTitle().endswith("*")
+    qtbot.keyClick(w, Qt.Key_Z, Qt.ControlModifier | Qt.ShiftModifier)
+    assert doc.project.settings.camera_height_m == pytest.approx(1.7)
+
+
+def test_autosave_and_the_recovery_offer(qtbot, project, dialogs):
+    w = new_window(qtbot, project.root)
+    w.actions.autosave_timer.setInterval(30)
+    w.context.push(rename(w.context.document))
+    side = autosave_path(project.root)
+    qtbot.waitUntil(side.is_file, timeout=3000)
+    assert load_project(project.root).settings.camera_height_m is None     # project.json untouched
+    assert json.loads(side.read_text())["settings"]["camera_height_m"] == pytest.approx(1.7)
+    w.context.set_document(None)        # the session "crashes": nothing saved, nothing discarded
+
+    dialogs.yes = True
+    recovered = new_window(qtbot, project.root)
+    assert dialogs.asked[-1][0] == "Recover unsaved changes?"
+    assert recovered.context.document.project.settings.camera_height_m == pytest.approx(1.7)
+    assert recovered.windowTitle().endswith("*")
+    recovered.context.set_document(None)
+
+    dialogs.yes = False
+    declined = new_window(qtbot, project.root)
+    assert declined.context.document.project.settings.camera_height_m is None
+    assert not side.exists() and not declined.windowTitle().endswith("*")
+
+
+@pytest.mark.parametrize("answer", ["cancel", "save", "discard"])
+def test_the_unsaved_changes_prompt_on_close(qtbot, project, dialogs, answer):
+    w = new_window(qtbot, project.root)
+    w.context.push(rename(w.context.document))
+    dialogs.save_changes = answer
+    w.close()
+    assert dialogs.asked[-1] == ("save changes", "proj")
+    assert w.isVisible() == (answer == "cancel")
+    saved = load_project(project.root).settings.camera_height_m
+    assert (saved is not None) == (answer == "save")
+    if answer == "cancel":
+        dialogs.save_changes = "discard"
+
+
+def test_new_from_video_refuses_a_bad_file_with_a_message(qtbot, tmp_path, dialogs):
+    from panocomp.engine.video import VideoWriter
+
+    w = new_window(qtbot)
+    bad = tmp_path / "notes.mp4"
+    bad.write_text("not a video")
+    dialogs.files = [str(bad)]
+    assert not w.actions.new_from_video()
+    assert str(bad) in w.statusBar().currentMessage()
+    assert w._error_box.isVisible() and str(bad) in w._error_box.text()
+    assert w.context.document is None and w.windowTitle() == "panocomp"
+
+    square = tmp_path / "square.mp4"
+    with VideoWriter(square, 96, 64, 10) as vw:
+        for i in range(3):
+            vw.write(np.full((64, 96, 3), 40 * i, np.uint8))
+    dialogs.yes = False                       # "create it anyway?" — no
+    dialogs.files, dialogs.folders = [str(square)], [str(tmp_path / "sq")]
+    assert not w.actions.new_from_video()
+    assert "not an equirectangular 2:1 video" in dialogs.asked[-1][1]
+    assert not (tmp_path / "sq" / "project.json").exists()
+    assert "square.mp4" in w.statusBar().currentMessage()
+    dialogs.yes = True                        # the CLI's --force
+    dialogs.files, dialogs.folders = [str(square)], [str(tmp_path / "sq")]
+    assert w.actions.new_from_video()
+    assert load_project(tmp_path / "sq").video_info["width"] == 96
+    assert w.windowTitle() == "panocomp — sq"
+
+
+def test_a_moved_video_is_found_again_and_saved(qtbot, project, dialogs, tmp_path):
+    moved = tmp_path / "elsewhere" / "clip.mp4"
+    moved.parent.mkdir()
+    shutil.move(project.video_path, moved)
+    dialogs.yes, dialogs.files = True, [str(moved)]
+    w = new_window(qtbot, project.root)
+    assert dialogs.asked[0][0] == "Video not found"
+    assert load_project(project.root).video_path == moved
+    assert w.context.document.project.video_path == moved and not w.context.document.dirty
+
+
+def test_recent_projects(qtbot, project, tmp_path):
+    w = new_window(qtbot, project.root)
+    other = tmp_path / "copy"
+    assert w.actions.save_as(other)
+    assert w.windowTitle() == "panocomp — copy"
+    assert w.actions.recent()[:2] == [str(other.resolve()), str(project.root.resolve())]
+    names = [a.text() for a in w.recent_menu.actions() if a.text()]
+    assert names[:2] == ["copy", "proj"]
+    shutil.rmtree(other)
+    assert not w.actions.open_path(other)               # gone: refused and forgotten
+    assert str(other.resolve()) not in w.actions.recent()
+
+
+# --- background jobs --------------------------------------------------------------------------------
+
+def test_processing_runs_in_a_worker_and_never_stalls_the_ui(qtbot, tmp_path, dialogs):
+    from panocomp.engine.project import create_project
+    from panocomp.engine.synth import render_synthetic
+    from panocomp.engine.video import probe_video
+
+    clip = render_synthetic(tmp_path / "synth", path="circle", frames=20, width=256, samples=1, env_width=32)
+    proj = create_project(tmp_path / "shot", clip.video, video_info=probe_video(clip.video).to_dict())
+    w = new_window(qtbot, proj.root)
+    tasks = w.tasks
+    qtbot.waitUntil(lambda: tasks.stale is not None, timeout=10000)
+    assert "track" in tasks.stale and "light" in tasks.stale
+    results = []
+    w.context.document.results_changed.connect(lambda: results.append(1))
+
+    gaps, last = [], [time.monotonic()]
+
+    def tick():
+        now = time.monotonic()
+        gaps.append(now - last[0])
+        last[0] = now
+
+    timer = QTimer()
+    timer.setInterval(10)
+    timer.timeout.connect(tick)
+    timer.start()
+    qtbot.mouseClick(tasks.process_button, Qt.LeftButton)
+    row = tasks.process_row
+    assert row is not None and not tasks.process_button.isEnabled()
+    with qtbot.waitSignal(tasks.job_finished, timeout=90000):
+        pass
+    timer.stop()
+    screenshot(w, "window_processed", tmp_path)
+    assert row.last_event.state == "done", row.error.text()
+    assert results, "the document was told that results are ready"
+    assert row.bar.value() == 1000 and row.log.toPlainText()
+    assert len(gaps) > 50 and max(gaps) < STALL_LIMIT_S, f"longest stall {max(gaps) * 1000:.0f} ms"
+    qtbot.waitUntil(lambda: tasks.stale == [], timeout=10000)
+    assert tasks.process() is None                    # nothing stale: nothing runs
+
+
+def test_a_failing_job_shows_its_error_and_the_editor_goes_on(qtbot, project):
+    w = new_window(qtbot, project.root)
+    row = w.tasks.run("Light", ["light", str(project.root / "nowhere")])
+    with qtbot.waitSignal(row.finished, timeout=30000):
+        pass
+    assert row.state == "failed" and row.error.isVisible()
+    assert "nowhere" in row.error.text()
+    assert "nowhere" in w.statusBar().currentMessage()
+
+
+def test_the_export_dialog_writes_the_range(qtbot, project, tmp_path, monkeypatch):
+    from panocomp.engine.video import probe_video
+
+    opened = []
+    monkeypatch.setattr(export_dialog, "open_folder", opened.append)
+    w = new_window(qtbot, project.root)
+    w.export_action.trigger()
+    dialog = w.export_dialog
+    qtbot.waitUntil(dialog.isVisible)
+    out = tmp_path / "out.mp4"
+    dialog.out.setText(str(out))
+    dialog.first.setValue(2)
+    dialog.last.setValue(5)
+    dialog.crf.setValue(30)
+    screenshot(dialog, "export_dialog", tmp_path)
+    dialog.export_button.click()
+    with qtbot.waitSignal(dialog.row.finished, timeout=60000):
+        pass
+    assert dialog.row.state == "done", dialog.status.text()
+    assert probe_video(out).frame_count == 4
+    ex = w.context.document.project.settings.export
+    assert (ex.in_frame, ex.out_frame, ex.crf) == (2, 5, 30)       # remembered, one undo step
+    assert w.context.undo_stack.undoText() == "Export settings"
+    assert dialog.folder_button.isVisible()
+    dialog.folder_button.click()
+    assert opened == [out.parent]
+
