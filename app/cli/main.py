@@ -90,27 +90,6 @@ def cmd_track(args) -> int:
     return 0
 
 
-def cmd_demo(args) -> int:
-    from panocomp.engine.demo import make_demo_project
-
-    progress, listener = cli_progress(args)
-    try:
-        project = make_demo_project(args.dir, force=args.force, progress=progress)
-    finally:
-        listener.close()
-    print(f"demo project ready: {project.root}")
-    print(f"  video: {project.video_path}")
-    if not args.no_process:
-        # until the editor exists, the demo runs the whole headless pipeline on its project
-        from argparse import Namespace
-
-        from .lighting import cmd_process
-
-        cmd_process(Namespace(project=str(project.root), quiet=args.quiet))
-    print(f"  inspect it: panocomp info {project.video_path}; results in {project.root / 'cache'}")
-    return 0
-
-
 # --- parser --------------------------------------------------------------------------------------
 
 def build_parser() -> argparse.ArgumentParser:
@@ -166,15 +145,6 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--quiet", action="store_true")
     s.set_defaults(func=cmd_track)
 
-    s = sub.add_parser("demo", help="generate the built-in demo project (no downloads)")
-    s.add_argument("dir", nargs="?", default=None,
-                   help="project folder (default: $XDG_DATA_HOME/panocomp/demo, else ~/.local/share/panocomp/demo)")
-    s.add_argument("--force", action="store_true", help="regenerate even if it exists")
-    s.add_argument("--no-process", action="store_true",
-                   help="only build the project, do not run tracking and lighting on it")
-    s.add_argument("--quiet", action="store_true")
-    s.set_defaults(func=cmd_demo)
-
     from . import lighting as cli_lighting
 
     cli_lighting.register(sub)
@@ -190,6 +160,12 @@ def build_parser() -> argparse.ArgumentParser:
     from . import thumbnail as cli_thumbnail
 
     cli_thumbnail.register(sub)
+    from . import demo as cli_demo
+
+    cli_demo.register(sub)
+    from . import editor as cli_editor
+
+    cli_editor.register(sub)
     from .worker import add_flag
 
     add_flag(sub.choices)
