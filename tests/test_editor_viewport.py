@@ -27,7 +27,7 @@ from panocomp.engine.geometry import (bearing_to_perspective, perspective_grid_b
                                       perspective_to_bearing, pixel_grid_bearings, sample_equirect)
 
 from gl_skip import gl  # noqa: E402
-from scene_inputs import FPS, FRAMES, camera_path, write_box_gltf  # noqa: E402
+from scene_inputs import FPS, FRAMES, camera_path, write_box_gltf, write_entries  # noqa: E402
 from test_render_composite import write_shot  # noqa: E402
 
 pytestmark = gl
@@ -67,37 +67,69 @@ def write_floor_video(path: Path) -> Path:
     return path
 
 
+def write_viewport_shot(project, lights=()):
+    """test_render_composite's shot (probes, lights) with the light entry's stabilisation.npz too
+    (its levelling: the identity, so the track entry's points are already levelled)."""
+    import test_render_composite
+    from panocomp.engine.io import save_npz
+
+    def with_levelling(project, more_light_files=None, **kw):
+        def files(folder):
+            more_light_files(folder)
+            save_npz(folder / "stabilisation.npz", levelling=np.eye(3))
+        return write_entries(project, more_light_files=files, **kw)
+
+    test_render_composite.write_entries = with_levelling      # write_shot's own call, for this shot
+    try:
+        return write_shot(project, probe_radiance=0.6, lights=lights)
+    finally:
+        test_render_composite.write_entries = write_entries
+
+
 @pytest.fixture()
-def viewport(tmp_path, qtbot):
+def open_viewport(tmp_path, qtbot):
+    """``open_viewport(lights=())``: the viewport on a new processed shot with those key lights."""
     from panocomp.app.editor.context import EditorContext
     from panocomp.app.editor.playback import Playback
     from panocomp.app.editor.viewport import Viewport
     from panocomp.engine.project import create_project
     from panocomp.engine.video import probe_video
 
-    video = write_floor_video(tmp_path / "floor.mp4")
-    project = create_project(tmp_path / "proj", video, video_info=probe_video(video).to_dict())
-    write_shot(project, probe_radiance=0.6)
-    write_box_gltf(project.root / "models" / "box.glb", **BOX)
-    ctx = EditorContext(SceneDocument(project))
-    errors: list[str] = []
-    ctx.error.connect(errors.append)
-    vp = Viewport(ctx)
-    vp.errors = errors
-    undo = ctx.undo_stack.createUndoAction(vp)
-    undo.setShortcut(QKeySequence.Undo)             # the main window's Edit ▸ Undo, for Ctrl+Z
-    undo.setShortcutContext(Qt.WidgetShortcut)
-    vp.addAction(undo)
-    qtbot.addWidget(vp)
-    vp.resize(*SIZE)
-    vp.show()
-    qtbot.waitExposed(vp)
-    vp.activateWindow()
-    qtbot.waitActive(vp)                           # shortcuts (Ctrl+Z) go to the active window
-    qtbot.waitUntil(lambda: vp._video[1] is not None and not vp._video[2], timeout=10000)
-    yield vp
-    for pb in ctx.findChildren(Playback):
-        pb.close()
+    contexts = []
+
+    def open_(lights=()):
+        video = write_floor_video(tmp_path / "floor.mp4")
+        project = create_project(tmp_path / "proj", video, video_info=probe_video(video).to_dict())
+        write_viewport_shot(project, lights)
+        write_box_gltf(project.root / "models" / "box.glb", **BOX)
+        ctx = EditorContext(SceneDocument(project))
+        contexts.append(ctx)
+        errors: list[str] = []
+        ctx.error.connect(errors.append)
+        vp = Viewport(ctx)
+        vp.errors = errors
+        undo = ctx.undo_stack.createUndoAction(vp)
+        undo.setShortcut(QKeySequence.Undo)             # the main window's Edit ▸ Undo, for Ctrl+Z
+        undo.setShortcutContext(Qt.WidgetShortcut)
+        vp.addAction(undo)
+        qtbot.addWidget(vp)
+        vp.resize(*SIZE)
+        vp.show()
+        qtbot.waitExposed(vp)
+        vp.activateWindow()
+        qtbot.waitActive(vp)                           # shortcuts (Ctrl+Z) go to the active window
+        qtbot.waitUntil(lambda: vp._video[1] is not None and not vp._video[2], timeout=10000)
+        return vp
+
+    yield open_
+    for ctx in contexts:
+        for pb in ctx.findChildren(Playback):          # their decode threads
+            pb.close()
+
+
+@pytest.fixture()
+def viewport(open_viewport):
+    return open_viewport()
 
 
 def show_frame(qtbot, vp, frame: int) -> np.ndarray:
@@ -218,7 +250,7 @@ def test_a_dropped_model_lands_on_the_ground_under_the_cursor_and_a_click_select
     mime = QMimeData()
     mime.setUrls([QUrl.fromLocalFile(str(model)), QUrl.fromLocalFile(str(tmp_path / "notes.txt"))])
     x, y = 300.0, 180.0
-    enter = QDragEnterEvent(QPoint(int(x), int(y)), Qt.CopyAction, mime, Qt.LeftButton, Qt.NoModifier)
+    enter = QDragEnterEvent(QPointF(x, y), Qt.CopyAction, mime, Qt.LeftButton, Qt.NoModifier)
     QApplication.sendEvent(vp, enter)
     assert enter.isAccepted()
     QApplication.sendEvent(vp, QDropEvent(QPointF(x, y), Qt.CopyAction, mime, Qt.LeftButton, Qt.NoModifier))
@@ -316,3 +348,75 @@ def test_the_gizmo_drags_along_its_axis_and_r_rotates(viewport, qtbot):
     assert abs(yaw - 90.0) < 1e-6 and abs(pitch) < 1e-6 and abs(roll) < 1e-6
     assert np.allclose(doc.object(box).position, moved)             # turned in place
     assert stack.count() == steps + 2
+
+
+def test_a_light_handle_turns_the_light_and_ctrl_click_picks_floor_points(open_viewport, qtbot, tmp_path):
+    from panocomp.app.editor.lighting_panel import LightingPanel
+
+    sun = np.array([0.35, 0.5, -1.0]) / np.linalg.norm([0.35, 0.5, -1.0])
+    vp, frame = open_viewport(lights=[{"kind": "sun", "direction": sun.tolist(), "intensity": [1.0, 1.0, 1.0]}]), 6
+    show_frame(qtbot, vp, frame)
+    doc, stack = vp.document, vp.editor.undo_stack
+    panel = LightingPanel(vp.editor)
+    qtbot.addWidget(panel)
+    vp.attach_lighting(panel)
+    vp.set_view(0.0, 0.0, np.deg2rad(100.0))
+    cam = vp.camera
+    u, v, _ = bearing_to_perspective(sun, cam.yaw, cam.pitch, cam.fov, *SIZE)
+    grab(vp)
+    steps = stack.count()
+    send_mouse(vp, QEvent.MouseButtonPress, u + 3, v - 2, Qt.LeftButton, Qt.LeftButton)
+    for k in range(1, 4):
+        send_mouse(vp, QEvent.MouseMove, u + 20 * k, v + 10 * k, Qt.NoButton, Qt.LeftButton)
+    send_mouse(vp, QEvent.MouseButtonRelease, u + 60, v + 30, Qt.LeftButton, Qt.NoButton)
+    turned = np.asarray(doc.project.settings.lights[0]["direction"])
+    want = perspective_to_bearing(u + 60, v + 30, cam.yaw, cam.pitch, cam.fov, *SIZE)
+    assert np.allclose(turned, want, atol=1e-9) and stack.count() == steps + 1      # the drag: one step
+    assert vp.scene.world is not None and vp.scene.compositor is not None            # the last shot stays
+    screenshot(vp, tmp_path, "viewport_light_handle")
+
+    # the track entry's sparse points (scene_inputs: all at the origin, on the floor) under Ctrl+click
+    vp.set_overlay("points", True)
+    look_at(vp, [0.0, 0.0, 0.0], frame)
+    x, y = pixel_of(vp, [0.0, 0.0, 0.0], frame)
+    qtbot.mouseClick(vp, Qt.LeftButton, Qt.ControlModifier, QPoint(int(x), int(y)))
+    assert vp.picked_points == {0} and panel.picked_points == [0]
+    qtbot.mouseClick(vp, Qt.LeftButton, Qt.ControlModifier, QPoint(int(x), int(y)))
+    assert panel.picked_points == []
+    qtbot.mouseClick(vp, Qt.LeftButton, Qt.ControlModifier, QPoint(int(x) + 30, int(y)))   # no point there
+    assert panel.picked_points == []
+
+
+def test_ctrl_d_duplicates_and_grabs_f_frames_delete_deletes_right_click_cancels(viewport, qtbot):
+    vp, frame = viewport, 0
+    show_frame(qtbot, vp, frame)
+    start = [0.5, 0.0, -2.0]
+    box = add_box(vp, start)
+    doc, stack = vp.document, vp.editor.undo_stack
+    doc.select([box])
+    vp.set_view(-1.2, 0.3, np.deg2rad(60.0))              # looking away from it
+    qtbot.keyClick(vp, Qt.Key_F)
+    centre = np.add(start, [0.0, 0.15, 0.0])               # the middle of its bounds
+    assert np.allclose(pixel_of(vp, centre, frame), (SIZE[0] / 2, SIZE[1] / 2), atol=1e-6)
+
+    x, y = SIZE[0] / 2, SIZE[1] / 2
+    send_mouse(vp, QEvent.MouseMove, x, y)
+    qtbot.keyClick(vp, Qt.Key_D, Qt.ControlModifier)
+    assert vp.modal is not None and len(doc.objects) == 2 and doc.selection != (box,)
+    copy = doc.selection[0]
+    send_mouse(vp, QEvent.MouseMove, x - 60, y)
+    qtbot.keyClick(vp, Qt.Key_Return)
+    assert np.allclose(doc.object(box).position, start)
+    assert doc.object(copy).position[0] < start[0] - 0.05 and doc.object(copy).position[1] == start[1]
+
+    qtbot.keyClick(vp, Qt.Key_S)                          # scale the copy, then right-click: as it was
+    send_mouse(vp, QEvent.MouseMove, x + 40, y + 40)
+    assert doc.object(copy).scale[0] != 1.0
+    send_mouse(vp, QEvent.MouseButtonPress, x + 40, y + 40, Qt.RightButton, Qt.RightButton)
+    assert vp.modal is None and np.allclose(doc.object(copy).scale, 1.0)
+
+    steps = stack.index()
+    qtbot.keyClick(vp, Qt.Key_Delete)
+    assert [o.id for o in doc.objects] == [box] and stack.index() == steps + 1
+    qtbot.keyClick(vp, Qt.Key_Z, Qt.ControlModifier)
+    assert {o.id for o in doc.objects} == {box, copy}

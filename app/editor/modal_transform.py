@@ -158,14 +158,16 @@ class ModalTransform:
             e = np.eye(3)[self.axis]
             t0, t1 = _closest_on_line(self.pivot, e, c, r0), _closest_on_line(self.pivot, e, c, r1)
             return None if t0 is None or t1 is None else (t1 - t0) * e
-        normal = np.eye(3)[self.axis] if self.axis is not None else np.array([0.0, 1.0, 0.0])
+        across = self.axis if self.axis is not None else 1        # free: on the horizontal plane
+        normal = np.eye(3)[across]
         h0, h1 = _plane_hit(self.pivot, normal, c, r0), _plane_hit(self.pivot, normal, c, r1)
-        if h0 is None or h1 is None:              # the plane seen edge-on: the plane facing the eye
-            normal = (c - self.pivot) / max(np.linalg.norm(c - self.pivot), 1e-12)
-            h0, h1 = _plane_hit(self.pivot, normal, c, r0), _plane_hit(self.pivot, normal, c, r1)
-            if h0 is None or h1 is None:
-                return None
-        return h1 - h0
+        if h0 is not None and h1 is not None:
+            delta = h1 - h0
+            delta[across] = 0.0                   # exactly in the plane
+            return delta
+        normal = (c - self.pivot) / max(np.linalg.norm(c - self.pivot), 1e-12)   # seen edge-on: facing the eye
+        h0, h1 = _plane_hit(self.pivot, normal, c, r0), _plane_hit(self.pivot, normal, c, r1)
+        return None if h0 is None or h1 is None else h1 - h0
 
     def edit(self, values: dict[str, dict]):
         """The undoable edit of these values (``GroupEdit`` of one ``edits.transform`` per object)."""

@@ -27,11 +27,13 @@ PATH_COLOUR = (1.0, 0.85, 0.2, 0.9)
 GRID_COLOUR = (1.0, 1.0, 1.0, 0.28)
 GRID_AXIS_COLOUR = (1.0, 1.0, 1.0, 0.5)
 PROBE_COLOUR = (1.0, 0.35, 0.9, 0.95)
+PICKED_COLOUR = (1.0, 0.3, 0.2, 1.0)
 
 
 @dataclass
 class OverlayData:
     points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))   # levelled world
+    point_index: np.ndarray = field(default_factory=lambda: np.zeros(0, int))   # their rows of points.ply
     path: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))     # camera centres per frame
     floor_y: float | None = None
     metres_per_unit: float | None = None
@@ -72,11 +74,11 @@ def load_overlay_data(project) -> OverlayData:
         data.probes = np.array([p["position"] for p in doc.get("probes", [])], np.float64).reshape(-1, 3)
     except (OSError, ValueError, TypeError, KeyError):
         pass
-    data.points = _levelled_points(project, entry)
+    data.points, data.point_index = _levelled_points(project, entry)
     return data
 
 
-def _levelled_points(project, entry) -> np.ndarray:
+def _levelled_points(project, entry) -> tuple[np.ndarray, np.ndarray]:
     from panocomp.app.pipeline.track_stage import find_track_result
     from panocomp.engine.errors import PanocompError
     from panocomp.engine.io import read_ply
@@ -87,12 +89,22 @@ def _levelled_points(project, entry) -> np.ndarray:
         _, track = find_track_result(project)
         points, _ = read_ply(track / "points.ply")
     except (PanocompError, OSError, ValueError, KeyError):
-        return np.zeros((0, 3))
+        return np.zeros((0, 3)), np.zeros(0, int)
     points = np.asarray(points, np.float64).reshape(-1, 3)
-    points = points[np.all(np.isfinite(points), axis=1)]
-    if len(points) > MAX_POINTS:
-        points = points[np.linspace(0, len(points) - 1, MAX_POINTS).astype(int)]
-    return points @ levelling.T
+    index = np.nonzero(np.all(np.isfinite(points), axis=1))[0]
+    if len(index) > MAX_POINTS:
+        index = index[np.linspace(0, len(index) - 1, MAX_POINTS).astype(int)]
+    return points[index] @ levelling.T, index
+
+
+def nearest_point(projector, data: OverlayData, x: float, y: float, within_px: float = 6.0) -> int | None:
+    """The points.ply row of the sparse point drawn nearest to (x, y), if within ``within_px``."""
+    if not len(data.points):
+        return None
+    uv, ok = projector.project(data.points)
+    d = np.where(ok, np.hypot(uv[:, 0] - x, uv[:, 1] - y), np.inf)
+    k = int(np.argmin(d))
+    return int(data.point_index[k]) if d[k] <= within_px else None
 
 
 def grid_segments(data: OverlayData, around) -> tuple[np.ndarray, np.ndarray]:
@@ -109,8 +121,8 @@ def grid_segments(data: OverlayData, around) -> tuple[np.ndarray, np.ndarray]:
     return np.array(a), np.array(b)
 
 
-def draw_overlays(canvas, projector, data: OverlayData, shown: set[str], frame: int) -> None:
-    """The overlays named in ``shown`` for ``frame``."""
+def draw_overlays(canvas, projector, data: OverlayData, shown: set[str], frame: int, picked=()) -> None:
+    """The overlays named in ``shown`` for ``frame``; ``picked``: points.ply rows picked (floor points)."""
     if "grid" in shown and data.floor_y is not None:
         a, b = grid_segments(data, projector.centre)
         canvas.segments(projector.segments(a, b), GRID_COLOUR, 1.0)
@@ -121,6 +133,8 @@ def draw_overlays(canvas, projector, data: OverlayData, shown: set[str], frame: 
     if "points" in shown and len(data.points):
         uv, ok = projector.project(data.points)
         canvas.points(uv[ok], POINT_COLOUR, 2.5)
+        chosen = np.isin(data.point_index, np.asarray(list(picked), int)) & ok
+        canvas.points(uv[chosen], PICKED_COLOUR, 6.0)
     if "path" in shown and len(data.path) > 1:
         canvas.segments(projector.polyline(data.path), PATH_COLOUR, 2.0)
         keys = data.path[:: max(1, len(data.path) // 50)]
@@ -133,5 +147,5 @@ def draw_overlays(canvas, projector, data: OverlayData, shown: set[str], frame: 
             canvas.polygon(p + np.array([[0, -r], [r, 0], [0, r], [-r, 0]]), PROBE_COLOUR)
 
 
-__all__ = ["OverlayData", "load_overlay_data", "grid_segments", "draw_overlays", "OVERLAYS", "OVERLAY_LABELS",
+__all__ = ["OverlayData", "load_overlay_data", "nearest_point", "grid_segments", "draw_overlays", "OVERLAYS", "OVERLAY_LABELS",
            "OVERLAY_TIPS"]

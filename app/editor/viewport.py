@@ -22,7 +22,7 @@ from PySide6.QtWidgets import QHBoxLayout, QLabel, QMenu, QToolButton, QWidget
 
 from panocomp.engine.geometry import view_rotation
 
-from . import gizmo
+from . import gizmo, light_handles
 from .document_binding import DocumentBinding
 from .modal_transform import ModalTransform
 from .overlays import OVERLAY_LABELS, OVERLAY_TIPS, OVERLAYS, draw_overlays
@@ -76,6 +76,7 @@ class Viewport(ViewportInput, QOpenGLWidget):
     transform_started = Signal(str)
     transform_finished = Signal(bool)
     message_changed = Signal(str)
+    points_picked = Signal(list)          # the floor points picked (points.ply rows), Ctrl+click
 
     def __init__(self, context, parent: QWidget | None = None):
         super().__init__(parent)
@@ -101,6 +102,10 @@ class Viewport(ViewportInput, QOpenGLWidget):
         self._video = (None, None, False)     # (frame, RGB image, is_proxy) on screen
         self._presented = None
         self._message = ""
+        self._lighting = None                 # the lighting panel whose lights have handles here
+        self._light_selected = None
+        self._light_drag = None               # (light index, merge key) while dragging a handle
+        self.picked_points: set[int] = set()
         self._build_chrome()
         self.playback = getattr(context, "playback", None)
         if self.playback is None:
@@ -111,7 +116,7 @@ class Viewport(ViewportInput, QOpenGLWidget):
         self._binding = DocumentBinding(context, self, {
             "object_added": self._objects_changed, "object_removed": self._object_removed,
             "object_changed": self._objects_changed, "selection_changed": lambda _ids: self.update(),
-            "results_changed": self._results_changed, "settings_changed": lambda _k: self._results_changed(),
+            "results_changed": self._results_changed, "settings_changed": self._settings_changed,
             "frame_changed": lambda _f: self.update(),
         }, on_document=self._document_replaced)
 
@@ -245,6 +250,10 @@ class Viewport(ViewportInput, QOpenGLWidget):
         self.scene.results_changed()
         self.update()
 
+    def _settings_changed(self, _keys) -> None:
+        self.scene.settings_changed()
+        self.update()
+
     def _objects_changed(self, *_args) -> None:
         self.scene.objects_changed()
         self.update()
@@ -332,7 +341,9 @@ class Viewport(ViewportInput, QOpenGLWidget):
             self._quad.draw(projector.rect, (w, h))
         self._draw_selection(fbo, projector, frame if frame is not None else doc.frame)
         if self.scene.world is not None:
-            draw_overlays(self._canvas, projector, self.scene.overlay, self.shown_overlays, self.shown_frame)
+            draw_overlays(self._canvas, projector, self.scene.overlay, self.shown_overlays, self.shown_frame,
+                          self.picked_points)
+            light_handles.draw(self._canvas, self._light_pixels(projector), self._light_selected)
         self._draw_gizmo(projector)
         self._canvas.draw((w, h))
         self._set_message(self._status_text())

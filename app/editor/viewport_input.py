@@ -3,6 +3,7 @@ onto the ground, the editing commands (frame, delete, duplicate, the modal trans
 and keys that drive them. Every edit goes through the editor context (``attempt`` / ``push``)."""
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -13,10 +14,11 @@ from panocomp.app.pipeline import edits
 from panocomp.engine.errors import InputError, PanocompError
 from panocomp.engine.project.model import ASSET_SUFFIXES
 
-from . import gizmo
+from . import gizmo, light_handles
 from .modal_transform import ModalTransform
 from .viewport_scene import pixel_angle
 
+_drags = itertools.count(1)
 DRAG_PX = 4.0                 # a press that moves less than this is a click
 _HANDLED = {Qt.Key_G, Qt.Key_R, Qt.Key_S, Qt.Key_F, Qt.Key_Delete, Qt.Key_Backspace}
 _AXES = {Qt.Key_X: 0, Qt.Key_Y: 1, Qt.Key_Z: 2}
@@ -33,7 +35,60 @@ def model_paths(mime) -> list[Path]:
 class ViewportInput:
     """Picking, dropping, editing commands and input handling of the viewport widget."""
 
+    # -- the lights' handles and the floor points (for the lighting panel) ------------------------
+    def attach_lighting(self, panel) -> None:
+        """Show and drag the key lights of ``panel`` (a LightingPanel: ``light_handles()``,
+        ``set_light_direction(index, direction, merge_key)``, ``lights_changed``, ``light_selected``)."""
+        self._lighting = panel
+        if hasattr(panel, "lights_changed"):
+            panel.lights_changed.connect(self.update)
+        if hasattr(panel, "light_selected"):
+            panel.light_selected.connect(self._light_chosen)
+        if hasattr(panel, "set_picked_points"):
+            self.points_picked.connect(panel.set_picked_points)
+        self.update()
+
+    def _light_chosen(self, index: int) -> None:
+        self._light_selected = None if index < 0 else index
+        self.update()
+
+    def _light_pixels(self, projector):
+        if self._lighting is None or self.scene.world is None:
+            return []
+        try:
+            return light_handles.handle_pixels(projector, self._lighting.light_handles())
+        except (PanocompError, ValueError, TypeError):
+            return []
+
+    def toggle_point_at(self, x: float, y: float) -> int | None:
+        """Ctrl+click with the points shown: pick (or unpick) the sparse point there as a floor
+        point; ``points_picked`` says the whole set (points.ply rows)."""
+        from .overlays import nearest_point
+
+        index = nearest_point(self.projector(), self.scene.overlay, x, y)
+        if index is None:
+            return None
+        self.picked_points ^= {index}
+        self.points_picked.emit(sorted(self.picked_points))
+        self.update()
+        return index
+
+    def set_picked_points(self, indices) -> None:
+        self.picked_points = {int(i) for i in indices}
+        self.update()
+
     # -- picking, dropping ----------------------------------------------------------------------
+    def refresh_scene(self) -> None:
+        """Bring the shot up to date now (not at the next paint): the GL context made current, since
+        handing new objects to the compositor uploads their models."""
+        if self.ctx is None:
+            return
+        self.makeCurrent()
+        try:
+            self.scene.refresh()
+        finally:
+            self.doneCurrent()
+
     def object_at(self, x: float, y: float) -> str | None:
         """The id of the object under viewport pixel (x, y) (device pixels), by the GPU id pass."""
         if self.ctx is None:
@@ -73,6 +128,7 @@ class ViewportInput:
         if doc is None:
             return []
         frame = self.shown_frame
+        self.refresh_scene()
         pose = self.scene.pose(frame)
         projector = self.projector(frame)
         info = doc.project.video_info or {}
@@ -125,6 +181,7 @@ class ViewportInput:
         doc = self.document
         if doc is None or not doc.selection:
             return
+        self.refresh_scene()
         spheres = [s for s in (self.scene.bounds_sphere(i, doc.time) for i in doc.selection) if s is not None]
         pose = self.scene.pose(self.shown_frame)
         if not spheres or pose is None:
@@ -163,7 +220,10 @@ class ViewportInput:
     def start_transform(self, kind: str, at=None, axis: int | None = None, drag: bool = False) -> bool:
         """Begin a modal transform of the selection (``kind`` move / rotate / scale) from cursor ``at``."""
         doc = self.document
-        if doc is None or not doc.selection or self.scene.world is None or self.modal is not None:
+        if doc is None or not doc.selection or self.modal is not None:
+            return False
+        self.refresh_scene()
+        if self.scene.world is None:
             return False
         if at is None:
             w, h = self.device_size()
@@ -224,6 +284,15 @@ class ViewportInput:
             return
         if event.button() != Qt.LeftButton:
             return
+        if event.modifiers() & Qt.ControlModifier and "points" in self.shown_overlays:
+            self.toggle_point_at(x, y)
+            return
+        light = light_handles.hit(self._light_pixels(self.projector()), x, y)
+        if light is not None:
+            self._light_drag = (light, f"light-drag-{next(_drags)}")
+            if hasattr(self._lighting, "select_light"):
+                self._lighting.select_light(light)
+            return
         axis = gizmo.hit(self._gizmo_handles(self.projector()), x, y)
         if axis is not None:
             self.start_transform(self.gizmo_mode, (x, y), None if axis == gizmo.FREE else axis, drag=True)
@@ -236,6 +305,13 @@ class ViewportInput:
         self._cursor = (x, y)
         if self.modal is not None:
             self._update_modal(x, y, bool(event.modifiers() & Qt.ControlModifier))
+            return
+        if self._light_drag is not None and event.buttons() & Qt.LeftButton:
+            ray = self.projector().ray(x, y)
+            if ray is not None:
+                index, key = self._light_drag
+                self._lighting.set_light_direction(index, [float(v) for v in ray], merge_key=key)
+                self.update()
             return
         if self._press is not None and event.buttons() & Qt.LeftButton:
             if not self._turning and math.hypot(x - self._press[0], y - self._press[1]) > DRAG_PX:
@@ -253,6 +329,9 @@ class ViewportInput:
 
     def mouseReleaseEvent(self, event) -> None:
         x, y = self._px(event.position())
+        if self._light_drag is not None:
+            self._light_drag = None
+            return
         if self.modal is not None:
             if self._modal_drag and event.button() == Qt.LeftButton:
                 self.confirm_transform()

@@ -19,6 +19,7 @@ from panocomp.engine.geometry import perspective_grid_bearings, rotate_equirect,
 from .overlays import OverlayData, load_overlay_data
 from .view_camera import Projector
 
+STALE_HINT = "The settings changed: showing the last processing results until Process runs again."
 HINT_UNPROCESSED = ("Showing the video only. Run Process (Tasks panel) to track the camera, find the ground "
                     "and light the shot; then drop glTF models here.")
 
@@ -38,6 +39,7 @@ class ViewportScene:
         self.render_error = ""            # why the last image has no objects drawn ("" when it has)
         self.version = 0                  # bumps whenever the composited image may change
         self._stale_results = True
+        self._keep_stale = False
         self._stale_objects = True
         self._cache_key = None
         self._cache_image = None
@@ -49,6 +51,14 @@ class ViewportScene:
 
     def results_changed(self) -> None:
         self._stale_results = True
+        self._keep_stale = False
+        self.version += 1
+
+    def settings_changed(self) -> None:
+        """The settings changed (a light, the ground points …): the shot is rebuilt from the entry
+        of the new settings if one exists, else the last one stays on screen until Process."""
+        self._stale_results = True
+        self._keep_stale = True
         self.version += 1
 
     def objects_changed(self) -> None:
@@ -79,8 +89,17 @@ class ViewportScene:
 
     def _rebuild(self) -> None:
         from panocomp.app.pipeline.composite import Compositor
+        from panocomp.app.pipeline.light_stage import light_result
         from panocomp.app.pipeline.scene_edit import scene_world
 
+        if self._keep_stale and self.world is not None and self.document is not None:
+            try:
+                missing = light_result(self.document.project) is None
+            except (PanocompError, OSError, ValueError):
+                missing = True
+            if missing:
+                self.hint = STALE_HINT
+                return
         self._drop_compositor()
         self.world, self.overlay, self.hint = None, OverlayData(), ""
         doc = self.document
@@ -230,4 +249,4 @@ def pixel_angle(projector) -> float:
     return projector.camera.fov / max(projector.width, 1)
 
 
-__all__ = ["ViewportScene", "HINT_UNPROCESSED", "pixel_angle"]
+__all__ = ["ViewportScene", "HINT_UNPROCESSED", "STALE_HINT", "pixel_angle"]
