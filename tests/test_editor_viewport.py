@@ -105,7 +105,7 @@ def open_viewport(tmp_path, qtbot):
         ctx = EditorContext(SceneDocument(project))
         contexts.append(ctx)
         errors: list[str] = []
-        ctx.error.connect(errors.append)
+        ctx.error.connect(lambda message: errors.append(message))
         vp = Viewport(ctx)
         vp.errors = errors
         undo = ctx.undo_stack.createUndoAction(vp)
@@ -275,6 +275,15 @@ def test_a_dropped_model_lands_on_the_ground_under_the_cursor_and_a_click_select
     assert doc.selection == ()
     vp.editor.undo_stack.undo()                                    # the drop is one step
     assert doc.objects == []
+
+    bad = tmp_path / "broken.glb"
+    bad.write_bytes(b"glTF\x02\x00\x00\x00 not really")
+    mime.setUrls([QUrl.fromLocalFile(str(bad))])
+    steps = vp.editor.undo_stack.count()
+    QApplication.sendEvent(vp, QDragEnterEvent(QPointF(x, y), Qt.CopyAction, mime, Qt.LeftButton, Qt.NoModifier))
+    QApplication.sendEvent(vp, QDropEvent(QPointF(x, y), Qt.CopyAction, mime, Qt.LeftButton, Qt.NoModifier))
+    assert doc.objects == [] and vp.editor.undo_stack.count() == steps
+    assert len(vp.errors) == 1 and "broken.glb" in vp.errors[0] and "\n" not in vp.errors[0]
 
 
 def test_g_x_moves_along_x_only_as_one_step_and_esc_cancels(viewport, qtbot, tmp_path):

@@ -67,9 +67,13 @@ def _qt_gl_context():
 class Viewport(ViewportInput, QOpenGLWidget):
     """``Viewport(context)``. Signals: ``view_changed`` (turned, zoomed, flat toggled),
     ``frame_presented(frame)`` (a new frame's image is on screen: for measuring),
-    ``transform_started(kind)`` / ``transform_finished(confirmed)``, ``message_changed(text)``.
-    Actions (checkable, for a View menu): ``action_flat``, ``action_level``, ``gizmo_actions[mode]``,
-    ``overlay_actions[name]``."""
+    ``transform_started(kind)`` / ``transform_finished(confirmed)``, ``message_changed(text)``,
+    ``points_picked(rows)``. Actions (checkable, for a View menu): ``view_actions()`` —
+    ``action_flat``, ``action_level``, ``gizmo_actions[mode]``, ``overlay_actions[name]``.
+    Commands: ``frame_selection``, ``delete_selection``, ``duplicate_selection``,
+    ``start_transform(kind)``, ``drop_models(paths, x, y)``, ``object_at(x, y)``, ``set_view``,
+    ``set_flat``, ``set_overlay``, ``set_gizmo_mode``, ``attach_lighting(panel)``; ``projector()``
+    maps device pixels to the world and back."""
 
     view_changed = Signal()
     frame_presented = Signal(int)

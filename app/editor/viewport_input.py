@@ -140,8 +140,9 @@ class ViewportInput:
             self.editor.error.emit("Drop the model onto the image.")
             return []
         added: list[str] = []
-        stack = self.editor.undo_stack
-        stack.beginMacro(f"Drop {len(paths)} models" if len(paths) > 1 else f"Drop {Path(paths[0]).name}")
+        stack, several = self.editor.undo_stack, len(paths) > 1
+        if several:
+            stack.beginMacro(f"Drop {len(paths)} models")
         try:
             for path in paths:
                 def build(path=path):
@@ -150,7 +151,8 @@ class ViewportInput:
                     return edits.AddObjects([placed.obj], f"Drop {placed.obj.id}")
                 self.editor.attempt(build)
         finally:
-            stack.endMacro()
+            if several:
+                stack.endMacro()
         if added:
             doc.select(added)
             self.editor.status_message.emit(f"Dropped {', '.join(added)} on the ground")
