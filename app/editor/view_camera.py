@@ -63,13 +63,17 @@ class ViewCamera:
         h = w // 2
         return (width - w) // 2, (height - h) // 2, w, h
 
-    def view(self, width: int, height: int) -> View:
-        """The compositor's view of this camera in a viewport of that size (device pixels)."""
+    def view(self, width: int, height: int, scale: float = 1.0, samples: int | None = None) -> View:
+        """The compositor's view of this camera in a viewport of that size (device pixels), rendered
+        at ``scale`` of it with ``samples`` MSAA samples (a cheaper frame while the user interacts)."""
+        extra = {"samples": samples} if "samples" in View.__dataclass_fields__ else {}
         if self.flat:
             _, _, w, h = self.flat_rect(width, height)
-            return View(projection="equirect", size=(w, h), stabilised=self.stabilised)
-        return View(projection="perspective", size=(int(width), int(height)), yaw=self.yaw, pitch=self.pitch,
-                    fov=self.fov, stabilised=self.stabilised)
+            w = max(2, int(round(w * scale)) // 2 * 2)
+            return View(projection="equirect", size=(w, w // 2), stabilised=self.stabilised, **extra)
+        size = (max(1, int(round(width * scale))), max(1, int(round(height * scale))))
+        return View(projection="perspective", size=size, yaw=self.yaw, pitch=self.pitch, fov=self.fov,
+                    stabilised=self.stabilised, **extra)
 
 
 def _wrap(a: float) -> float:

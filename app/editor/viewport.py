@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from PySide6.QtCore import QPointF, Qt, Signal
+from PySide6.QtCore import QPointF, Qt, QTimer, Signal
 from PySide6.QtGui import QAction, QActionGroup
 from PySide6.QtOpenGLWidgets import QOpenGLWidget
 from PySide6.QtWidgets import QHBoxLayout, QLabel, QMenu, QToolButton, QWidget
@@ -33,6 +33,9 @@ from .viewport_scene import ViewportScene
 BACKGROUND = (0.11, 0.11, 0.125, 1.0)
 OUTLINE_COLOUR = (1.0, 0.6, 0.15, 1.0)
 OUTLINE_FILL = (1.0, 0.6, 0.15, 0.10)
+OUTLINE_PX = 2
+INTERACTIVE_SCALE = 0.5       # the frame's resolution while the user turns, drags or plays …
+SETTLE_MS = 200               # … until this long after the last of it
 
 
 class _QtLoader:
@@ -110,6 +113,9 @@ class Viewport(ViewportInput, QOpenGLWidget):
         self._light_selected = None
         self._light_drag = None               # (light index, merge key) while dragging a handle
         self.picked_points: set[int] = set()
+        self._mask, self._mask_key = None, None
+        self._settle = QTimer(self, singleShot=True, interval=SETTLE_MS)
+        self._settle.timeout.connect(self.update)
         self._build_chrome()
         self.playback = getattr(context, "playback", None)
         if self.playback is None:
@@ -270,6 +276,8 @@ class Viewport(ViewportInput, QOpenGLWidget):
 
     def _frame_ready(self, frame: int, image, is_proxy: bool) -> None:
         self._video = (int(frame), image, bool(is_proxy))
+        if is_proxy:
+            self.interacting()                # scrubbing: the full frame follows when it rests
         self.update()
 
     @property
@@ -337,7 +345,8 @@ class Viewport(ViewportInput, QOpenGLWidget):
             return
         projector = self.projector()
         if video is not None:
-            view = self.camera.view(w, h)
+            busy = self._settle.isActive() or (self.playback is not None and self.playback.is_playing())
+            view = self.camera.view(w, h, *((INTERACTIVE_SCALE, 0) if busy else (1.0, None)))
             image = self.scene.image(frame, video, view)
             fbo.use()
             fbo.viewport = (0, 0, w, h)
@@ -383,11 +392,37 @@ class Viewport(ViewportInput, QOpenGLWidget):
             return
         w, h = self.device_size()
         cam = self.camera
-        rotation = np.asarray(scene.rotation) @ view_rotation(cam.yaw, cam.pitch)
-        mask = self._ids.draw(scene, rotation, scene.centre, math.tan(0.5 * cam.fov), w, h, only=set(chosen))
+        key = (frame, cam.yaw, cam.pitch, cam.fov, cam.stabilised, w, h, tuple(chosen), self.scene.version)
+        if key != self._mask_key:              # the id pass again only when what it shows changed
+            rotation = np.asarray(scene.rotation) @ view_rotation(cam.yaw, cam.pitch)
+            self._mask = self._ids.draw(scene, rotation, scene.centre, math.tan(0.5 * cam.fov), w, h,
+                                        only=set(chosen))
+            self._mask_key = key
+        mask = self._mask
         fbo.use()
         fbo.viewport = (0, 0, w, h)
-        self._outline.draw(mask, OUTLINE_COLOUR, OUTLINE_FILL, radius=2)
+        self._outline.draw(mask, OUTLINE_COLOUR, OUTLINE_FILL, radius=OUTLINE_PX,
+                           rect=self._screen_bounds(projector, [self.scene.drawn_ids()[k] for k in chosen]))
+
+    def _screen_bounds(self, projector, ids) -> tuple[int, int, int, int] | None:
+        """(x, y, w, h) around the objects' bounding boxes on screen (plus the outline), or None
+        (the whole view) when a box reaches behind the eye."""
+        corners = [e[0] for e in (self.scene.box_edges(i, self.document.time) for i in ids) if e is not None]
+        if not corners:
+            return None
+        uv, front = projector.project(np.concatenate(corners))
+        if not np.all(front):
+            return None
+        w, h = self.device_size()
+        pad = OUTLINE_PX + 2
+        x0, y0 = np.clip(np.floor(uv.min(axis=0)) - pad, 0, [w, h])
+        x1, y1 = np.clip(np.ceil(uv.max(axis=0)) + pad, 0, [w, h])
+        return int(x0), int(y0), max(int(x1 - x0), 0), max(int(y1 - y0), 0)
+
+    def interacting(self) -> None:
+        """The user is turning, dragging or playing: cheaper frames (INTERACTIVE_SCALE, no MSAA)
+        until SETTLE_MS after the last of it, then the full frame."""
+        self._settle.start()
 
     def _pivot(self) -> np.ndarray | None:
         doc = self.document

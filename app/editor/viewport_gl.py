@@ -143,12 +143,15 @@ class OutlinePass:
 
     def __init__(self, ctx):
         self.ctx = ctx
-        self.prog = ctx.program(vertex_shader=shader_source("synth_fullscreen.vert"),
+        self.prog = ctx.program(vertex_shader=shader_source("editor_image.vert"),
                                 fragment_shader=shader_source("editor_outline.frag"))
         set_uniform(self.prog, "mask", 0)
         self.vao = ctx.vertex_array(self.prog, [])
 
-    def draw(self, mask_texture, line: Colour, fill: Colour, radius: int = 2) -> None:
+    def draw(self, mask_texture, line: Colour, fill: Colour, radius: int = 2, rect=None) -> None:
+        """Over ``rect`` (x, y, w, h device pixels, top-left origin; None: the whole framebuffer):
+        the per-pixel neighbourhood search is the costly part on a CPU rasteriser, so only the
+        selection's screen bounds are drawn."""
         import moderngl
 
         ctx = self.ctx
@@ -156,10 +159,13 @@ class OutlinePass:
         ctx.enable(moderngl.BLEND)
         ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
         mask_texture.use(0)
+        size = mask_texture.size
+        set_uniform(self.prog, "rect", tuple(float(v) for v in (rect or (0, 0, *size))))
+        set_uniform(self.prog, "viewport", tuple(float(v) for v in size))
         set_uniform(self.prog, "radius", int(radius))
         set_uniform(self.prog, "line_colour", tuple(float(v) for v in line))
         set_uniform(self.prog, "fill_colour", tuple(float(v) for v in fill))
-        self.vao.render(moderngl.TRIANGLES, vertices=3)
+        self.vao.render(moderngl.TRIANGLE_STRIP, vertices=4)
         ctx.disable(moderngl.BLEND)
 
     def release(self) -> None:

@@ -242,6 +242,7 @@ class ViewportInput:
         return True
 
     def _update_modal(self, x: float, y: float, snap: bool) -> None:
+        self.interacting()
         m = self.modal
         values = m.values(self.projector(), x, y, snap)
         if values:
@@ -312,6 +313,7 @@ class ViewportInput:
             ray = self.projector().ray(x, y)
             if ray is not None:
                 index, key = self._light_drag
+                self.interacting()
                 self._lighting.set_light_direction(index, [float(v) for v in ray], merge_key=key)
                 self.update()
             return
@@ -319,6 +321,7 @@ class ViewportInput:
             if not self._turning and math.hypot(x - self._press[0], y - self._press[1]) > DRAG_PX:
                 self._turning = True
             if self._turning:
+                self.interacting()
                 self.camera.turn(x - self._last[0], y - self._last[1], self.device_size()[0])
                 self._last = (x, y)
                 self.view_changed.emit()
@@ -344,6 +347,7 @@ class ViewportInput:
         self._turning = False
 
     def wheelEvent(self, event) -> None:
+        self.interacting()
         self.camera.zoom(event.angleDelta().y() / 120.0)
         self.view_changed.emit()
         self.update()

@@ -180,13 +180,13 @@ class ViewportScene:
 
     # -- the image ------------------------------------------------------------------------------------
     def image(self, frame: int, video: np.ndarray, view) -> np.ndarray:
-        """(H, W, 3) uint8 of ``view``: the objects composited over the video frame (or the frame
-        alone), kept while nothing it depends on changes."""
+        """(H, W, 3) uint8 of ``view``: the objects composited over the video frame (the frame alone
+        before the light stage has run), kept while nothing it depends on changes."""
         key = (frame, id(video), view, self.version, id(self.compositor))
         if key == self._cache_key and self._cache_image is not None:
             return self._cache_image
         img, self.render_error = None, ""
-        if self.compositor is not None and self.compositor.objects:
+        if self.compositor is not None:         # the GPU resamples the frame, with or without objects
             try:
                 img = self.compositor.composite(frame, video, view)
             except Exception as exc:   # noqa: BLE001 - a renderer failure shows the plain frame, never a crash
