@@ -332,7 +332,6 @@ def toward(trajectory, frame: int, point: np.ndarray) -> tuple[float, float]:
 def cmd_speed(args):
     import tempfile
 
-    import panocomp.engine.render.renderer as renderer_module
     from panocomp.app.pipeline.composite import Compositor, View
     from panocomp.app.pipeline.export import export_video, plan_export
     from panocomp.engine.project import Keyframe
@@ -398,13 +397,12 @@ def cmd_speed(args):
         moving(0.0)
         rows["perspective_1280x720"] = median_fps(lambda: perspective(False), k, reps, c)
         rows["perspective_1280x720_objects_behind"] = median_fps(lambda: perspective(True), k, reps, c)
-        keep = renderer_module.sphere_in_view, renderer_module.polygon_in_view
-        renderer_module.sphere_in_view = renderer_module.polygon_in_view = lambda *a: True   # no culling
+        comp.renderer.skips = False           # every face drawn whole, every pixel composited, no culling
         try:
             rows["composite_equirect_all_faces"] = median_fps(equirect, k, reps, c)
             rows["perspective_1280x720_objects_behind_unculled"] = median_fps(lambda: perspective(True), k, reps, c)
         finally:
-            renderer_module.sphere_in_view, renderer_module.polygon_in_view = keep
+            comp.renderer.skips = True
         ground, comp.ground_y = comp.ground_y, None
         rows["composite_equirect_no_plane"] = median_fps(equirect, k, reps, c)
         comp.ground_y = ground

@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 
 from panocomp.engine.errors import InputError, UsageError
-from panocomp.engine.geometry import perspective_grid_bearings, read_tum, rotate_equirect, sample_equirect
+from panocomp.engine.geometry import read_tum
 from panocomp.engine.render import (DirectionalLight, FrameScene, ObjectDraw, ObjectStyle, PointLight, Probe,
-                                    ProbeSet, Renderer, composite_over)
+                                    ProbeSet, Renderer)
 
 from .light_stage import light_result, read_entry_json
 
@@ -32,7 +32,9 @@ PROBE_BLEND_M = 0.5          # metres over which two neighbouring probes cross-f
 @dataclass(frozen=True)
 class View:
     """What to render: the equirect frame at the video's size (``size`` None) or another, or a
-    perspective view (radians; ``yaw`` 0 forward, +right; ``pitch`` up) of ``size`` (w, h)."""
+    perspective view (radians; ``yaw`` 0 forward, +right; ``pitch`` up) of ``size`` (w, h).
+    ``samples``: MSAA samples of the objects (None: the renderer's, 4); 0 makes a viewport frame
+    about three times cheaper on a CPU rasteriser, with aliased object edges."""
 
     projection: str = "equirect"       # "equirect" | "perspective"
     size: tuple[int, int] | None = None
@@ -40,6 +42,7 @@ class View:
     pitch: float = 0.0
     fov: float = np.deg2rad(90.0)
     stabilised: bool = False
+    samples: int | None = None
 
 
 def _lamp_intensity(entry: dict, probe_positions: np.ndarray) -> np.ndarray:
@@ -169,23 +172,19 @@ class Compositor:
     def composite(self, frame: int, video_frame: np.ndarray, view: View = View()) -> np.ndarray:
         """(H, W, 3) uint8: the objects over ``video_frame`` (the footage's frame ``frame``, RGB), their
         shadows on the ground plane; the video as it is wherever they change nothing."""
+        if view.projection not in ("equirect", "perspective"):
+            raise UsageError(f"projection must be 'equirect' or 'perspective', not {view.projection!r}")
         scene = self.frame_scene(frame, view.stabilised)
         # a pixel whose bearing is d in the rendered frame shows the footage's camera bearing to_camera · d
         to_camera = self.trajectory.rotations[frame].T @ scene.rotation
         if view.projection == "perspective":
             w, h = view.size or PERSPECTIVE_SIZE
-            bearings = perspective_grid_bearings(view.yaw, view.pitch, view.fov, w, h)
-            background = sample_equirect(video_frame, bearings @ to_camera.T)
-            layers = self.renderer.perspective_layers(scene, view.yaw, view.pitch, view.fov, w, h)
-        elif view.projection == "equirect":
-            size = tuple(view.size) if view.size is not None else video_frame.shape[1::-1]
-            background = video_frame
-            if view.stabilised or size != video_frame.shape[1::-1]:
-                background = rotate_equirect(video_frame, to_camera, out_size=size)
-            layers = self.renderer.equirect_layers(scene, size[0], size[1])
-        else:
-            raise UsageError(f"projection must be 'equirect' or 'perspective', not {view.projection!r}")
-        return composite_over(layers.objects, background, layers.plane_change)
+            return self.renderer.composite_perspective(scene, video_frame, view.yaw, view.pitch, view.fov, w, h,
+                                                       to_camera, samples=view.samples)
+        size = tuple(view.size) if view.size is not None else video_frame.shape[1::-1]
+        same_grid = not view.stabilised and size == video_frame.shape[1::-1]
+        return self.renderer.composite_equirect(scene, video_frame, size[0], size[1],
+                                                None if same_grid else to_camera, samples=view.samples)
 
     def close(self) -> None:
         if self._own_renderer:

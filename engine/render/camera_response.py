@@ -13,7 +13,7 @@ import numpy as np
 
 from panocomp.engine.colour import srgb_eotf, srgb_oetf
 
-_DECODE = srgb_eotf(np.arange(256) / 255.0).astype(np.float32)
+DECODE = srgb_eotf(np.arange(256) / 255.0).astype(np.float32)   # code → linear light (also the GPU's table)
 
 
 def encode_like_footage(linear_rgb: np.ndarray) -> np.ndarray:
@@ -24,7 +24,7 @@ def encode_like_footage(linear_rgb: np.ndarray) -> np.ndarray:
 
 def decode_footage(codes: np.ndarray) -> np.ndarray:
     """float32 linear radiance of uint8 code values (what the ITM assumed for unclipped pixels)."""
-    return _DECODE[np.asarray(codes, np.uint8)]
+    return DECODE[np.asarray(codes, np.uint8)]
 
 
 def composite_over(objects: np.ndarray, frame: np.ndarray, plane_change: np.ndarray | None = None) -> np.ndarray:
@@ -55,4 +55,4 @@ def composite_over(objects: np.ndarray, frame: np.ndarray, plane_change: np.ndar
     return out
 
 
-__all__ = ["encode_like_footage", "decode_footage", "composite_over"]
+__all__ = ["encode_like_footage", "decode_footage", "composite_over", "DECODE"]

@@ -8,10 +8,12 @@ import numpy as np
 _GLSL_VERSION = "#version 330 core\n"
 
 
-def shader_source(*names: str) -> str:
-    """The GLSL version line and the named files of ``resources/shaders``, in order."""
+def shader_source(*names: str, defines: tuple[str, ...] = ()) -> str:
+    """The GLSL version line, a ``#define`` per name of ``defines`` and the named files of
+    ``resources/shaders``, in order."""
     folder = _res.files("panocomp.resources") / "shaders"
-    return _GLSL_VERSION + "".join((folder / n).read_text(encoding="utf-8") for n in names)
+    return (_GLSL_VERSION + "".join(f"#define {d}\n" for d in defines)
+            + "".join((folder / n).read_text(encoding="utf-8") for n in names))
 
 
 def gl_matrix(m: np.ndarray) -> bytes:
@@ -27,7 +29,7 @@ def set_uniform(prog, name: str, value) -> None:
     except KeyError:
         return
     if isinstance(value, bytes):
-        u.write(value)
+        u.write(value[:u.array_length * u.element_size])   # an array the compiler trimmed: its head
     else:
         u.value = value
 

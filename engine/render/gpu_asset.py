@@ -98,8 +98,8 @@ def upload_asset(ctx, program, asset) -> AssetHandle:
     return handle
 
 
-def texture_for(ctx, handle: AssetHandle, image: int, srgb: bool, nearest: bool):
-    """The GL texture of ``asset.images[image]`` (mipmapped, anisotropic), decoded as sRGB or not."""
+def texture_for(ctx, handle: AssetHandle, image: int, srgb: bool, nearest: bool, anisotropy: float = 8.0):
+    """The GL texture of ``asset.images[image]`` (mipmapped, ``anisotropy``), decoded as sRGB or not."""
     key = (int(image), bool(srgb), bool(nearest))
     tex = handle.textures.get(key)
     if tex is None:
@@ -109,7 +109,7 @@ def texture_for(ctx, handle: AssetHandle, image: int, srgb: bool, nearest: bool)
         tex = ctx.texture((w, h), 4, img.tobytes(), internal_format=GL_SRGB8_ALPHA8 if srgb else None)
         tex.build_mipmaps()
         tex.filter = (ctx.LINEAR_MIPMAP_LINEAR, ctx.NEAREST if nearest else ctx.LINEAR)
-        tex.anisotropy = 8.0
+        tex.anisotropy = float(anisotropy)
         handle.textures[key] = tex
     return tex
 

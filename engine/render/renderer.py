@@ -1,10 +1,15 @@
 """The compositing renderer: glTF objects lit by the shot's probes and key lights, drawn around the
-camera centre into an equirect image (six MSAA cube faces resampled per pixel) or a perspective view.
+camera centre into cube faces (for an equirect image) or a perspective view, then composited over
+the footage on the GPU (``composite_pass``): ``composite_equirect`` / ``composite_perspective``
+return the frame's 8-bit codes; ``equirect_layers`` / ``perspective_layers`` the float layers
+(objects: linear premultiplied RGBA, alpha = coverage; the plane's change) for
+``camera_response.composite_over``.
 
-Output is linear premultiplied RGBA float32, alpha = coverage, of the objects alone;
-``camera_response.composite_over`` puts it over the footage. One OpenGL 3.3 context (headless EGL
-by default) serves every frame; assets are uploaded once (``load_asset``). A view renders only
-what it needs: no GL work without an object, and only the cube faces an object's bounds reach.
+One OpenGL 3.3 context (headless EGL by default) serves every frame; assets are uploaded once
+(``load_asset``). A frame renders only what it needs: no GL work without an object, only the cube
+faces an object's bounds reach and in them only the rectangle its box projects to, and in an
+equirect frame only the region (``regions``) the objects and their plane change reach is
+composited and read back; the rest is the footage copied through.
 """
 from __future__ import annotations
 
@@ -13,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from panocomp.engine.geometry import pixel_grid_bearings, view_rotation
+from panocomp.engine.geometry import view_rotation
 from panocomp.engine.gl_context import create_context
 
 from .brdf_lut import load_split_sum_lut
@@ -22,14 +27,17 @@ from .gl_program import gl_matrix as _mat
 from .gl_program import set_uniform as _uniform
 from .gl_program import shader_source
 from .gpu_asset import ALPHA_MODES, GL_NEAREST, SRGB_SLOTS, TEXTURE_SLOTS, AssetHandle, texture_for, upload_asset
+from .composite_pass import CompositePass
 from .local_scene import Caster, PlanePatch, plane_patch
-from .plane_pass import PlanePass
+from .regions import Region, box_scissor, equirect_region, full_region, union_rect
 from .shadows import ShadowAtlas
-from .views import (CUBE_FACES, FACE_GUARD_PX, depth_range, face_size_for, polygon_in_view, projection_matrix,
-                    view_matrix)
+from .targets import RenderTargets
+from .views import (CUBE_FACES, FACE_GUARD_PX, depth_range, face_size_for, polygon_window, projection_matrix,
+                    sphere_in_view, view_matrix)
 
 MAX_LIGHTS = 4
 SHADOW_TILE = 1024
+SOFTWARE_RASTERISERS = ("llvmpipe", "softpipe", "swrast", "lavapipe")
 _UNIT = {"tex_base": 0, "tex_mr": 1, "tex_normal": 2, "tex_occlusion": 3, "tex_emissive": 4, "ggx_a": 5,
          "ggx_b": 6, "brdf_lut": 7, "joint_tex": 8, "shadow_atlas": 9}
 _PBR_SHADERS = ("render_brdf.glsl", "render_material.glsl", "render_ibl.glsl", "render_lights.glsl",
@@ -44,8 +52,9 @@ class PassCounters:
     shadow_maps_drawn: int = 0
     shadow_maps_reused: int = 0
     object_views: int = 0          # views the objects were drawn into
-    plane_views: int = 0           # views the local scene's plane was drawn into
-    views_skipped: int = 0         # views with neither: the frame is copied through there
+    plane_views: int = 0           # frames whose plane change was evaluated (the plane reaches the output)
+    views_skipped: int = 0         # views no object reaches: nothing drawn there
+    pixels_composited: int = 0     # output pixels the composite pass covered (the rest copied through)
 
 
 @dataclass
@@ -56,23 +65,6 @@ class FrameLayers:
 
     objects: np.ndarray
     plane_change: np.ndarray | None = None
-
-
-def sphere_in_view(centre_eye: np.ndarray, radius: float, tan_x: float, tan_y: float) -> bool:
-    """Whether a sphere (eye-space centre) reaches the view frustum |x| ≤ −z·tan_x, |y| ≤ −z·tan_y."""
-    x, y, z = centre_eye
-    if -z < -radius:
-        return False
-    for t, a in ((tan_x, x), (tan_y, y)):
-        norm = math.sqrt(1.0 + t * t)
-        if (-t * z - a) / norm < -radius or (-t * z + a) / norm < -radius:
-            return False
-    return True
-
-
-def _read(fbo, width: int, height: int) -> np.ndarray:
-    """(height, width, 4) float32 of a framebuffer, rows as GL stores them (bottom first)."""
-    return np.frombuffer(fbo.read(components=4, dtype="f4"), np.float32).reshape(height, width, 4)
 
 
 class _Draw:
@@ -87,10 +79,12 @@ class _Draw:
 
 @dataclass
 class _Prepared:
-    """A frame's per-view-independent work: what to draw, bounding spheres, casters, GL temporaries."""
+    """A frame's per-view-independent work: what to draw, bounding spheres and boxes (8 world
+    corners) of the objects, casters, GL temporaries."""
 
     draws: list[_Draw]
     spheres: list[tuple[np.ndarray, float]]
+    boxes: list[np.ndarray]
     casters: list[Caster]
     casters_key: tuple
     temps: list
@@ -98,21 +92,30 @@ class _Prepared:
 
 class Renderer:
     """Renders :class:`FrameScene` s; ``ctx``: an OpenGL 3.3 context to share (default: its own,
-    headless). ``samples``: MSAA samples (clamped to what the driver offers); ``shadow_size``: texels
-    of a light's shadow map. ``counters``: the passes drawn and skipped."""
+    headless). ``samples``: MSAA samples (clamped to what the driver offers; a call may ask for
+    others, 0 for interaction); ``shadow_size``: texels of a light's shadow map; ``anisotropy``:
+    the material textures' anisotropic filtering (None: 8 on a GPU, 1 on a CPU rasteriser such as
+    llvmpipe, where 8× costs three times the whole object pass). ``counters``: the passes drawn and
+    skipped; ``skips`` False draws every view whole and composites every pixel (what the skips
+    save, measured by bench/render.py)."""
 
-    def __init__(self, ctx=None, samples: int = 4, lut_cache_dir=None, shadow_size: int = SHADOW_TILE):
+    def __init__(self, ctx=None, samples: int = 4, lut_cache_dir=None, shadow_size: int = SHADOW_TILE,
+                 anisotropy: float | None = None):
         import moderngl
 
         self._own_ctx = ctx is None
         self.ctx = create_context() if ctx is None else ctx
-        self.samples = max(0, min(int(samples), int(self.ctx.max_samples)))
+        self.samples = self._samples(samples)
+        software = any(n in str(self.ctx.info.get("GL_RENDERER", "")).lower() for n in SOFTWARE_RASTERISERS)
+        self.anisotropy = float(anisotropy) if anisotropy is not None else (1.0 if software else 8.0)
+        self.skips = True
+        self._plane_region: Region | None = None   # a perspective view's rectangle the plane shows in
         self.prog = self.ctx.program(vertex_shader=shader_source("render_mesh.vert"),
                                      fragment_shader=shader_source(*_PBR_SHADERS))
         self.depth_prog = self.ctx.program(vertex_shader=shader_source("render_mesh.vert"),
                                            fragment_shader=shader_source("render_depth.frag"))
-        self.plane = PlanePass(self.ctx)
-        for prog in (self.prog, self.depth_prog, self.plane.prog):
+        self.compose = CompositePass(self.ctx, {"shadow_atlas": _UNIT["shadow_atlas"]})
+        for prog in (self.prog, self.depth_prog):
             for name, unit in _UNIT.items():
                 _uniform(prog, name, unit)
         self.shadow_size = int(shadow_size)
@@ -120,25 +123,21 @@ class Renderer:
         self.no_shadow = self.ctx.depth_texture((1, 1))
         self.no_shadow.compare_func = "<="
         self.counters = PassCounters()
-        self.resample = self.ctx.program(vertex_shader=shader_source("synth_fullscreen.vert"),
-                                         fragment_shader=shader_source("render_cube_to_equirect.frag"))
-        self.resample_vao = self.ctx.vertex_array(self.resample, [])
-        _uniform(self.resample, "bearings", 0)
-        for k in range(6):
-            _uniform(self.resample, f"face{k}", 1 + k)
         lut = load_split_sum_lut(lut_cache_dir)
         self.lut = self.ctx.texture(lut.shape[1::-1], 2, np.ascontiguousarray(lut).tobytes(), dtype="f4")
         self.lut.repeat_x = self.lut.repeat_y = False
         self.white = self.ctx.texture((1, 1), 4, bytes([255, 255, 255, 255]))
         self.black_env = self.ctx.texture((1, 1), 3, np.zeros(3, np.float32).tobytes(), dtype="f4")
         self.no_joints = self.ctx.texture((4, 1), 4, np.zeros(16, np.float32).tobytes(), dtype="f4")
-        self.clear_face = self.ctx.texture((1, 1), 4, np.zeros(4, np.float32).tobytes(), dtype="f4")
-        for t in (self.no_joints, self.clear_face):
-            t.filter = (moderngl.NEAREST, moderngl.NEAREST)
-        self._targets: dict[tuple[int, int], tuple] = {}
-        self._bearings: dict[tuple[int, int], object] = {}
+        self.no_joints.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        self.targets = RenderTargets(self.ctx)
         self._probe_tex: dict[int, tuple[Probe, object, float]] = {}
         self._handles: list[AssetHandle] = []
+
+    def _samples(self, samples: int | None) -> int:
+        if samples is None:
+            return self.samples
+        return max(0, min(int(samples), int(self.ctx.max_samples)))
 
     # -- assets and probes -------------------------------------------------------------------
     def load_asset(self, asset) -> AssetHandle:
@@ -190,7 +189,7 @@ class Renderer:
 
     def _prepare(self, scene: FrameScene) -> _Prepared:
         """Per-frame work shared by every view: node and joint matrices, probe choice, bounds, casters."""
-        draws, spheres, casters, key, temps = [], [], [], [], []
+        draws, spheres, boxes, casters, key, temps = [], [], [], [], [], []
         for handle, model, *rest in scene.objects:
             style = rest[0] if rest else ObjectStyle()
             asset = handle.asset
@@ -201,9 +200,10 @@ class Renderer:
             centre = (model @ np.append(0.5 * (lo + hi), 1.0))[:3]
             radius = 0.5 * float(np.linalg.norm(hi - lo)) * float(np.max(np.linalg.norm(model[:3, :3], axis=0)))
             spheres.append((centre, max(radius, 1e-6)))
+            corners = np.stack(np.meshgrid(*zip(lo, hi), indexing="ij"), axis=-1).reshape(-1, 3)
+            corners = corners @ model[:3, :3].T + model[:3, 3]
+            boxes.append(corners)
             if style.cast_shadows:
-                corners = np.stack(np.meshgrid(*zip(lo, hi), indexing="ij"), axis=-1).reshape(-1, 3)
-                corners = corners @ model[:3, :3].T + model[:3, 3]
                 casters.append(Caster(centre, max(radius, 1e-6), corners.min(axis=0), corners.max(axis=0)))
                 key.append((id(handle), model.tobytes(), anim, t))
             probe = self._probe_binding(scene, centre)
@@ -222,7 +222,7 @@ class Renderer:
                     skin_tex = skins[item.skin]
                 m = model if item.skin is not None else model @ np.asarray(item.model_matrix, np.float64)
                 draws.append(_Draw(handle, prim, m, skin_tex, style, probe, (m @ np.append(prim.centroid, 1.0))[:3]))
-        return _Prepared(draws, spheres, casters, tuple(key), temps)
+        return _Prepared(draws, spheres, boxes, casters, tuple(key), temps)
 
     def _probe_binding(self, scene: FrameScene, position: np.ndarray):
         """(sh9 blended, [(texture, top level, weight)]) of the probes lighting ``position``."""
@@ -234,7 +234,8 @@ class Renderer:
 
     def _begin_frame(self, scene: FrameScene, prep: _Prepared, plane: bool) -> PlanePatch | None:
         """The shadow maps (drawn or kept) and the lights of the frame on every program; the local
-        scene's patch when the plane pass has something to draw (``plane``: wanted at all)."""
+        scene's patch when the objects change the plane (``plane``: wanted at all), set on the
+        composite pass."""
         lights = list(scene.lights)[:MAX_LIGHTS]
         frusta = [None] * len(lights)
         if lights and prep.casters:
@@ -258,26 +259,24 @@ class Renderer:
             spec[i] = int(lt.specular)
             if fr is not None:
                 on[i], mats[i], tiles[i], spans[i] = 1, fr.matrix, self._atlas.tile_rect(i), fr.span
-        for prog in (self.prog, self.plane.prog):
-            _uniform(prog, "n_lights", len(lights))
-            _uniform(prog, "light_where", where.tobytes())
-            _uniform(prog, "light_power", power.tobytes())
-            _uniform(prog, "light_specular", spec.tobytes())
-            _uniform(prog, "shadow_on", on.tobytes())
-            _uniform(prog, "shadow_matrix", _mat(mats))
-            _uniform(prog, "shadow_tile", tiles.tobytes())
-            _uniform(prog, "shadow_span", spans.tobytes())
-            _uniform(prog, "shadow_texel", 1.0 / self.shadow_size)
+        for name, value in (("n_lights", len(lights)), ("light_where", where.tobytes()),
+                            ("light_power", power.tobytes()), ("light_specular", spec.tobytes()),
+                            ("shadow_on", on.tobytes()), ("shadow_matrix", _mat(mats)), ("shadow_tile", tiles.tobytes()),
+                            ("shadow_span", spans.tobytes()), ("shadow_texel", 1.0 / self.shadow_size)):
+            _uniform(self.prog, name, value)
+            self.compose.set(name, value)
+        self.compose.lights = (len(lights), bool(on.any()))
         _uniform(self.prog, "cam_pos", tuple(float(v) for v in np.asarray(scene.centre, np.float64).reshape(3)))
         self.lut.use(_UNIT["brdf_lut"])
         (self._atlas.texture if self._atlas is not None else self.no_shadow).use(_UNIT["shadow_atlas"])
-        if not plane or scene.ground_y is None or float(np.asarray(scene.centre).reshape(3)[1]) <= scene.ground_y:
-            return None
-        patch = plane_patch(scene.ground_y, prep.casters, [lt for lt, fr in zip(lights, frusta) if fr is not None])
+        patch = None
+        if plane and scene.ground_y is not None and float(np.asarray(scene.centre).reshape(3)[1]) > scene.ground_y:
+            patch = plane_patch(scene.ground_y, prep.casters, [lt for lt, fr in zip(lights, frusta) if fr is not None])
+        probe = None
         if patch is not None:
             x0, z0, x1, z1 = patch.rect
             probe = self._probe_binding(scene, np.array([0.5 * (x0 + x1), patch.y, 0.5 * (z0 + z1)]))
-            self.plane.set_patch(patch, None if probe is None else probe[0])
+        self.compose.set_patch(patch, None if probe is None else probe[0])
         return patch
 
     def _draw_depth(self, draws: list[_Draw], view_proj: np.ndarray) -> None:
@@ -319,7 +318,8 @@ class Renderer:
             ref = getattr(mat, slot)
             tex = self.white
             if ref is not None:
-                tex = texture_for(self.ctx, d.handle, ref.image, slot in SRGB_SLOTS, ref.mag_filter == GL_NEAREST)
+                tex = texture_for(self.ctx, d.handle, ref.image, slot in SRGB_SLOTS, ref.mag_filter == GL_NEAREST,
+                                  self.anisotropy)
                 on[k], coord[k] = 1, int(ref.texcoord)
                 uv[k] = np.asarray(ref.uv_transform, np.float32)
                 wrap[k] = (int(ref.wrap_s), int(ref.wrap_t))
@@ -376,169 +376,217 @@ class Renderer:
         ctx.disable(moderngl.CULL_FACE)
         ctx.front_face = "ccw"
 
-    def _msaa(self, width: int, height: int):
-        """The multisampled framebuffer of a size, kept for reuse."""
-        key = ("msaa", int(width), int(height))
-        if key not in self._targets:
-            colour = self.ctx.renderbuffer(key[1:], 4, samples=self.samples, dtype="f4")
-            depth = self.ctx.depth_renderbuffer(key[1:], samples=self.samples)
-            self._targets[key] = (self.ctx.framebuffer(color_attachments=[colour], depth_attachment=depth),
-                                  colour, depth)
-        return self._targets[key][0]
-
-    def _resolved(self, width: int, height: int, slot: int = 0):
-        """(texture, framebuffer) ``slot`` of a size that the MSAA image resolves into, kept for reuse."""
-        key = ("resolved", int(width), int(height), slot)
-        if key not in self._targets:
-            tex = self.ctx.texture(key[1:3], 4, dtype="f4")
-            tex.repeat_x = tex.repeat_y = False
-            self._targets[key] = (tex, self.ctx.framebuffer(color_attachments=[tex]))
-        return self._targets[key]
-
-    def _render_view(self, prep: _Prepared, rotation, centre, tan_x, width, height, slot=0):
-        """Draw the objects through eye-to-world ``rotation`` into the resolved target ``slot`` of
-        (width, height); (texture, framebuffer), or None when no object reaches the view."""
+    # -- views -------------------------------------------------------------------------------
+    def _render_view(self, prep: _Prepared, rotation, centre, tan_x, width, height, target, origin=(0, 0)):
+        """Draw the objects through eye-to-world ``rotation`` into the (width, height) viewport at
+        ``origin`` of ``target``, only inside the rectangle their boxes project to; the texel window
+        (x0, y0, x1, y1) in the viewport a bilinear lookup stays inside, or None when no object
+        reaches the view."""
         view = view_matrix(rotation, centre)
         tan_y = tan_x * height / width
-        if not any(sphere_in_view((view @ np.append(c, 1.0))[:3], r, tan_x, tan_y) for c, r in prep.spheres):
+        rects = []
+        for (c, r), box in zip(prep.spheres, prep.boxes):
+            if not self.skips:
+                rects.append((0, 0, width, height))
+            elif sphere_in_view((view @ np.append(c, 1.0))[:3], r, tan_x, tan_y):
+                rects.append(box_scissor((box - centre) @ rotation, tan_x, tan_y, width, height))
+        rect = union_rect(rects)
+        if rect is None:
             return None
-        msaa = self._msaa(width, height)
+        x, y, w, h = rect
+        target.viewport = (origin[0], origin[1], width, height)
+        target.scissor = (origin[0] + x, origin[1] + y, w, h)     # the clear, the draw and the resolve stay inside
         near_far = depth_range(prep.spheres, centre, tan_x, tan_y)
-        self._draw(prep.draws, view, projection_matrix(tan_x, width / height, *near_far), centre, msaa)
-        tex, fbo = self._resolved(width, height, slot)
-        self.ctx.copy_framebuffer(fbo, msaa)
-        return tex, fbo
+        self._draw(prep.draws, view, projection_matrix(tan_x, width / height, *near_far), centre, target)
+        return x + 0.5, y + 0.5, x + w - 0.5, y + h - 0.5
 
-    def _render_plane_view(self, patch: PlanePatch | None, rotation, centre, tan_x, width, height, slot):
-        """The plane pass through the same camera into target ``slot``; (texture, framebuffer), or
-        None when there is no patch or it lies outside the view."""
-        if patch is None:
-            return None
-        view = view_matrix(rotation, centre)
-        tan_y = tan_x * height / width
-        corners = patch.corners() @ view[:3, :3].T + view[:3, 3]
-        if not polygon_in_view(corners, tan_x, tan_y):
-            return None
-        height_above = float(np.asarray(centre).reshape(3)[1]) - patch.y
-        far = float(np.max(np.linalg.norm(corners, axis=1))) * 1.01
-        near = max(0.99 * height_above / math.sqrt(1.0 + tan_x ** 2 + tan_y ** 2), 1e-6 * far)
-        tex, fbo = self._resolved(width, height, slot)
-        self.plane.draw(projection_matrix(tan_x, width / height, near, far) @ view, fbo)
-        return tex, fbo
+    def _resolve(self, target, slot: str, samples: int, windows) -> object:
+        """The texture of ``slot`` holding what was drawn into ``target`` (resolved when multisampled)."""
+        tex, fbo = self.targets.resolved(*target.size, slot)
+        if samples:
+            for win in windows:
+                if win is not None:
+                    x0, y0, x1, y1 = win
+                    target.scissor = (int(x0 - 0.5), int(y0 - 0.5), int(x1 - x0) + 1, int(y1 - y0) + 1)
+                    target.use()
+                    self.ctx.copy_framebuffer(fbo, target)
+        target.scissor = None
+        return tex
 
-    def _count(self, objects, plane) -> None:
-        self.counters.object_views += objects is not None
-        self.counters.plane_views += plane is not None
-        self.counters.views_skipped += objects is None and plane is None
-
-    def render_perspective(self, scene: FrameScene, yaw: float, pitch: float, fov: float, width: int,
-                           height: int) -> np.ndarray:
-        """(H, W, 4) float32 premultiplied linear RGBA of the objects alone in a view at ``yaw``,
-        ``pitch`` (radians, the camera frame) with horizontal field of view ``fov``; pixels per
-        engine.geometry.perspective."""
-        return self.perspective_layers(scene, yaw, pitch, fov, width, height, plane=False).objects
-
-    def perspective_layers(self, scene: FrameScene, yaw: float, pitch: float, fov: float, width: int,
-                           height: int, plane: bool = True) -> FrameLayers:
-        """The objects and (``plane``) the ground plane's change of a perspective view."""
-        width, height = int(width), int(height)
-        out = FrameLayers(np.zeros((height, width, 4), np.float32))
-        if not scene.objects:
-            self.counters.views_skipped += 1
-            return out
-        rot = np.asarray(scene.rotation, np.float64).reshape(3, 3) @ view_rotation(yaw, pitch)
-        centre = np.asarray(scene.centre, np.float64).reshape(3)
-        tan_x = math.tan(0.5 * fov)
-        prep = self._prepare(scene)
-        try:
-            patch = self._begin_frame(scene, prep, plane)
-            got = self._render_view(prep, rot, centre, tan_x, width, height)
-            if got is not None:   # rows come back bottom first
-                out.objects = _read(got[1], width, height)[::-1].copy()
-            flat = self._render_plane_view(patch, rot, centre, tan_x, width, height, slot=1)
-            if flat is not None:
-                out.plane_change = _read(flat[1], width, height)[::-1, :, :3].copy()
-            self._count(got, flat)
-        finally:
-            for t in prep.temps:
-                t.release()
-        return out
-
-    def render_equirect(self, scene: FrameScene, width: int, height: int) -> np.ndarray:
-        """(H, W, 4) float32 premultiplied linear RGBA of the objects alone in the camera's own frame,
-        equirect mapping of docs/conventions.md (see :meth:`equirect_layers`)."""
-        return self.equirect_layers(scene, width, height, plane=False).objects
-
-    def equirect_layers(self, scene: FrameScene, width: int, height: int, plane: bool = True) -> FrameLayers:
-        """The objects and (``plane``) the ground plane's change in the camera's own frame: six 90°
-        cube faces (each with a guard band, so lookups never cross a face edge) resampled at every
-        pixel's bearing (engine.geometry.pixel_grid_bearings); a face that neither an object nor the
-        plane's changed patch reaches is not drawn, and a layer no face holds is not resampled."""
-        width, height = int(width), int(height)
-        out = FrameLayers(np.zeros((height, width, 4), np.float32))
-        if not scene.objects:
-            self.counters.views_skipped += 6
-            return out
+    def _faces(self, scene: FrameScene, prep: _Prepared, width: int, samples: int) -> None:
+        """The six cube faces of an equirect frame (``views.CUBE_FACES``, each with a guard band so
+        lookups never cross a face edge) side by side in one texture (3 × 2), only those an object
+        reaches drawn, set on the composite pass."""
         rot = np.asarray(scene.rotation, np.float64).reshape(3, 3)
         centre = np.asarray(scene.centre, np.float64).reshape(3)
         face = face_size_for(width)
         size = face + 2 * FACE_GUARD_PX
+        target = self.targets.draw_target(3 * size, 2 * size, samples, "faces")
+        tiles = [((k % 3) * size, (k // 3) * size) for k in range(6)]
+        windows = [self._render_view(prep, rot @ CUBE_FACES[k], centre, size / face, size, size, target, tiles[k])
+                   for k in range(6)]
+        drawn = sum(w is not None for w in windows)
+        self.counters.object_views += drawn
+        self.counters.views_skipped += 6 - drawn
+        if drawn:
+            shifted = [None if w is None else (w[0] + o[0], w[1] + o[1], w[2] + o[0], w[3] + o[1])
+                       for w, o in zip(windows, tiles)]
+            tex = self._resolve(target, "faces", samples, shifted)
+            self.compose.set_objects(tex, windows, face / size, size)
+        else:
+            self.compose.set_objects()
+
+    def _set_view(self, scene: FrameScene, projection: str, width: int, height: int, view_rot=None,
+                  tan_half: float = 1.0) -> None:
+        self.compose.set_view(projection, width, height, np.asarray(scene.rotation, np.float64).reshape(3, 3),
+                              scene.centre, view_rot, tan_half)
+
+    def _perspective(self, scene: FrameScene, yaw, pitch, fov, width, height, plane, samples):
+        """The objects and the plane of a perspective view set up on the composite pass; whether
+        anything reaches the view."""
+        view_rot = view_rotation(yaw, pitch)
+        tan_x = math.tan(0.5 * fov)
+        self._set_view(scene, "perspective", width, height, view_rot, tan_x)
+        self._plane_region = None
+        if not scene.objects:
+            self.counters.views_skipped += 1
+            self.compose.set_patch(None, None)
+            self.compose.set_objects()
+            return False
+        rot = np.asarray(scene.rotation, np.float64).reshape(3, 3) @ view_rot
+        centre = np.asarray(scene.centre, np.float64).reshape(3)
         prep = self._prepare(scene)
-        objects, planes = [], []
+        samples = self._samples(samples)
         try:
             patch = self._begin_frame(scene, prep, plane)
-            for k in range(6):
-                r = rot @ CUBE_FACES[k]
-                objects.append(self._render_view(prep, r, centre, size / face, size, size, slot=k))
-                planes.append(self._render_plane_view(patch, r, centre, size / face, size, size, slot=7 + k))
-                self._count(objects[-1], planes[-1])
+            target = self.targets.draw_target(width, height, samples, "view")
+            got = self._render_view(prep, rot, centre, tan_x, width, height, target)
         finally:
             for t in prep.temps:
                 t.release()
-        if any(f is not None for f in objects):
-            out.objects = self._resample([f and f[0] for f in objects], width, height, face / size, slot=6)
-        if any(f is not None for f in planes):
-            out.plane_change = self._resample([f and f[0] for f in planes], width, height, face / size,
-                                              slot=13)[..., :3].copy()
+        window = None
+        if patch is not None:
+            window = (0, 0, width, height) if not self.skips else polygon_window(
+                (patch.corners() - centre) @ rot, tan_x, tan_x * height / width, width, height)
+        seen = window is not None
+        self._plane_region = None if window is None else Region(
+            height - window[1] - window[3], height - window[1], window[0], window[2], width, height)
+        self.compose.enable_plane(seen)
+        if got is not None:
+            self.compose.set_objects(self._resolve(target, "view", samples, [got]), [got], flat=True)
+        else:
+            self.compose.set_objects()
+        self.counters.object_views += got is not None
+        self.counters.views_skipped += got is None
+        self.counters.plane_views += seen
+        return got is not None or seen
+
+    def _equirect(self, scene: FrameScene, width, height, plane, samples):
+        """The faces and the plane of an equirect frame set up on the composite pass; the region
+        they reach (None: nothing)."""
+        self._set_view(scene, "equirect", width, height)
+        if not scene.objects:
+            self.counters.views_skipped += 6
+            self.compose.set_patch(None, None)
+            self.compose.set_objects()
+            return None
+        prep = self._prepare(scene)
+        try:
+            patch = self._begin_frame(scene, prep, plane)
+            self._faces(scene, prep, width, self._samples(samples))
+        finally:
+            for t in prep.temps:
+                t.release()
+        self.counters.plane_views += patch is not None
+        if not self.skips:
+            return full_region(width, height)
+        return equirect_region(scene.rotation, scene.centre, prep.spheres, patch, width, height)
+
+    def render_perspective(self, scene: FrameScene, yaw: float, pitch: float, fov: float, width: int,
+                           height: int, samples: int | None = None) -> np.ndarray:
+        """(H, W, 4) float32 premultiplied linear RGBA of the objects alone in a view at ``yaw``,
+        ``pitch`` (radians, the camera frame) with horizontal field of view ``fov``; pixels per
+        engine.geometry.perspective."""
+        return self.perspective_layers(scene, yaw, pitch, fov, width, height, plane=False, samples=samples).objects
+
+    def perspective_layers(self, scene: FrameScene, yaw: float, pitch: float, fov: float, width: int,
+                           height: int, plane: bool = True, samples: int | None = None) -> FrameLayers:
+        """The objects and (``plane``) the ground plane's change of a perspective view."""
+        width, height = int(width), int(height)
+        out = FrameLayers(np.zeros((height, width, 4), np.float32))
+        if self._perspective(scene, yaw, pitch, fov, width, height, plane, samples):
+            out.objects, change = self.compose.layer_images(full_region(width, height), self._plane_region)
+            if self.compose.plane_on:
+                out.plane_change = change
         return out
 
-    def _resample(self, faces, width: int, height: int, face_scale: float, slot: int) -> np.ndarray:
-        key = (width, height)
-        _, fbo = self._resolved(width, height, slot)
-        if key not in self._bearings:
-            b = np.ascontiguousarray(pixel_grid_bearings(width, height), np.float32)
-            tex = self.ctx.texture(key, 3, b.tobytes(), dtype="f4")
-            tex.filter = (self.ctx.NEAREST, self.ctx.NEAREST)
-            self._bearings[key] = tex
-        self._bearings[key].use(0)
-        for k, tex in enumerate(faces):
-            (tex or self.clear_face).use(1 + k)
-        _uniform(self.resample, "face_rot", _mat(CUBE_FACES))
-        _uniform(self.resample, "face_scale", float(face_scale))
-        fbo.use()
-        self.ctx.disable(self.ctx.BLEND | self.ctx.DEPTH_TEST)
-        self.resample_vao.render(vertices=3)
-        # rows come back bottom first, which is where row 0 of the bearings went: the image's top
-        return _read(fbo, width, height)
+    def render_equirect(self, scene: FrameScene, width: int, height: int, samples: int | None = None) -> np.ndarray:
+        """(H, W, 4) float32 premultiplied linear RGBA of the objects alone in the camera's own frame,
+        equirect mapping of docs/conventions.md (see :meth:`equirect_layers`)."""
+        return self.equirect_layers(scene, width, height, plane=False, samples=samples).objects
+
+    def equirect_layers(self, scene: FrameScene, width: int, height: int, plane: bool = True,
+                        samples: int | None = None) -> FrameLayers:
+        """The objects and (``plane``) the ground plane's change in the camera's own frame, at every
+        pixel's bearing (engine.geometry.pixel_grid_bearings): the objects looked up in six 90° cube
+        faces, a face that no object reaches not drawn; the plane's change where each pixel's ray
+        meets it."""
+        width, height = int(width), int(height)
+        out = FrameLayers(np.zeros((height, width, 4), np.float32))
+        if self._equirect(scene, width, height, plane, samples) is not None:
+            out.objects, change = self.compose.layer_images(full_region(width, height))
+            if self.compose.plane_on:
+                out.plane_change = change
+        return out
+
+    def composite_equirect(self, scene: FrameScene, frame: np.ndarray, width: int | None = None,
+                           height: int | None = None, to_camera: np.ndarray | None = None,
+                           samples: int | None = None) -> np.ndarray:
+        """(H, W, 3) uint8: the objects and their plane change over ``frame`` (the footage's equirect
+        RGB frame), in the scene's frame (``scene.rotation``). ``to_camera`` None: the output is the
+        footage's own grid (same size and orientation), composited only over the region the objects
+        reach, the rest copied bit-exactly; else the rotation from output bearings to the footage
+        camera's, and every pixel's background is resampled (``width`` × ``height``, default the
+        frame's)."""
+        fh, fw = frame.shape[:2]
+        width, height = int(width or fw), int(height or fh)
+        if to_camera is None and (width, height) != (fw, fh):
+            raise ValueError(f"an output of {width}x{height} is not the frame's grid ({fw}x{fh}): give to_camera")
+        region = self._equirect(scene, width, height, True, samples)
+        if to_camera is None:
+            out = np.array(frame[..., :3], np.uint8, copy=True)
+            if region is not None:
+                region.paste(out, self.compose.composite(frame, region, None))
+                self.counters.pixels_composited += region.pixels
+            return out
+        self.counters.pixels_composited += width * height
+        return self.compose.composite(frame, full_region(width, height), to_camera).copy()
+
+    def composite_perspective(self, scene: FrameScene, frame: np.ndarray, yaw: float, pitch: float, fov: float,
+                              width: int, height: int, to_camera: np.ndarray | None = None,
+                              samples: int | None = None) -> np.ndarray:
+        """(H, W, 3) uint8: the perspective view (as :meth:`perspective_layers`) of the objects over
+        the footage ``frame`` resampled at each pixel's bearing (``to_camera``: output bearings to the
+        footage camera's, default the identity)."""
+        width, height = int(width), int(height)
+        self._perspective(scene, yaw, pitch, fov, width, height, True, samples)
+        self.counters.pixels_composited += width * height
+        return self.compose.composite(frame, full_region(width, height), np.eye(3) if to_camera is None else to_camera,
+                                      self._plane_region).copy()
 
     def release(self) -> None:
         for h in self._handles:
             h.release()
-        for objs in self._targets.values():
-            for o in objs:
-                o.release()
-        for tex in self._bearings.values():
-            tex.release()
+        self.targets.release()
         for _, tex, _ in self._probe_tex.values():
             tex.release()
         if self._atlas is not None:
             self._atlas.release()
-        self.plane.release()
-        for o in (self.lut, self.white, self.black_env, self.no_joints, self.clear_face, self.no_shadow,
-                  self.resample_vao, self.resample, self.depth_prog, self.prog):
+        self.compose.release()
+        for o in (self.lut, self.white, self.black_env, self.no_joints, self.no_shadow, self.depth_prog, self.prog):
             o.release()
         self._atlas = None
-        self._handles, self._targets, self._bearings, self._probe_tex = [], {}, {}, {}
+        self._handles, self._probe_tex = [], {}
         if self._own_ctx:
             self.ctx.release()
 

@@ -2,6 +2,8 @@
 their OpenGL view and projection matrices (column vectors, right-handed eye space looking along −z)."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from panocomp.engine.geometry import view_rotation
@@ -55,9 +57,21 @@ def depth_range(spheres: list[tuple[np.ndarray, float]], centre: np.ndarray, tan
     return max(near * 0.99, far * 1e-4), far
 
 
-def polygon_in_view(points_eye: np.ndarray, tan_x: float, tan_y: float) -> bool:
-    """Whether a convex polygon (eye-space vertices, in order) reaches the view frustum
-    |x| ≤ −z·tan_x, |y| ≤ −z·tan_y, z < 0: it is clipped by each side plane in turn."""
+def sphere_in_view(centre_eye: np.ndarray, radius: float, tan_x: float, tan_y: float) -> bool:
+    """Whether a sphere (eye-space centre) reaches the view frustum |x| ≤ −z·tan_x, |y| ≤ −z·tan_y."""
+    x, y, z = centre_eye
+    if -z < -radius:
+        return False
+    for t, a in ((tan_x, x), (tan_y, y)):
+        norm = math.sqrt(1.0 + t * t)
+        if (-t * z - a) / norm < -radius or (-t * z + a) / norm < -radius:
+            return False
+    return True
+
+
+def clip_polygon(points_eye: np.ndarray, tan_x: float, tan_y: float) -> list[np.ndarray]:
+    """The part of a convex polygon (eye-space vertices, in order) inside the view frustum
+    |x| ≤ −z·tan_x, |y| ≤ −z·tan_y, z < 0 (clipped by each side plane in turn); empty: none."""
     poly = [np.asarray(p, np.float64) for p in points_eye]
     planes = (np.array([-1.0, 0.0, -tan_x]), np.array([1.0, 0.0, -tan_x]), np.array([0.0, -1.0, -tan_y]),
               np.array([0.0, 1.0, -tan_y]), np.array([0.0, 0.0, -1.0]))
@@ -71,9 +85,32 @@ def polygon_in_view(points_eye: np.ndarray, tan_x: float, tan_y: float) -> bool:
                 out.append(a + (b - a) * (fa / (fa - fb)))
         poly = out
         if not poly:
-            return False
-    return True
+            return []
+    return poly
+
+
+def polygon_in_view(points_eye: np.ndarray, tan_x: float, tan_y: float) -> bool:
+    """Whether a convex polygon (eye-space vertices, in order) reaches the view frustum."""
+    return bool(clip_polygon(points_eye, tan_x, tan_y))
+
+
+def polygon_window(points_eye: np.ndarray, tan_x: float, tan_y: float, width: int, height: int,
+                   margin: float = 2.0) -> tuple[int, int, int, int] | None:
+    """(x, y, w, h) window rectangle (GL: y from the bottom) of a width × height view holding what
+    it sees of a convex polygon, ``margin`` pixels wider; None: it sees none of it."""
+    poly = clip_polygon(points_eye, tan_x, tan_y)
+    if not poly:
+        return None
+    p = np.asarray(poly)
+    z = np.maximum(-p[:, 2], 1e-300)
+    x = (0.5 + 0.5 * p[:, 0] / (z * tan_x)) * width
+    y = (0.5 + 0.5 * p[:, 1] / (z * tan_y)) * height
+    x0, x1 = max(0, math.floor(x.min() - margin)), min(int(width), math.ceil(x.max() + margin))
+    y0, y1 = max(0, math.floor(y.min() - margin)), min(int(height), math.ceil(y.max() + margin))
+    if x0 >= x1 or y0 >= y1:
+        return None
+    return x0, y0, x1 - x0, y1 - y0
 
 
 __all__ = ["CUBE_FACES", "FACE_GUARD_PX", "face_size_for", "view_matrix", "projection_matrix", "depth_range",
-           "polygon_in_view"]
+           "sphere_in_view", "clip_polygon", "polygon_in_view", "polygon_window"]

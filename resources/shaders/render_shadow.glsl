@@ -15,8 +15,12 @@ const vec2 POISSON[SHADOW_TAPS] = vec2[](
     vec2(0.962, -0.195), vec2(0.473, -0.480), vec2(0.519, 0.767), vec2(0.185, -0.893),
     vec2(0.507, 0.064), vec2(0.896, 0.412), vec2(-0.322, -0.933), vec2(-0.792, -0.598));
 
-// 1 where light i reaches p (normal n), 0 in its shadow; footprint: the receiver's pixel size (world)
+// 1 where light i reaches p (normal n), 0 in its shadow; footprint: the receiver's pixel size (world).
+// NO_SHADOWS (no light has a map this frame) compiles the lookups out.
 float shadow_visibility(int i, vec3 p, vec3 n, float footprint) {
+#ifdef NO_SHADOWS
+    return 1.0;
+#else
     if (shadow_on[i] == 0) return 1.0;
     float span = shadow_span[i];
     if (light_where[i].w > 0.5) span *= length(light_where[i].xyz - p);
@@ -33,4 +37,5 @@ float shadow_visibility(int i, vec3 p, vec3 n, float footprint) {
         lit += texture(shadow_atlas, vec3(shadow_tile[i].xy + shadow_tile[i].zw * st, ref));
     }
     return lit / float(SHADOW_TAPS);
+#endif
 }
