@@ -34,7 +34,9 @@ from panocomp.engine.project import load_project
 from scene_inputs import make_project, write_entries
 from test_export import write_light_extras
 
-STALL_LIMIT_S = 0.25
+STALL_LIMIT_S = 1.0      # no gap between two 10 ms ticks this long (a wait on the worker would be seconds)
+UI_WORK_LIMIT_S = 0.1    # nor this much work on the UI thread in one gap (on 2 shared cores the OS alone
+                         # delays a tick by 100–300 ms while the worker runs: wall time cannot tell)
 
 
 class Dialogs:
@@ -157,6 +159,26 @@ def test_edit_marks_the_title_and_ctrl_s_saves(qtbot, project):
     assert doc.project.settings.camera_height_m == pytest.approx(1.7)
 
 
+def test_a_full_disk_during_save_leaves_the_project_as_it_was(qtbot, project, monkeypatch):
+    import errno
+
+    from panocomp.engine.project import storage
+
+    w = new_window(qtbot, project.root)
+    before = project.json_path.read_bytes()
+    w.context.push(rename(w.context.document))
+
+    def full(*_a, **_k):
+        raise OSError(errno.ENOSPC, "No space left on device", str(project.json_path))
+
+    with monkeypatch.context() as m:
+        m.setattr(storage, "atomic_write_text", full)
+        w.save_action.trigger()
+    assert "not saved" in w._error_box.text() and "No space left on device" in w._error_box.text()
+    assert project.json_path.read_bytes() == before and w.windowTitle().endswith("*")
+    assert w.actions.save() and not w.windowTitle().endswith("*")
+
+
 def test_autosave_and_the_recovery_offer(qtbot, project, dialogs):
     w = new_window(qtbot, project.root)
     w.actions.autosave_timer.setInterval(30)
@@ -234,6 +256,31 @@ def test_a_moved_video_is_found_again_and_saved(qtbot, project, dialogs, tmp_pat
     assert w.context.document.project.video_path == moved and not w.context.document.dirty
 
 
+def test_find_the_video_from_the_menu(qtbot, project, dialogs, tmp_path):
+    copy = tmp_path / "copy of the clip.mp4"
+    shutil.copy(project.video_path, copy)
+    w = new_window(qtbot, project.root)
+    dialogs.files = [str(copy)]
+    w.relink_action.trigger()
+    assert dialogs.asked[-1][0].startswith("Where is")           # the video is there: no question first
+    assert load_project(project.root).video_path == copy
+
+
+def test_run_editor_opens_the_project_given(qtbot, project):
+    from panocomp.app.editor.app import run_editor
+
+    seen = []
+
+    def look_and_close():
+        (win,) = [t for t in QApplication.topLevelWidgets() if isinstance(t, MainWindow) and t.isVisible()]
+        seen.append(win.windowTitle())
+        win.close()
+
+    QTimer.singleShot(300, look_and_close)
+    assert run_editor(project.root) == 0
+    assert seen == ["panocomp — proj"]
+
+
 def test_recent_projects(qtbot, project, tmp_path):
     w = new_window(qtbot, project.root)
     other = tmp_path / "copy"
@@ -263,18 +310,20 @@ def test_processing_runs_in_a_worker_and_never_stalls_the_ui(qtbot, tmp_path, di
     results = []
     w.context.document.results_changed.connect(lambda: results.append(1))
 
-    gaps, last = [], [time.monotonic()]
+    # each tick of a 10 ms timer: when it came, the wall-clock gap since the last one, and the UI
+    # thread's own CPU time in that gap (its work, not the time the OS gave the busy worker)
+    ticks, last = [], [time.monotonic(), time.thread_time()]
 
     def tick():
-        now = time.monotonic()
-        gaps.append(now - last[0])
-        last[0] = now
+        now, cpu = time.monotonic(), time.thread_time()
+        ticks.append((now, now - last[0], cpu - last[1]))
+        last[:] = now, cpu
 
     timer = QTimer()
     timer.setInterval(10)
     timer.timeout.connect(tick)
     timer.start()
-    qtbot.mouseClick(tasks.process_button, Qt.LeftButton)
+    tasks.process_button.click()
     row = tasks.process_row
     assert row is not None and not tasks.process_button.isEnabled()
     with qtbot.waitSignal(tasks.job_finished, timeout=90000):
@@ -284,7 +333,12 @@ def test_processing_runs_in_a_worker_and_never_stalls_the_ui(qtbot, tmp_path, di
     assert row.last_event.state == "done", row.error.text()
     assert results, "the document was told that results are ready"
     assert row.bar.value() == 1000 and row.log.toPlainText()
-    assert len(gaps) > 50 and max(gaps) < STALL_LIMIT_S, f"longest stall {max(gaps) * 1000:.0f} ms"
+    running = [(gap, cpu) for t, gap, cpu in ticks if t <= row.finished_at]   # while the worker ran
+    wall, work = max(g for g, _ in running), max(c for _, c in running)
+    print(f"while processing ({len(running)} ticks): longest gap {wall * 1000:.0f} ms, most UI-thread "
+          f"work in one gap {work * 1000:.0f} ms")
+    assert len(running) > 50
+    assert work < UI_WORK_LIMIT_S and wall < STALL_LIMIT_S, (wall, work)
     qtbot.waitUntil(lambda: tasks.stale == [], timeout=10000)
     assert tasks.process() is None                    # nothing stale: nothing runs
 

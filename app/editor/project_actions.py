@@ -77,8 +77,8 @@ class ProjectActions(QObject):
 
     def new_from_video(self, video: str | os.PathLike | None = None,
                        folder: str | os.PathLike | None = None) -> bool:
-        """A project for a 360° video (asked for when not given) in a folder; then it is opened
-        and its processing starts. False when refused or cancelled."""
+        """A project for a 360° video (asked for when not given) in a folder (asked for too), then
+        opened; Process runs its stages. False when refused or cancelled."""
         if not self.close_document():
             return False
         video = video or ask_open_file(self.window, "New project from a 360° video", VIDEO_FILTER)
@@ -111,7 +111,7 @@ class ProjectActions(QObject):
         self._install(SceneDocument(project))
         self.context.status_message.emit(
             f"created {project.root} for {Path(video).name} ({info.width}×{info.height}, "
-            f"{info.frame_count} frames at {info.fps:g} fps)")
+            f"{info.frame_count} frames at {info.fps:g} fps); Process (Ctrl+P) tracks and lights it")
         return True
 
     def open(self) -> bool:
@@ -149,22 +149,26 @@ class ProjectActions(QObject):
         self.project_opened.emit(doc)
 
     def relocate_video(self) -> bool:
-        """The video has moved: ask where it is now, check it, store it and save."""
+        """Point the project at its video again (asked first when it has moved): the file is
+        checked as `panocomp new` does, stored relative where it can be, and the project saved."""
         doc = self.document
-        missing = doc.project.video_path
-        if not ask_yes_no(self.window, "Video not found",
-                          f"The project's video is not at {missing} any more. Find it?"):
-            self.context.error.emit(f"{missing}: the project's video is missing; "
+        if doc is None:
+            return False
+        current = doc.project.video_path
+        if not current.is_file() and not ask_yes_no(
+                self.window, "Video not found", f"The project's video is not at {current} any more. Find it?"):
+            self.context.error.emit(f"{current}: the project's video is missing; "
                                     "File ▸ Find the video… relinks it")
             return False
-        path = ask_open_file(self.window, f"Where is {missing.name} now?", VIDEO_FILTER,
-                             str(missing.parent if missing.parent.is_dir() else doc.project.root))
+        start = current.parent if current.parent.is_dir() else doc.project.root
+        path = ask_open_file(self.window, f"Where is {current.name} now?", VIDEO_FILTER, str(start))
         if not path:
             return False
         try:
             from panocomp.engine.video import check_projection, probe_video
 
             info = probe_video(path)
+            # a shape the project already had (made with "anyway") is accepted again
             check_projection(info, force=_shape(doc.project.video_info) == (info.width, info.height))
             doc.project.set_video(path)
             doc.project.video_info = info.to_dict()
@@ -172,7 +176,8 @@ class ProjectActions(QObject):
         except (PanocompError, OSError) as exc:
             self.context.error.emit(_one_line(exc))
             return False
-        doc.notify_results()
+        self.context.undo_stack.setClean()
+        doc.notify_results()            # the viewport and the playback read the video again
         self.context.status_message.emit(f"the video is now {path}; saved")
         return True
 

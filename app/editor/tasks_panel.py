@@ -56,6 +56,7 @@ class JobRow(QFrame):
         self._outer: tuple[float, float] | None = None
         self._inner = 0.0
         self.started = time.monotonic()
+        self.finished_at: float | None = None      # when its final state arrived (monotonic)
         self._relay = _Relay(self)
         self._relay.event.connect(self.handle, Qt.QueuedConnection)
 
@@ -91,9 +92,14 @@ class JobRow(QFrame):
         self.error.setTextInteractionFlags(Qt.TextSelectableByMouse)
         self.error.setVisible(False)
 
+        # what changes while the job runs never widens the row: a wider dock would resize the viewport
+        for label in (self.name, self.status):
+            label.setSizePolicy(QSizePolicy.Ignored, QSizePolicy.Preferred)
+        self.name.setToolTip(title)
+        self.eta.setFixedWidth(self.eta.fontMetrics().horizontalAdvance("00:00 left") + 8)
+        self.eta.setAlignment(Qt.AlignRight | Qt.AlignVCenter)
         top = QHBoxLayout()
-        top.addWidget(self.name)
-        top.addWidget(self.status, 1)
+        top.addWidget(self.name, 1)
         top.addWidget(self.eta)
         mid = QHBoxLayout()
         mid.addWidget(self.bar, 1)
@@ -104,6 +110,7 @@ class JobRow(QFrame):
         lay.setSpacing(3)
         lay.addLayout(top)
         lay.addLayout(mid)
+        lay.addWidget(self.status)
         lay.addWidget(self.error)
         lay.addWidget(self.log)
         self.job = StageJob(self.argv, self._relay.event.emit)
@@ -149,8 +156,7 @@ class JobRow(QFrame):
             fraction = inner
         self.bar.setValue(int(round(1000 * fraction)))
         self.status.setText(" · ".join(t for t in (ev.stage, ev.text) if t))
-        eta = _eta_text(ev.eta_s)
-        self.eta.setText(f"{ev.stage}: {eta}" if eta and self._outer is not None else eta)
+        self.eta.setText(_eta_text(ev.eta_s))       # of this step (its name is in the status line)
         self.progressed.emit(fraction, self.status.text(), self.eta.text())
 
     def _finish(self, ev) -> None:
@@ -159,7 +165,8 @@ class JobRow(QFrame):
         self.state, self.last_event = ev.state, ev
         self.cancel_button.setEnabled(False)
         self.eta.setText("")
-        elapsed = time.monotonic() - self.started
+        self.finished_at = time.monotonic()
+        elapsed = self.finished_at - self.started
         if ev.state == DONE:
             self.bar.setValue(1000)
             self.status.setText(f"done in {elapsed:.1f} s")
