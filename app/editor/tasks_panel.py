@@ -38,6 +38,11 @@ def _eta_text(seconds) -> str:
     return f"{seconds // 60}:{seconds % 60:02d} left" if seconds >= 60 else f"{seconds} s left"
 
 
+def _what(ev) -> str:
+    """``stage · text`` of a progress event (one of them when they say the same)."""
+    return " · ".join(dict.fromkeys(t for t in (ev.stage, ev.text) if t))
+
+
 class JobRow(QFrame):
     """One job: title, state, progress bar, ETA, cancel, the log (folded) and the error line.
     ``finished(row, event)`` fires once, with the job's final ``state`` event (its ``state``:
@@ -55,6 +60,7 @@ class JobRow(QFrame):
         self.last_event = None
         self._outer: tuple[float, float] | None = None
         self._inner = 0.0
+        self._stage: str | None = None             # the step the log last named
         self.started = time.monotonic()
         self.finished_at: float | None = None      # when its final state arrived (monotonic)
         self._relay = _Relay(self)
@@ -148,6 +154,10 @@ class JobRow(QFrame):
             self._outer = (ev.done, ev.total)
             self._inner = 0.0
             return
+        if ev.stage != self._stage:                 # each step in the log as it starts
+            self._stage = ev.stage
+            t = int(time.monotonic() - self.started)
+            self.log.appendPlainText(f"[{t // 60}:{t % 60:02d}] {_what(ev)}")
         inner = min(max(ev.done / ev.total, 0.0), 1.0) if ev.total > 0 else 0.0
         self._inner = inner
         if self._outer is not None and self._outer[1] > 0:
@@ -155,7 +165,7 @@ class JobRow(QFrame):
         else:
             fraction = inner
         self.bar.setValue(int(round(1000 * fraction)))
-        self.status.setText(" · ".join(t for t in (ev.stage, ev.text) if t))
+        self.status.setText(_what(ev))
         self.eta.setText(_eta_text(ev.eta_s))       # of this step (its name is in the status line)
         self.progressed.emit(fraction, self.status.text(), self.eta.text())
 
