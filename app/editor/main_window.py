@@ -103,6 +103,7 @@ class MainWindow(QMainWindow):
         """What one panel asks of another (the window knows them all; they only know the context)."""
         p = self.panels
         p["lighting"].process_requested.connect(self.tasks.process)
+        self.viewport.attach_lighting(p["lighting"])        # light handles on the view, picked floor points
         p["outliner"].object_activated.connect(lambda _id: self.viewport.frame_selection())
 
     def _default_layout(self) -> None:
@@ -181,6 +182,9 @@ class MainWindow(QMainWindow):
         self.undo_action, self.redo_action = undo, redo
 
         v = bar.addMenu("&View")
+        for act in self.viewport.view_actions():          # 360° / level / gizmo / overlays
+            v.addAction(act)
+        v.addSeparator()
         for name, _title, _area in DOCKS:
             toggle = self.docks[name].toggleViewAction()
             toggle.setObjectName(f"show_{name}")
