@@ -380,3 +380,19 @@ def test_the_export_dialog_writes_the_range(qtbot, project, tmp_path, monkeypatc
     dialog.folder_button.click()
     assert opened == [out.parent]
 
+
+
+def test_an_export_cancelled_writes_nothing(qtbot, project, tmp_path):
+    w = new_window(qtbot, project.root)
+    w.export_action.trigger()
+    dialog = w.export_dialog
+    out = tmp_path / "cancelled.mp4"
+    dialog.out.setText(str(out))
+    dialog.export_button.click()
+    assert dialog.running and not dialog.export_button.isEnabled()
+    dialog.cancel_button.click()
+    with qtbot.waitSignal(dialog.row.finished, timeout=60000):
+        pass
+    assert dialog.row.state == "cancelled" and "nothing was written" in dialog.status.text()
+    assert not out.exists() and not list(tmp_path.glob("*cancelled*"))
+    assert dialog.export_button.isEnabled() and not dialog.folder_button.isVisible()
