@@ -1,3 +1,18 @@
+"""Fixtures the test modules share. Qt's xcb platform is told to make its OpenGL contexts over EGL:
+the headless tests create EGL contexts in this process (tests/gl_skip.py), and a GLX context made
+after them cannot be made current (the editor's viewport would stay blank)."""
+import os
+
+os.environ.setdefault("QT_XCB_GL_INTEGRATION", "xcb_egl")
+
+
+def pytest_configure(config):
+    """The editor's OpenGL surface format, set before pytest-qt makes the one QApplication
+    (whichever GUI test module runs first)."""
+    from panocomp.app.editor.app import configure_surface_format
+
+    configure_surface_format()
+
 from pathlib import Path
 
 import pytest

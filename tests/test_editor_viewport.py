@@ -13,8 +13,6 @@ import numpy as np
 import pytest
 
 pytest.importorskip("pytestqt")
-# Qt's GL on EGL: the headless EGL contexts other tests make in this process break Qt's GLX contexts
-os.environ.setdefault("QT_XCB_GL_INTEGRATION", "xcb_egl")
 
 from PySide6.QtCore import QEvent, QMimeData, QPoint, QPointF, Qt, QUrl  # noqa: E402
 from PySide6.QtGui import QDragEnterEvent, QDropEvent, QImage, QKeySequence, QMouseEvent  # noqa: E402
@@ -36,14 +34,6 @@ VIDEO = (256, 128)
 BOX = dict(lo=(-0.15, 0.0, -0.15), hi=(0.15, 0.3, 0.15))    # its origin at the middle of its base
 
 
-def _configure():
-    from panocomp.app.editor.app import configure_surface_format
-
-    if QApplication.instance() is None:
-        configure_surface_format()
-
-
-_configure()
 
 
 def write_floor_video(path: Path) -> Path:

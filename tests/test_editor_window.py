@@ -15,12 +15,7 @@ import numpy as np
 import pytest
 
 pytest.importorskip("pytestqt")
-# Qt's GL on EGL: the headless EGL contexts other tests make in this process break Qt's GLX contexts
-os.environ.setdefault("QT_XCB_GL_INTEGRATION", "xcb_egl")
 
-from panocomp.app.editor.app import configure_surface_format  # noqa: E402
-
-configure_surface_format()      # before pytest-qt makes the QApplication
 
 from PySide6.QtCore import QSettings, Qt, QTimer
 from PySide6.QtWidgets import QApplication, QDockWidget
