@@ -127,12 +127,12 @@ class CompositePass:
         data = np.ascontiguousarray(frame[first_row:first_row + rows, :, :3], np.uint8)
         self._video.write(data, viewport=(0, 0, w, rows), alignment=1)
 
-    def _defines(self, layers: bool, resample: bool, plane: bool) -> frozenset:
+    def _defines(self, layers: bool, resample: bool, objects: str | None, plane: bool) -> frozenset:
         d = {"LAYERS"} if layers else ({"RESAMPLE"} if resample else set())
         if self.projection == "perspective":
             d.add("PERSPECTIVE")
-        if self.objects is not None:
-            d.add(self.objects)
+        if objects is not None:
+            d.add(objects)
         if plane:
             d |= {"PLANE", f"N_LIGHTS {self.lights[0]}"}
             if not self.lights[1]:
@@ -141,10 +141,11 @@ class CompositePass:
                 d |= {"PLANE_SKY", f"N_OCCLUDERS {self._occluders}"}
         return frozenset(d)
 
-    def _run(self, region: Region, layers: bool, resample: bool, plane: bool, at: tuple[int, int] = (0, 0)):
+    def _run(self, region: Region, layers: bool, resample: bool, objects: str | None, plane: bool,
+             at: tuple[int, int] = (0, 0)):
         """The pass over ``region`` into the target's viewport at ``at`` (its bottom-left corner)."""
-        prog, vao = self._program(self._defines(layers, resample, plane))
-        if self.objects is not None:
+        prog, vao = self._program(self._defines(layers, resample, objects, plane))
+        if objects is not None:
             self._objects_tex.use(OBJECTS_UNIT)
         for name, value in self._state.items():
             set_uniform(prog, name, value)
@@ -158,21 +159,24 @@ class CompositePass:
         vao.render(vertices=3)
         return fbo
 
-    def _passes(self, region: Region, layers: bool, resample: bool, plane_region: Region | None):
-        """The region in one pass, or (a perspective view, ``plane_region`` given) the whole view
-        without the plane and the rectangle where the plane shows with it."""
-        if plane_region is None or not self.plane_on:
-            return self._run(region, layers, resample, self.plane_on)
-        self._run(region, layers, resample, False)
-        return self._run(plane_region, layers, resample, True,
-                         (plane_region.first, region.height - plane_region.bottom))
+    def _passes(self, region: Region, layers: bool, resample: bool, focus: Region | None):
+        """The region in one pass; or, ``focus`` given (inside the whole image ``region``): the
+        background alone everywhere and everything over ``focus``, where the objects and the plane
+        can show (the variant that composites costs several times the background's)."""
+        if focus is None or focus.pixels >= 0.8 * region.pixels:
+            return self._run(region, layers, resample, self.objects, self.plane_on)
+        fbo = self._run(region, layers, resample, None, False)
+        for part in focus.parts():
+            fbo = self._run(part, layers, resample, self.objects, self.plane_on,
+                            (part.first, region.height - part.bottom))
+        return fbo
 
     def composite(self, frame: np.ndarray, region: Region, to_camera: np.ndarray | None,
-                  plane_region: Region | None = None) -> np.ndarray:
+                  focus: Region | None = None) -> np.ndarray:
         """(rows, count, 3) uint8 codes of the region; ``to_camera`` None: the output is the footage's
         own equirect grid (each pixel's background is the footage's pixel), else the rotation from
-        output bearings to the footage camera's (the background resampled). ``plane_region``: in a
-        whole view, where the plane's change can show (None: anywhere in the region)."""
+        output bearings to the footage camera's (the background resampled). ``focus``: in a whole
+        image, where the objects and the plane's change can show (None: anywhere in the region)."""
         if to_camera is None:
             self._upload(frame, region.top, region.rows)
             self.set("video_row0", region.top)
@@ -181,14 +185,14 @@ class CompositePass:
             self.set("out_to_camera", gl_matrix(to_camera))
         self._video.use(VIDEO_UNIT)
         self.lut.use(LUT_UNIT)
-        fbo = self._passes(region, False, to_camera is not None, plane_region)
+        fbo = self._passes(region, False, to_camera is not None, focus)
         data = fbo.read(viewport=(0, 0, region.count, region.rows), components=3, dtype="u1", alignment=1)
         # rows come back bottom first
         return np.frombuffer(data, np.uint8).reshape(region.rows, region.count, 3)[::-1]
 
-    def layer_images(self, region: Region, plane_region: Region | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def layer_images(self, region: Region, focus: Region | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(objects (rows, count, 4), change (rows, count, 3)) float32 of the region, rows top first."""
-        fbo = self._passes(region, True, False, plane_region)
+        fbo = self._passes(region, True, False, focus)
         out = []
         for k in range(2):
             data = fbo.read(viewport=(0, 0, region.count, region.rows), components=4, dtype="f4", attachment=k)

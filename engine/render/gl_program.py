@@ -34,4 +34,47 @@ def set_uniform(prog, name: str, value) -> None:
         u.value = value
 
 
-__all__ = ["shader_source", "gl_matrix", "set_uniform"]
+
+
+class ProgramVariants:
+    """One shader program per set of ``#define`` s, compiled on first use. A CPU rasteriser such as
+    llvmpipe executes both sides of every branch and a loop's body at least once, so features a draw
+    does not use are compiled out rather than switched off by a uniform. Uniforms given to ``set``
+    are kept and written to a variant when ``get`` hands it out; per-draw uniforms go to the program
+    ``get`` returns."""
+
+    def __init__(self, ctx, vertex: tuple[str, ...], fragment: tuple[str, ...]):
+        self.ctx, self.vertex, self.fragment = ctx, tuple(vertex), tuple(fragment)
+        self._programs: dict[frozenset, object] = {}
+        self._state: dict[str, tuple[object, int]] = {}
+        self._applied: dict[frozenset, int] = {}
+        self._version = 0
+
+    def set(self, name: str, value) -> None:
+        self._version += 1
+        self._state[name] = (value, self._version)
+
+    def get(self, defines=frozenset()):
+        defines = frozenset(defines)
+        prog = self._programs.get(defines)
+        if prog is None:
+            names = tuple(sorted(defines))
+            prog = self._programs[defines] = self.ctx.program(
+                vertex_shader=shader_source(*self.vertex, defines=names),
+                fragment_shader=shader_source(*self.fragment, defines=names))
+            self._applied[defines] = 0
+        seen = self._applied[defines]
+        if seen < self._version:
+            for name, (value, version) in self._state.items():
+                if version > seen:
+                    set_uniform(prog, name, value)
+            self._applied[defines] = self._version
+        return prog
+
+    def release(self) -> None:
+        for prog in self._programs.values():
+            prog.release()
+        self._programs, self._applied = {}, {}
+
+
+__all__ = ["shader_source", "gl_matrix", "set_uniform", "ProgramVariants"]

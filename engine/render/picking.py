@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from .frame_scene import FrameScene, ObjectStyle
-from .gl_program import gl_matrix, set_uniform, shader_source
+from .gl_program import ProgramVariants, gl_matrix, set_uniform
 from .views import depth_range, projection_matrix, view_matrix
 
 NO_OBJECT = -1
@@ -37,9 +37,8 @@ class IdPass:
     def __init__(self, renderer):
         self.renderer = renderer
         self.ctx = renderer.ctx
-        self.prog = self.ctx.program(vertex_shader=shader_source("render_mesh.vert"),
-                                     fragment_shader=shader_source("render_pick.frag"))
-        set_uniform(self.prog, "joint_tex", _JOINT_UNIT)
+        self.progs = ProgramVariants(self.ctx, ("render_mesh.vert",), ("render_pick.frag",))   # SKINNED or not
+        self.progs.set("joint_tex", _JOINT_UNIT)
         self._targets: dict[tuple[int, int], tuple] = {}
 
     # -- what to draw --------------------------------------------------------------------------
@@ -112,15 +111,15 @@ class IdPass:
             centre = np.asarray(centre, np.float64).reshape(3)
             near, far = depth_range(spheres, centre, tan_x, tan_x * height / width)
             view = view_matrix(rotation, centre)
-            set_uniform(self.prog, "view_proj", gl_matrix(projection_matrix(tan_x, width / height, near, far) @ view))
+            self.progs.set("view_proj", gl_matrix(projection_matrix(tan_x, width / height, near, far) @ view))
             ctx.disable(moderngl.BLEND | moderngl.CULL_FACE)
             ctx.enable(moderngl.DEPTH_TEST)
             for index, prim, model, tex in draws:
-                set_uniform(self.prog, "object_id", int(index))
-                set_uniform(self.prog, "model", gl_matrix(model))
-                set_uniform(self.prog, "skinned", int(tex is not None))
-                (tex or self.renderer.no_joints).use(_JOINT_UNIT)
-                prim.vao_for(ctx, self.prog).render(moderngl.TRIANGLES)
+                prog = self.progs.get({"SKINNED"} if tex is not None else ())
+                set_uniform(prog, "object_id", int(index))
+                set_uniform(prog, "model", gl_matrix(model))
+                (tex or self.renderer.object_pass.no_joints).use(_JOINT_UNIT)
+                prim.vao_for(ctx, prog).render(moderngl.TRIANGLES)
             ctx.disable(moderngl.DEPTH_TEST)
         finally:
             for t in temps:
@@ -149,7 +148,7 @@ class IdPass:
             for o in objs:
                 o.release()
         self._targets = {}
-        self.prog.release()
+        self.progs.release()
 
 
 __all__ = ["IdPass", "ray_rotation", "NO_OBJECT"]

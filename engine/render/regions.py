@@ -39,6 +39,14 @@ class Region:
     def pixels(self) -> int:
         return self.rows * self.count
 
+    def parts(self) -> list["Region"]:
+        """The region as one or two regions that do not cross the seam (the last column's edge)."""
+        head = min(self.count, self.width - self.first)
+        out = [Region(self.top, self.bottom, self.first, head, self.width, self.height)]
+        if head < self.count:
+            out.append(Region(self.top, self.bottom, 0, self.count - head, self.width, self.height))
+        return out
+
     def paste(self, out: np.ndarray, block: np.ndarray) -> None:
         """Write ``block`` (rows, count, …) into ``out`` at the region (two slices across the seam)."""
         head = min(self.count, self.width - self.first)

@@ -22,13 +22,12 @@ from panocomp.engine.geometry import view_rotation
 from panocomp.engine.gl_context import create_context
 
 from .brdf_lut import load_split_sum_lut
+from .composite_pass import CompositePass
 from .frame_scene import DirectionalLight, FrameScene, ObjectStyle, Probe
 from .gl_program import gl_matrix as _mat
-from .gl_program import set_uniform as _uniform
-from .gl_program import shader_source
-from .gpu_asset import ALPHA_MODES, GL_NEAREST, SRGB_SLOTS, TEXTURE_SLOTS, AssetHandle, texture_for, upload_asset
-from .composite_pass import CompositePass
+from .gpu_asset import AssetHandle, upload_asset
 from .local_scene import Caster, PlanePatch, plane_patch
+from .object_pass import UNITS, Draw, ObjectPass
 from .regions import Region, box_scissor, equirect_region, full_region, union_rect
 from .shadows import ShadowAtlas
 from .targets import RenderTargets
@@ -38,10 +37,6 @@ from .views import (CUBE_FACES, FACE_GUARD_PX, depth_range, face_size_for, polyg
 MAX_LIGHTS = 4
 SHADOW_TILE = 1024
 SOFTWARE_RASTERISERS = ("llvmpipe", "softpipe", "swrast", "lavapipe")
-_UNIT = {"tex_base": 0, "tex_mr": 1, "tex_normal": 2, "tex_occlusion": 3, "tex_emissive": 4, "ggx_a": 5,
-         "ggx_b": 6, "brdf_lut": 7, "joint_tex": 8, "shadow_atlas": 9}
-_PBR_SHADERS = ("render_brdf.glsl", "render_material.glsl", "render_ibl.glsl", "render_lights.glsl",
-                "render_shadow.glsl", "render_punctual.glsl", "render_pbr.frag")
 
 
 @dataclass
@@ -67,22 +62,12 @@ class FrameLayers:
     plane_change: np.ndarray | None = None
 
 
-class _Draw:
-    """One primitive of one object, ready to draw this frame."""
-
-    __slots__ = ("handle", "prim", "model", "skin_tex", "style", "probe", "centroid")
-
-    def __init__(self, handle, prim, model, skin_tex, style, probe, centroid):
-        self.handle, self.prim, self.model, self.skin_tex = handle, prim, model, skin_tex
-        self.style, self.probe, self.centroid = style, probe, centroid
-
-
 @dataclass
 class _Prepared:
     """A frame's per-view-independent work: what to draw, bounding spheres and boxes (8 world
     corners) of the objects, casters, GL temporaries."""
 
-    draws: list[_Draw]
+    draws: list[Draw]
     spheres: list[tuple[np.ndarray, float]]
     boxes: list[np.ndarray]
     casters: list[Caster]
@@ -101,23 +86,15 @@ class Renderer:
 
     def __init__(self, ctx=None, samples: int = 4, lut_cache_dir=None, shadow_size: int = SHADOW_TILE,
                  anisotropy: float | None = None):
-        import moderngl
-
         self._own_ctx = ctx is None
         self.ctx = create_context() if ctx is None else ctx
         self.samples = self._samples(samples)
         software = any(n in str(self.ctx.info.get("GL_RENDERER", "")).lower() for n in SOFTWARE_RASTERISERS)
         self.anisotropy = float(anisotropy) if anisotropy is not None else (1.0 if software else 8.0)
         self.skips = True
-        self._plane_region: Region | None = None   # a perspective view's rectangle the plane shows in
-        self.prog = self.ctx.program(vertex_shader=shader_source("render_mesh.vert"),
-                                     fragment_shader=shader_source(*_PBR_SHADERS))
-        self.depth_prog = self.ctx.program(vertex_shader=shader_source("render_mesh.vert"),
-                                           fragment_shader=shader_source("render_depth.frag"))
-        self.compose = CompositePass(self.ctx, {"shadow_atlas": _UNIT["shadow_atlas"]})
-        for prog in (self.prog, self.depth_prog):
-            for name, unit in _UNIT.items():
-                _uniform(prog, name, unit)
+        self._focus: Region | None = None   # where a perspective view's objects and plane can show
+        self.object_pass = ObjectPass(self.ctx, self.anisotropy)
+        self.compose = CompositePass(self.ctx, {"shadow_atlas": UNITS["shadow_atlas"]})
         self.shadow_size = int(shadow_size)
         self._atlas: ShadowAtlas | None = None
         self.no_shadow = self.ctx.depth_texture((1, 1))
@@ -126,10 +103,6 @@ class Renderer:
         lut = load_split_sum_lut(lut_cache_dir)
         self.lut = self.ctx.texture(lut.shape[1::-1], 2, np.ascontiguousarray(lut).tobytes(), dtype="f4")
         self.lut.repeat_x = self.lut.repeat_y = False
-        self.white = self.ctx.texture((1, 1), 4, bytes([255, 255, 255, 255]))
-        self.black_env = self.ctx.texture((1, 1), 3, np.zeros(3, np.float32).tobytes(), dtype="f4")
-        self.no_joints = self.ctx.texture((4, 1), 4, np.zeros(16, np.float32).tobytes(), dtype="f4")
-        self.no_joints.filter = (moderngl.NEAREST, moderngl.NEAREST)
         self.targets = RenderTargets(self.ctx)
         self._probe_tex: dict[int, tuple[Probe, object, float]] = {}
         self._handles: list[AssetHandle] = []
@@ -142,7 +115,7 @@ class Renderer:
     # -- assets and probes -------------------------------------------------------------------
     def load_asset(self, asset) -> AssetHandle:
         """Upload an ``engine.gltf`` asset once; the handle goes into :class:`FrameScene` objects."""
-        handle = upload_asset(self.ctx, self.prog, asset)
+        handle = upload_asset(self.ctx, self.object_pass.base_program, asset)
         self._handles.append(handle)
         return handle
 
@@ -221,7 +194,7 @@ class Renderer:
                         temps.append(tex)
                     skin_tex = skins[item.skin]
                 m = model if item.skin is not None else model @ np.asarray(item.model_matrix, np.float64)
-                draws.append(_Draw(handle, prim, m, skin_tex, style, probe, (m @ np.append(prim.centroid, 1.0))[:3]))
+                draws.append(Draw(handle, prim, m, skin_tex, style, probe, (m @ np.append(prim.centroid, 1.0))[:3]))
         return _Prepared(draws, spheres, boxes, casters, tuple(key), temps)
 
     def _probe_binding(self, scene: FrameScene, position: np.ndarray):
@@ -242,7 +215,7 @@ class Renderer:
             if self._atlas is None:
                 self._atlas = ShadowAtlas(self.ctx, self.shadow_size)
             frusta = self._atlas.update(lights, [(c.centre, c.radius) for c in prep.casters], prep.casters_key,
-                                        lambda vp: self._draw_depth(prep.draws, vp), self.counters)
+                                        lambda vp: self.object_pass.draw_depth(prep.draws, vp), self.counters)
         where = np.zeros((MAX_LIGHTS, 4), np.float32)
         power = np.zeros((MAX_LIGHTS, 3), np.float32)
         spec, on = np.zeros(MAX_LIGHTS, np.int32), np.zeros(MAX_LIGHTS, np.int32)
@@ -263,12 +236,13 @@ class Renderer:
                             ("light_power", power.tobytes()), ("light_specular", spec.tobytes()),
                             ("shadow_on", on.tobytes()), ("shadow_matrix", _mat(mats)), ("shadow_tile", tiles.tobytes()),
                             ("shadow_span", spans.tobytes()), ("shadow_texel", 1.0 / self.shadow_size)):
-            _uniform(self.prog, name, value)
+            self.object_pass.pbr.set(name, value)
             self.compose.set(name, value)
         self.compose.lights = (len(lights), bool(on.any()))
-        _uniform(self.prog, "cam_pos", tuple(float(v) for v in np.asarray(scene.centre, np.float64).reshape(3)))
-        self.lut.use(_UNIT["brdf_lut"])
-        (self._atlas.texture if self._atlas is not None else self.no_shadow).use(_UNIT["shadow_atlas"])
+        self.object_pass.set_lights(len(lights), bool(on.any()))
+        self.object_pass.pbr.set("cam_pos", tuple(float(v) for v in np.asarray(scene.centre, np.float64).reshape(3)))
+        self.lut.use(UNITS["brdf_lut"])
+        (self._atlas.texture if self._atlas is not None else self.no_shadow).use(UNITS["shadow_atlas"])
         patch = None
         if plane and scene.ground_y is not None and float(np.asarray(scene.centre).reshape(3)[1]) > scene.ground_y:
             patch = plane_patch(scene.ground_y, prep.casters, [lt for lt, fr in zip(lights, frusta) if fr is not None])
@@ -278,103 +252,6 @@ class Renderer:
             probe = self._probe_binding(scene, np.array([0.5 * (x0 + x1), patch.y, 0.5 * (z0 + z1)]))
         self.compose.set_patch(patch, None if probe is None else probe[0])
         return patch
-
-    def _draw_depth(self, draws: list[_Draw], view_proj: np.ndarray) -> None:
-        """The casters' depth through ``view_proj`` (the shadow pass; every caster taken as opaque)."""
-        import moderngl
-
-        prog = self.depth_prog
-        _uniform(prog, "view_proj", _mat(view_proj))
-        for d in draws:
-            if not d.style.cast_shadows:
-                continue
-            _uniform(prog, "model", _mat(d.model))
-            _uniform(prog, "skinned", int(d.skin_tex is not None))
-            (d.skin_tex or self.no_joints).use(_UNIT["joint_tex"])
-            d.prim.vao_for(self.ctx, prog).render(moderngl.TRIANGLES)
-
-    def _draw_uniforms(self, d: _Draw) -> None:
-        prog, mat, style = self.prog, d.prim.material, d.style
-        _uniform(prog, "model", _mat(d.model))
-        _uniform(prog, "skinned", int(d.skin_tex is not None))
-        (d.skin_tex or self.no_joints).use(_UNIT["joint_tex"])
-        _uniform(prog, "has_colours", int(d.prim.has_colours))
-        _uniform(prog, "has_tangents", int(d.prim.has_tangents))
-        _uniform(prog, "base_colour_factor", tuple(float(v) for v in mat.base_color_factor))
-        _uniform(prog, "metallic_factor", float(mat.metallic_factor))
-        _uniform(prog, "roughness_factor", float(mat.roughness_factor))
-        _uniform(prog, "emissive_factor", tuple(float(v) for v in mat.emissive_factor))
-        _uniform(prog, "alpha_mode", ALPHA_MODES[mat.alpha_mode])
-        _uniform(prog, "alpha_cutoff", float(mat.alpha_cutoff))
-        _uniform(prog, "normal_scale", float(mat.normal_scale))
-        _uniform(prog, "occlusion_strength", float(mat.occlusion_strength))
-        _uniform(prog, "tint", tuple(float(v) for v in (style.tint or (1.0, 1.0, 1.0))))
-        _uniform(prog, "override_roughness", -1.0 if style.roughness is None else float(style.roughness))
-        _uniform(prog, "override_metallic", -1.0 if style.metallic is None else float(style.metallic))
-        on, coord = np.zeros(5, np.int32), np.zeros(5, np.int32)
-        uv = np.tile(np.eye(3, dtype=np.float32), (5, 1, 1))
-        wrap = np.full((5, 2), 10497, np.int32)
-        for k, slot in enumerate(TEXTURE_SLOTS):
-            ref = getattr(mat, slot)
-            tex = self.white
-            if ref is not None:
-                tex = texture_for(self.ctx, d.handle, ref.image, slot in SRGB_SLOTS, ref.mag_filter == GL_NEAREST,
-                                  self.anisotropy)
-                on[k], coord[k] = 1, int(ref.texcoord)
-                uv[k] = np.asarray(ref.uv_transform, np.float32)
-                wrap[k] = (int(ref.wrap_s), int(ref.wrap_t))
-            tex.use(k)
-        _uniform(prog, "tex_on", on.tobytes())
-        _uniform(prog, "tex_coord", coord.tobytes())
-        _uniform(prog, "tex_uv", _mat(uv))
-        _uniform(prog, "tex_wrap", wrap.tobytes())
-        self._bind_probe(d.probe)
-
-    def _bind_probe(self, probe) -> None:
-        prog = self.prog
-        if probe is None:
-            _uniform(prog, "has_probe", 0)
-            self.black_env.use(_UNIT["ggx_a"])
-            self.black_env.use(_UNIT["ggx_b"])
-            return
-        sh, texs = probe
-        _uniform(prog, "has_probe", 1)
-        _uniform(prog, "sh9", np.asarray(sh, np.float32).tobytes())
-        tex_a, top_a, _ = texs[0]
-        tex_b, top_b, w_b = texs[1] if len(texs) > 1 else (tex_a, top_a, 0.0)
-        tex_a.use(_UNIT["ggx_a"])
-        tex_b.use(_UNIT["ggx_b"])
-        _uniform(prog, "ggx_top_a", top_a)
-        _uniform(prog, "ggx_top_b", top_b)
-        _uniform(prog, "probe_b_weight", float(w_b))
-
-    def _draw(self, draws: list[_Draw], view: np.ndarray, proj: np.ndarray, centre: np.ndarray, fbo) -> None:
-        """Every primitive into ``fbo``: opaque and masked ones first, blended ones back to front."""
-        import moderngl
-
-        ctx = self.ctx
-        fbo.use()
-        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-        ctx.enable(moderngl.DEPTH_TEST | moderngl.BLEND)
-        ctx.blend_func = moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA
-        _uniform(self.prog, "view_proj", _mat(proj @ view))
-        solid = [d for d in draws if not d.prim.blend]
-        blended = sorted((d for d in draws if d.prim.blend),
-                         key=lambda d: -float(np.linalg.norm(d.centroid - centre)))
-        for group, depth_write in ((solid, True), (blended, False)):
-            fbo.depth_mask = depth_write
-            for d in group:
-                if d.prim.double_sided:
-                    ctx.disable(moderngl.CULL_FACE)
-                else:
-                    ctx.enable(moderngl.CULL_FACE)
-                    ctx.cull_face = "back"
-                ctx.front_face = "cw" if np.linalg.det(d.model[:3, :3]) < 0 else "ccw"
-                self._draw_uniforms(d)
-                d.prim.vao.render(moderngl.TRIANGLES)
-        fbo.depth_mask = True
-        ctx.disable(moderngl.CULL_FACE)
-        ctx.front_face = "ccw"
 
     # -- views -------------------------------------------------------------------------------
     def _render_view(self, prep: _Prepared, rotation, centre, tan_x, width, height, target, origin=(0, 0)):
@@ -397,7 +274,7 @@ class Renderer:
         target.viewport = (origin[0], origin[1], width, height)
         target.scissor = (origin[0] + x, origin[1] + y, w, h)     # the clear, the draw and the resolve stay inside
         near_far = depth_range(prep.spheres, centre, tan_x, tan_y)
-        self._draw(prep.draws, view, projection_matrix(tan_x, width / height, *near_far), centre, target)
+        self.object_pass.draw(prep.draws, projection_matrix(tan_x, width / height, *near_far) @ view, centre, target)
         return x + 0.5, y + 0.5, x + w - 0.5, y + h - 0.5
 
     def _resolve(self, target, slot: str, samples: int, windows) -> object:
@@ -447,7 +324,7 @@ class Renderer:
         view_rot = view_rotation(yaw, pitch)
         tan_x = math.tan(0.5 * fov)
         self._set_view(scene, "perspective", width, height, view_rot, tan_x)
-        self._plane_region = None
+        self._focus = None
         if not scene.objects:
             self.counters.views_skipped += 1
             self.compose.set_patch(None, None)
@@ -469,8 +346,9 @@ class Renderer:
             window = (0, 0, width, height) if not self.skips else polygon_window(
                 (patch.corners() - centre) @ rot, tan_x, tan_x * height / width, width, height)
         seen = window is not None
-        self._plane_region = None if window is None else Region(
-            height - window[1] - window[3], height - window[1], window[0], window[2], width, height)
+        drawn = None if got is None else (int(got[0]), int(got[1]), int(got[2] - got[0]) + 1, int(got[3] - got[1]) + 1)
+        x, y, w, h = union_rect([window, drawn]) or (0, 0, 0, 0)
+        self._focus = Region(height - y - h, height - y, x, w, width, height) if w else None
         self.compose.enable_plane(seen)
         if got is not None:
             self.compose.set_objects(self._resolve(target, "view", samples, [got]), [got], flat=True)
@@ -515,7 +393,7 @@ class Renderer:
         width, height = int(width), int(height)
         out = FrameLayers(np.zeros((height, width, 4), np.float32))
         if self._perspective(scene, yaw, pitch, fov, width, height, plane, samples):
-            out.objects, change = self.compose.layer_images(full_region(width, height), self._plane_region)
+            out.objects, change = self.compose.layer_images(full_region(width, height), self._focus)
             if self.compose.plane_on:
                 out.plane_change = change
         return out
@@ -533,8 +411,9 @@ class Renderer:
         meets it."""
         width, height = int(width), int(height)
         out = FrameLayers(np.zeros((height, width, 4), np.float32))
-        if self._equirect(scene, width, height, plane, samples) is not None:
-            out.objects, change = self.compose.layer_images(full_region(width, height))
+        region = self._equirect(scene, width, height, plane, samples)
+        if region is not None:
+            out.objects, change = self.compose.layer_images(full_region(width, height), region)
             if self.compose.plane_on:
                 out.plane_change = change
         return out
@@ -560,7 +439,7 @@ class Renderer:
                 self.counters.pixels_composited += region.pixels
             return out
         self.counters.pixels_composited += width * height
-        return self.compose.composite(frame, full_region(width, height), to_camera).copy()
+        return self.compose.composite(frame, full_region(width, height), to_camera, region).copy()
 
     def composite_perspective(self, scene: FrameScene, frame: np.ndarray, yaw: float, pitch: float, fov: float,
                               width: int, height: int, to_camera: np.ndarray | None = None,
@@ -572,7 +451,7 @@ class Renderer:
         self._perspective(scene, yaw, pitch, fov, width, height, True, samples)
         self.counters.pixels_composited += width * height
         return self.compose.composite(frame, full_region(width, height), np.eye(3) if to_camera is None else to_camera,
-                                      self._plane_region).copy()
+                                      self._focus).copy()
 
     def release(self) -> None:
         for h in self._handles:
@@ -583,7 +462,8 @@ class Renderer:
         if self._atlas is not None:
             self._atlas.release()
         self.compose.release()
-        for o in (self.lut, self.white, self.black_env, self.no_joints, self.no_shadow, self.depth_prog, self.prog):
+        self.object_pass.release()
+        for o in (self.lut, self.no_shadow):
             o.release()
         self._atlas = None
         self._handles, self._probe_tex = [], {}

@@ -132,11 +132,15 @@ void main() {
 #else
     uvec3 bg = codes_of(texelFetch(video, ivec2(col, row - video_row0), 0).rgb);
 #endif
+#if defined(FACES) || defined(FLAT) || defined(PLANE)
     if (obj.a <= 0.0 && all(equal(change, vec3(0.0)))) {
         codes = uvec4(bg, 255u);
     } else {
         vec3 background = decode(bg) * max(1.0 + change, vec3(0.0));
         codes = uvec4(encode(obj.rgb + (1.0 - obj.a) * background), 255u);
     }
+#else
+    codes = uvec4(bg, 255u);                  // nothing over the footage here
+#endif
 #endif
 }

@@ -2,7 +2,6 @@
 // world-aligned, mip level linear in roughness), diffuse from SH9 irradiance, combined with the split-sum
 // lookup table and the multiple-scattering energy compensation of Fdez-Agüera (2019), so a white
 // dielectric under a uniform probe of radiance L returns L.
-uniform int has_probe;
 uniform sampler2D ggx_a;
 uniform sampler2D ggx_b;
 uniform float ggx_top_a;      // highest mip level (roughness 1)
@@ -19,8 +18,10 @@ vec3 equirect_lookup(sampler2D tex, vec3 d, float lod) {
 
 vec3 prefiltered_radiance(vec3 r, float roughness) {
     vec3 a = equirect_lookup(ggx_a, r, roughness * ggx_top_a);
-    if (probe_b_weight <= 0.0) return a;
-    return mix(a, equirect_lookup(ggx_b, r, roughness * ggx_top_b), probe_b_weight);
+#ifdef PROBE_B
+    a = mix(a, equirect_lookup(ggx_b, r, roughness * ggx_top_b), probe_b_weight);
+#endif
+    return a;
 }
 
 vec3 sh_irradiance(vec3 n) {
@@ -36,7 +37,9 @@ vec3 sh_irradiance(vec3 n) {
 }
 
 vec3 image_based_light(vec3 n, vec3 v, float n_v, float roughness, vec3 diffuse_colour, vec3 f0) {
-    if (has_probe == 0) return vec3(0.0);
+#ifndef PROBE
+    return vec3(0.0);
+#else
     vec2 ab = texture(brdf_lut, vec2(n_v, roughness)).rg;
     vec3 fr = max(vec3(1.0 - roughness), f0) - f0;              // roughness-dependent Fresnel
     vec3 k_s = f0 + fr * pow(1.0 - n_v, 5.0);
@@ -47,4 +50,5 @@ vec3 image_based_light(vec3 n, vec3 v, float n_v, float roughness, vec3 diffuse_
     vec3 k_d = diffuse_colour * (1.0 - fss_ess - fms_ems);
     vec3 specular = fss_ess * prefiltered_radiance(reflect(-v, n), roughness);
     return specular + (fms_ems + k_d) * sh_irradiance(n) / PI;
+#endif
 }

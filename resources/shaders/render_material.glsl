@@ -6,7 +6,6 @@
 #define TEX_OCCLUSION 3
 #define TEX_EMISSIVE 4
 
-uniform int tex_on[5];
 uniform int tex_coord[5];
 uniform mat3 tex_uv[5];
 uniform ivec2 tex_wrap[5];    // GL enums: 10497 repeat, 33071 clamp to edge, 33648 mirrored repeat

@@ -10,7 +10,6 @@ in vec4 in_weights;
 
 uniform mat4 model;           // model-to-world (object · node; object alone for a skinned mesh)
 uniform mat4 view_proj;       // world to clip
-uniform int skinned;
 uniform sampler2D joint_tex;  // row j: the 4 columns of joint matrix j (RGBA32F)
 uniform int has_colours;
 
@@ -29,10 +28,10 @@ mat4 joint_matrix(float j) {
 
 void main() {
     mat4 m = model;
-    if (skinned != 0) {
-        m = model * (in_weights.x * joint_matrix(in_joints.x) + in_weights.y * joint_matrix(in_joints.y)
-                     + in_weights.z * joint_matrix(in_joints.z) + in_weights.w * joint_matrix(in_joints.w));
-    }
+#ifdef SKINNED
+    m = model * (in_weights.x * joint_matrix(in_joints.x) + in_weights.y * joint_matrix(in_joints.y)
+                 + in_weights.z * joint_matrix(in_joints.z) + in_weights.w * joint_matrix(in_joints.w));
+#endif
     vec4 world = m * vec4(in_position, 1.0);
     mat3 linear = mat3(m);
     v_world = world.xyz;

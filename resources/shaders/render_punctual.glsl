@@ -1,9 +1,10 @@
 // The key lights as punctual lights on a surface, each through its shadow map (render_lights and
-// render_shadow are prepended).
+// render_shadow are prepended); N_LIGHTS: the frame's count, a constant (a loop runs at least once on a
+// CPU rasteriser whatever its uniform bound).
 vec3 punctual_lights(vec3 p, vec3 n, vec3 v, float n_v, float alpha, vec3 diffuse_colour, vec3 f0,
                      float footprint) {
     vec3 total = vec3(0.0);
-    for (int i = 0; i < n_lights; ++i) {
+    for (int i = 0; i < N_LIGHTS; ++i) {
         vec3 e;
         vec3 l = light_towards(i, p, e);
         float n_l = dot(n, l);
