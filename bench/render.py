@@ -373,11 +373,11 @@ def cmd_speed(args):
             for i, f in enumerate(frames):
                 comp.composite(i, f)
 
-        def perspective(away: bool):
+        def perspective(away: bool, samples=None):
             for i, f in enumerate(frames):
                 yaw, pitch = toward(comp.trajectory, i, helmet_at)
                 comp.composite(i, f, View("perspective", (1280, 720), yaw + (math.pi if away else 0.0),
-                                          -pitch if away else pitch, math.radians(70.0)))
+                                          -pitch if away else pitch, math.radians(70.0), samples=samples))
 
         def moving(step: float):
             """The helmet keyed to slide ``step`` scene units a frame: its shadow map is redrawn."""
@@ -396,6 +396,7 @@ def cmd_speed(args):
         rows["composite_equirect_moving"] = median_fps(equirect, k, reps, c)
         moving(0.0)
         rows["perspective_1280x720"] = median_fps(lambda: perspective(False), k, reps, c)
+        rows["perspective_1280x720_no_msaa"] = median_fps(lambda: perspective(False, samples=0), k, reps, c)
         rows["perspective_1280x720_objects_behind"] = median_fps(lambda: perspective(True), k, reps, c)
         comp.renderer.skips = False           # every face drawn whole, every pixel composited, no culling
         try:

@@ -159,24 +159,24 @@ class CompositePass:
         vao.render(vertices=3)
         return fbo
 
-    def _passes(self, region: Region, layers: bool, resample: bool, focus: Region | None):
-        """The region in one pass; or, ``focus`` given (inside the whole image ``region``): the
-        background alone everywhere and everything over ``focus``, where the objects and the plane
-        can show (the variant that composites costs several times the background's)."""
-        if focus is None or focus.pixels >= 0.8 * region.pixels:
+    def _passes(self, region: Region, layers: bool, resample: bool, focus: list[Region] | None):
+        """The region in one pass; or, ``focus`` given (regions of the whole image ``region``): the
+        background alone everywhere and everything over the ``focus`` regions, where the objects
+        and the plane can show (the variant that composites costs several times the background's)."""
+        if focus is None or sum(f.pixels for f in focus) >= 0.8 * region.pixels:
             return self._run(region, layers, resample, self.objects, self.plane_on)
         fbo = self._run(region, layers, resample, None, False)
-        for part in focus.parts():
+        for part in (p for f in focus for p in f.parts()):
             fbo = self._run(part, layers, resample, self.objects, self.plane_on,
                             (part.first, region.height - part.bottom))
         return fbo
 
     def composite(self, frame: np.ndarray, region: Region, to_camera: np.ndarray | None,
-                  focus: Region | None = None) -> np.ndarray:
+                  focus: list[Region] | None = None) -> np.ndarray:
         """(rows, count, 3) uint8 codes of the region; ``to_camera`` None: the output is the footage's
         own equirect grid (each pixel's background is the footage's pixel), else the rotation from
         output bearings to the footage camera's (the background resampled). ``focus``: in a whole
-        image, where the objects and the plane's change can show (None: anywhere in the region)."""
+        image, the regions where the objects and the plane's change can show (None: anywhere)."""
         if to_camera is None:
             self._upload(frame, region.top, region.rows)
             self.set("video_row0", region.top)
@@ -190,7 +190,7 @@ class CompositePass:
         # rows come back bottom first
         return np.frombuffer(data, np.uint8).reshape(region.rows, region.count, 3)[::-1]
 
-    def layer_images(self, region: Region, focus: Region | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def layer_images(self, region: Region, focus: list[Region] | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(objects (rows, count, 4), change (rows, count, 3)) float32 of the region, rows top first."""
         fbo = self._passes(region, True, False, focus)
         out = []

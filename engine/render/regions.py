@@ -160,15 +160,27 @@ def _closest_xz(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a2 + t * d2
 
 
-def equirect_region(rotation: np.ndarray, eye: np.ndarray, spheres, patch, width: int, height: int) -> Region | None:
-    """The region of an equirect frame (output-to-world ``rotation``, seen from ``eye``) that
+def merged(a: Region, b: Region) -> Region:
+    """The smallest region holding two regions of one image."""
+    cover = Cover(a.width, a.height, 0.0)
+    for r in (a, b):
+        cover.top, cover.bottom = min(cover.top, r.top), max(cover.bottom, r.bottom)
+        cover.columns[(r.first + np.arange(r.count)) % r.width] = True
+    return cover.region()
+
+
+def equirect_regions(rotation: np.ndarray, eye: np.ndarray, spheres, patch, width: int,
+                     height: int) -> list[Region]:
+    """The regions of an equirect frame (output-to-world ``rotation``, seen from ``eye``) that
     bounding spheres (world centre, radius) and a plane patch (``local_scene.PlanePatch`` or None)
-    can reach; None: none."""
+    can reach: one per sphere and one for the patch, merged wherever one region holding two costs
+    no more than both (an object in the sky and its shadow on the floor stay two bands)."""
     rot = np.asarray(rotation, np.float64).reshape(3, 3)
     eye = np.asarray(eye, np.float64).reshape(3)
-    cover = Cover(width, height)
+    covers = []
     for c, r in spheres:
-        cover.sphere((np.asarray(c, np.float64) - eye) @ rot, float(r))
+        covers.append(Cover(width, height))
+        covers[-1].sphere((np.asarray(c, np.float64) - eye) @ rot, float(r))
     if patch is not None:
         x0, z0, x1, z1 = patch.rect
         poles = []
@@ -176,8 +188,23 @@ def equirect_region(rotation: np.ndarray, eye: np.ndarray, spheres, patch, width
             t = (patch.y - eye[1]) / up[1] if abs(up[1]) > 1e-12 else -1.0
             hit = eye + t * up
             poles.append(bool(t > 0 and x0 <= hit[0] <= x1 and z0 <= hit[2] <= z1))
-        cover.polygon((patch.corners() - eye) @ rot, (poles[0], poles[1]))
-    return cover.region()
+        covers.append(Cover(width, height))
+        covers[-1].polygon((patch.corners() - eye) @ rot, (poles[0], poles[1]))
+    regions = [r for r in (c.region() for c in covers) if r is not None]
+    joined = True
+    while joined and len(regions) > 1:
+        joined = False
+        for i in range(len(regions)):
+            for j in range(i + 1, len(regions)):
+                m = merged(regions[i], regions[j])
+                if m.pixels <= regions[i].pixels + regions[j].pixels:
+                    regions[i] = m
+                    del regions[j]
+                    joined = True
+                    break
+            if joined:
+                break
+    return regions
 
 
 def box_scissor(corners_eye: np.ndarray, tan_x: float, tan_y: float, width: int,
@@ -209,4 +236,4 @@ def union_rect(rects) -> tuple[int, int, int, int] | None:
     return x0, y0, x1 - x0, y1 - y0
 
 
-__all__ = ["Region", "Cover", "full_region", "equirect_region", "box_scissor", "union_rect", "MARGIN_PX"]
+__all__ = ["Region", "Cover", "full_region", "merged", "equirect_regions", "box_scissor", "union_rect", "MARGIN_PX"]

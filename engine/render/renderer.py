@@ -28,7 +28,7 @@ from .gl_program import gl_matrix as _mat
 from .gpu_asset import AssetHandle, upload_asset
 from .local_scene import Caster, PlanePatch, plane_patch
 from .object_pass import UNITS, Draw, ObjectPass
-from .regions import Region, box_scissor, equirect_region, full_region, union_rect
+from .regions import Region, box_scissor, equirect_regions, full_region, union_rect
 from .shadows import ShadowAtlas
 from .targets import RenderTargets
 from .views import (CUBE_FACES, FACE_GUARD_PX, depth_range, face_size_for, polygon_window, projection_matrix,
@@ -92,7 +92,7 @@ class Renderer:
         software = any(n in str(self.ctx.info.get("GL_RENDERER", "")).lower() for n in SOFTWARE_RASTERISERS)
         self.anisotropy = float(anisotropy) if anisotropy is not None else (1.0 if software else 8.0)
         self.skips = True
-        self._focus: Region | None = None   # where a perspective view's objects and plane can show
+        self._focus: list[Region] = []   # where a perspective view's objects and plane can show
         self.object_pass = ObjectPass(self.ctx, self.anisotropy)
         self.compose = CompositePass(self.ctx, {"shadow_atlas": UNITS["shadow_atlas"]})
         self.shadow_size = int(shadow_size)
@@ -324,7 +324,7 @@ class Renderer:
         view_rot = view_rotation(yaw, pitch)
         tan_x = math.tan(0.5 * fov)
         self._set_view(scene, "perspective", width, height, view_rot, tan_x)
-        self._focus = None
+        self._focus = []
         if not scene.objects:
             self.counters.views_skipped += 1
             self.compose.set_patch(None, None)
@@ -348,7 +348,7 @@ class Renderer:
         seen = window is not None
         drawn = None if got is None else (int(got[0]), int(got[1]), int(got[2] - got[0]) + 1, int(got[3] - got[1]) + 1)
         x, y, w, h = union_rect([window, drawn]) or (0, 0, 0, 0)
-        self._focus = Region(height - y - h, height - y, x, w, width, height) if w else None
+        self._focus = [Region(height - y - h, height - y, x, w, width, height)] if w else []
         self.compose.enable_plane(seen)
         if got is not None:
             self.compose.set_objects(self._resolve(target, "view", samples, [got]), [got], flat=True)
@@ -360,14 +360,14 @@ class Renderer:
         return got is not None or seen
 
     def _equirect(self, scene: FrameScene, width, height, plane, samples):
-        """The faces and the plane of an equirect frame set up on the composite pass; the region
-        they reach (None: nothing)."""
+        """The faces and the plane of an equirect frame set up on the composite pass; the regions
+        they reach (none: nothing to composite)."""
         self._set_view(scene, "equirect", width, height)
         if not scene.objects:
             self.counters.views_skipped += 6
             self.compose.set_patch(None, None)
             self.compose.set_objects()
-            return None
+            return []
         prep = self._prepare(scene)
         try:
             patch = self._begin_frame(scene, prep, plane)
@@ -377,8 +377,8 @@ class Renderer:
                 t.release()
         self.counters.plane_views += patch is not None
         if not self.skips:
-            return full_region(width, height)
-        return equirect_region(scene.rotation, scene.centre, prep.spheres, patch, width, height)
+            return [full_region(width, height)]
+        return equirect_regions(scene.rotation, scene.centre, prep.spheres, patch, width, height)
 
     def render_perspective(self, scene: FrameScene, yaw: float, pitch: float, fov: float, width: int,
                            height: int, samples: int | None = None) -> np.ndarray:
@@ -411,9 +411,9 @@ class Renderer:
         meets it."""
         width, height = int(width), int(height)
         out = FrameLayers(np.zeros((height, width, 4), np.float32))
-        region = self._equirect(scene, width, height, plane, samples)
-        if region is not None:
-            out.objects, change = self.compose.layer_images(full_region(width, height), region)
+        regions = self._equirect(scene, width, height, plane, samples)
+        if regions:
+            out.objects, change = self.compose.layer_images(full_region(width, height), regions)
             if self.compose.plane_on:
                 out.plane_change = change
         return out
@@ -431,15 +431,15 @@ class Renderer:
         width, height = int(width or fw), int(height or fh)
         if to_camera is None and (width, height) != (fw, fh):
             raise ValueError(f"an output of {width}x{height} is not the frame's grid ({fw}x{fh}): give to_camera")
-        region = self._equirect(scene, width, height, True, samples)
+        regions = self._equirect(scene, width, height, True, samples)
         if to_camera is None:
             out = np.array(frame[..., :3], np.uint8, copy=True)
-            if region is not None:
+            for region in regions:
                 region.paste(out, self.compose.composite(frame, region, None))
                 self.counters.pixels_composited += region.pixels
             return out
         self.counters.pixels_composited += width * height
-        return self.compose.composite(frame, full_region(width, height), to_camera, region).copy()
+        return self.compose.composite(frame, full_region(width, height), to_camera, regions).copy()
 
     def composite_perspective(self, scene: FrameScene, frame: np.ndarray, yaw: float, pitch: float, fov: float,
                               width: int, height: int, to_camera: np.ndarray | None = None,
