@@ -293,25 +293,32 @@ class Renderer:
     def _faces(self, scene: FrameScene, prep: _Prepared, width: int, samples: int) -> None:
         """The six cube faces of an equirect frame (``views.CUBE_FACES``, each with a guard band so
         lookups never cross a face edge) side by side in one texture (3 × 2), only those an object
-        reaches drawn, set on the composite pass."""
+        reaches drawn, set on the composite pass. With MSAA each face is drawn into one face-sized
+        multisampled texture and resolved into its tile."""
         rot = np.asarray(scene.rotation, np.float64).reshape(3, 3)
         centre = np.asarray(scene.centre, np.float64).reshape(3)
         face = face_size_for(width)
         size = face + 2 * FACE_GUARD_PX
-        target = self.targets.draw_target(3 * size, 2 * size, samples, "faces")
-        tiles = [((k % 3) * size, (k // 3) * size) for k in range(6)]
-        windows = [self._render_view(prep, rot @ CUBE_FACES[k], centre, size / face, size, size, target, tiles[k])
-                   for k in range(6)]
+        atlas, atlas_fbo = self.targets.resolved(3 * size, 2 * size, "faces")
+        if samples:
+            target, colour = self.targets.multisampled_texture(size, size, samples)
+        else:
+            target = self.targets.draw_target(3 * size, 2 * size, 0, "faces")
+        windows = []
+        for k in range(6):
+            tile = ((k % 3) * size, (k // 3) * size)
+            win = self._render_view(prep, rot @ CUBE_FACES[k], centre, size / face, size, size, target,
+                                    (0, 0) if samples else tile)
+            if win is not None and samples:
+                x0, y0, x1, y1 = win
+                self.targets.resolve_into(colour, samples, atlas_fbo, tile,
+                                          (int(x0), int(y0), int(x1 - x0) + 1, int(y1 - y0) + 1))
+            windows.append(win)
+        target.scissor = None
         drawn = sum(w is not None for w in windows)
         self.counters.object_views += drawn
         self.counters.views_skipped += 6 - drawn
-        if drawn:
-            shifted = [None if w is None else (w[0] + o[0], w[1] + o[1], w[2] + o[0], w[3] + o[1])
-                       for w, o in zip(windows, tiles)]
-            tex = self._resolve(target, "faces", samples, shifted)
-            self.compose.set_objects(tex, windows, face / size, size)
-        else:
-            self.compose.set_objects()
+        self.compose.set_objects(atlas if drawn else None, windows, face / size, size)
 
     def _set_view(self, scene: FrameScene, projection: str, width: int, height: int, view_rot=None,
                   tan_half: float = 1.0) -> None:
