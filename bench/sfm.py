@@ -53,7 +53,10 @@ def evaluate(gt, frame_ids, centres, rotations) -> dict:
         a = _proj_so3(np.einsum("nij,nkj->ik", rg, rotations @ k))       # Σ R_gt (R k)ᵀ
         k = _proj_so3(np.einsum("nji,njk->ik", a @ rotations, rg))       # Σ (a R)ᵀ R_gt
     rerr = np.rad2deg(rotation_angle(np.swapaxes(a @ rotations @ k, 1, 2) @ rg))
+    q = max(1, len(err) // 10)          # the loop's ends (first and last 10 %) against its middle
+    mid = slice(len(err) // 2 - q // 2, len(err) // 2 - q // 2 + q)
     return {"pos_mean_mm": float(err.mean() * 1e3), "pos_std_mm": float(err.std() * 1e3),
+            "ends_mm": float(np.mean(np.r_[err[:q], err[-q:]]) * 1e3), "middle_mm": float(err[mid].mean() * 1e3),
             "pos_mean_pct": float(100 * err.mean() / length) if length > 0 else None,
             "rot_mean_deg": float(rerr.mean()), "rot_max_deg": float(rerr.max()),
             "frame_fix_deg": float(np.rad2deg(rotation_angle(k))), "path_m": float(length)}
@@ -82,7 +85,7 @@ def _floor(video: Path, size=None) -> float:
 
 
 def run_ours(seq: Path, out: Path, working_width=None, features=None, parallax=None, dense=None,
-             reuse: bool = False) -> dict:
+             reuse: bool = False, loop: bool | None = None) -> dict:
     """Track ``seq``'s video into ``out`` and score it; ``reuse``: score a finished earlier run
     in ``out`` (its report's own wall time) instead of running again."""
     from panocomp.sfm.pipeline import TrackOptions, track_video, working_size
@@ -97,6 +100,9 @@ def run_ours(seq: Path, out: Path, working_width=None, features=None, parallax=N
         opts.sfm.keyframes.min_parallax_deg = parallax
     if dense is not None:
         opts.sfm.bundle.dense_step = dense
+    if loop is not None:      # loop closure and re-acquisition after breaks
+        opts.sfm.loop.enabled = loop
+        opts.tracking.reacquire = loop
     video = seq / "video.mp4"
     info = probe_video(video)
     if reuse and (out / "report.json").is_file():
@@ -121,6 +127,9 @@ def run_ours(seq: Path, out: Path, working_width=None, features=None, parallax=N
                 "stages_s": report["timings_s"], "decode_floor_s": _floor(video, size),
                 "decode_full_s": decode_floor(video),   # every run: side by side with its own time
                 "reproj_median_px": report["reprojection_error_px"]["median"],
+                "points": report["points"], "loop_closure": {k: v for k, v in report.get("loop_closure", {}).items()
+                                                             if k != "loop_closures"},
+                "breaks": report.get("breaks"),
                 "working_size": list(size)})
     # the floor: merely decoding the same video, at its own size (what the target is stated against)
     res["ratio_to_decode"] = wall / res["decode_full_s"]
@@ -301,10 +310,18 @@ def cmd_real(args):
 
     if not REAL_CLIP.is_file():
         raise SystemExit(f"{REAL_CLIP} is missing")
-    rows = {}
+    path = RESULTS / "sfm_real_alcatraz.json"
+    payload = json.loads(path.read_text()) if path.is_file() else {"rows": {}}
+    rows = payload["rows"]
     for ww in args.real_widths:
         opts = TrackOptions(working_width=ww)
-        out = args.data / "real" / f"w{ww}"
+        label = f"w{ww}"
+        if args.legacy:   # issue 18's additions off: the numbers "before"
+            opts.sfm.loop.enabled = False
+            opts.tracking.reacquire = False
+            opts.sfm.keyframe_points = False
+            label += "_before_issue18"
+        out = args.data / "real" / label
         t = time.perf_counter()
         rec = track_video(REAL_CLIP, out, opts)
         wall = time.perf_counter() - t
@@ -312,7 +329,12 @@ def cmd_real(args):
         step = np.linalg.norm(np.diff(c, axis=0), axis=1)
         accel = np.linalg.norm(np.diff(c, 2, axis=0), axis=1)
         e = rec.report["reprojection_error_video_px"]
-        rows[f"w{ww}"] = {"working_size": rec.report["working_size"], "frames": len(c),
+        rows[label] = {"working_size": rec.report["working_size"], "frames": len(c),
+                          "points": rec.report["points"], "points_structure": rec.report.get("points_structure"),
+                          "loop_closure": {k: v for k, v in rec.report["loop_closure"].items()
+                                           if k != "loop_closures"},
+                          "loop_closures": rec.report["loop_closure"]["loop_closures"][:20],
+                          "breaks": rec.report["breaks"],
                           "registered": int(rec.registered.sum()), "wall_s": wall,
                           "reproj_median_px": e["median"], "reproj_p90_px": e["p90"],
                           "max_step_over_median": float(step.max() / np.median(step)),
@@ -321,8 +343,8 @@ def cmd_real(args):
                           "observations_tracked": rec.report["observations_tracked"],
                           "track_splitting_rounds": len(rec.report["track_splitting"]),
                           "decode_full_s": decode_floor(REAL_CLIP)}
-        print(json.dumps(rows[f"w{ww}"], indent=1), flush=True)
-    write_json("sfm_real_alcatraz.json", {"machine": machine(), "video": REAL_CLIP.name, "rows": rows})
+        print(json.dumps(rows[label], indent=1), flush=True)
+        write_json("sfm_real_alcatraz.json", {"machine": machine(), "video": REAL_CLIP.name, "rows": rows})
 
 
 def cmd_report(args):
@@ -403,6 +425,8 @@ def main():
     ap.add_argument("--data", type=Path, default=ROOT / "bench" / "data")
     ap.add_argument("--real-widths", type=int, nargs="+", default=[512, 640],
                     help="real: working widths to track the real clip at")
+    ap.add_argument("--legacy", action="store_true",
+                    help="real: with loop closure, re-acquisition and keyframe points off (before issue 18)")
     args = ap.parse_args()
     {"run": cmd_run, "colmap": cmd_colmap, "reeval-colmap": cmd_reeval_colmap, "sweep": cmd_sweep,
      "real": cmd_real, "report": cmd_report}[args.command](args)

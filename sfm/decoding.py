@@ -23,10 +23,18 @@ class DecodingFrames:
     """Grey frames at the working size (for the tracker) and small colour frames (point colours)."""
 
     def __init__(self, video, size: tuple[int, int], start: int = 0, stop: int | None = None,
-                 progress: Progress | None = None):
-        from panocomp.engine.video import VideoReader
+                 progress: Progress | None = None, full_every: int = 0):
+        """``full_every`` > 0: also keep every this-many-th frame grey at the video's own size
+        (``full``, None elsewhere), decoded at full size and area-averaged to ``size``."""
+        from panocomp.engine.video import VideoReader, probe_video
 
-        self._reader = VideoReader(video, size=size)
+        self._size = tuple(size)
+        self.full_every = 0
+        if full_every > 0:
+            info = probe_video(video)
+            if (info.width, info.height) != self._size:
+                self.full_every = int(full_every)
+        self._reader = VideoReader(video, size=None if self.full_every else size)
         total = self._reader.frame_count
         stop = total if stop is None else min(stop, total)
         if stop - start < 1:
@@ -36,7 +44,10 @@ class DecodingFrames:
         self.fps = self._reader.fps
         self.start, self.stop = start, stop
         n, h, w = stop - start, self._reader.height, self._reader.width
+        if self.full_every:
+            h, w = self._size[1], self._size[0]
         self.grey = np.empty((n, h, w), np.uint8)
+        self.full: list[np.ndarray | None] = [None] * n
         self.small = np.empty((n, h // COLOUR_DOWNSAMPLE, w // COLOUR_DOWNSAMPLE, 3), np.uint8)
         self.shape = self.grey.shape
         self.dtype = self.grey.dtype
@@ -55,7 +66,13 @@ class DecodingFrames:
             small_size = self.small.shape[2:0:-1]
             for i, frame in self._reader.frames(self.start, self.stop):
                 j = i - self.start
-                cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY, dst=self.grey[j])
+                if self.full_every:
+                    grey = cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY)
+                    cv2.resize(grey, self._size, dst=self.grey[j], interpolation=cv2.INTER_AREA)
+                    if j % self.full_every == 0:
+                        self.full[j] = grey
+                else:
+                    cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY, dst=self.grey[j])
                 self.small[j] = cv2.resize(frame, small_size, interpolation=cv2.INTER_AREA)
                 with self._cond:
                     self._ready = j + 1

@@ -27,6 +27,12 @@ class LivePoints:
     def __len__(self) -> int:
         return int(self.track_id.size)
 
+    def copy(self) -> "LivePoints":
+        out = LivePoints()
+        for f in self._fields:
+            setattr(out, f, getattr(self, f).copy())
+        return out
+
     def keep(self, sel: np.ndarray) -> None:
         for f in self._fields:
             setattr(self, f, getattr(self, f)[sel])

@@ -6,7 +6,7 @@ its field. ``to_dict()`` is the plain dict the track stage's cache key and repor
 """
 from __future__ import annotations
 
-from typing import Annotated, Any, ClassVar
+from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -116,6 +116,15 @@ class TrackingParams(Parameters):
     does not extend across it. (On a cut a few percent of points find a coincidental match that
     passes the forward–backward check.)"""
     cut_min_tracks: int = Field(20, ge=1)
+    reacquire: bool = True
+    """After a cut, look for the features live before it in each of the next ``reacquire_max_gap``
+    frames (KLT from the last good frame, verified by one relative pose); those found continue
+    their tracks, joining the pieces (sfm.reacquire). A cut to another scene stays a cut."""
+    reacquire_max_gap: int = Field(60, ge=1)
+    reacquire_win_size: OddWindow = 15
+    reacquire_min_points: int = Field(20, ge=8)
+    reacquire_min_fraction: float = Field(0.2, gt=0.0, le=1.0)
+    """Share of the suspended features that must be found and consistent for a revival."""
 
     # --- templates ---
     max_template_age: int = Field(30, ge=1)
@@ -157,6 +166,22 @@ class TrackingParams(Parameters):
     appearance changed too much: keep the prediction and re-anchor the template."""
     template_max_error: float = Field(25.0, gt=0.0)
     """Same, when the template's KLT error exceeds this (0–255 mean absolute difference)."""
+
+    # --- full-resolution refinement (sfm.full_resolution) ---
+    full_res: bool = False
+    """Refine the tracked observations at the video's own size when it is larger than the
+    working size (decoded once at full size; tracking stays at the working width). Off by
+    default: with its rotation-only template warp it halves the tracker's error under camera
+    rotation (tests/test_sfm_full_resolution.py) but not under translation in a room, where
+    the tracker's affine templates do better (bench/results/sfm.md, issue 18)."""
+    full_res_budget_mb: float = Field(1200.0, gt=0.0)
+    """Full-size grey frames kept for it: every frame while they fit, else every k-th."""
+    full_res_win_size: OddWindow = 21
+    """KLT window side at the video's resolution (pixels, odd)."""
+    full_res_anchor_age: int = Field(20, ge=1)
+    """A track's full-resolution reference patch is re-anchored after this many frames."""
+    full_res_max_shift_px: float = Field(1.0, gt=0.0)
+    """A refinement moving further than this (working pixels) from the tracker's position is refused."""
 
     # --- poles ---
     pole_latitude_deg: float = Field(50.0, gt=0.0, le=90.0)
@@ -258,9 +283,45 @@ class BundleParams(Parameters):
     """Observations with a final error above this are dropped before the last solve."""
 
 
+class LoopClosureParams(Parameters):
+    """Re-identifying features across time (sfm.loop_closure): loop closure and re-localisation."""
+
+    label: ClassVar[str] = "loop closure parameters"
+
+    enabled: bool = True
+    descriptor: Literal["orb", "sift"] = "orb"
+    """Upright descriptors at the tracked positions: SIFT (distinctive on fine, self-similar
+    texture) or ORB (binary, cheaper)."""
+    sample_every: int = Field(5, ge=1)
+    """Descriptors of the tracked features on every this-many-th frame (and around each break)."""
+    patch_px: int = Field(23, ge=7)
+    """ORB patch side (working pixels); upright descriptors (revisits keep the camera roughly level)."""
+    max_latitude_deg: float = Field(60.0, gt=0.0, le=90.0)
+    """Features nearer the poles are not described (the equirect stretches them)."""
+    max_distance: int = Field(48, ge=1, le=256)
+    """Largest Hamming distance of an accepted ORB match (of 256 bits)."""
+    max_distance_sift: float = Field(250.0, gt=0.0)
+    """Largest L2 distance of an accepted SIFT match (descriptors of norm 512)."""
+    ratio: float = Field(0.8, gt=0.0, le=1.0)
+    """Lowe's ratio test against the best match of another track."""
+    min_inliers: int = Field(20, ge=8)
+    """A frame pair is accepted only with this many matches consistent with one relative pose …"""
+    min_inlier_ratio: float = Field(0.3, gt=0.0, le=1.0)
+    """… making up at least this share of its descriptor matches."""
+    loop_gap_frames: int = Field(60, ge=1)
+    """A verified pair this many frames apart is reported as a loop closure (nearer: re-found tracks)."""
+    min_join_tracks: int = Field(20, ge=8)
+    """After a tracking break, join the next piece to an earlier keyframe sharing this many tracks."""
+
+
 class SfmParams(Parameters):
     label: ClassVar[str] = "sfm parameters"
 
     two_view: TwoViewParams = Field(default_factory=TwoViewParams)
     keyframes: KeyframeParams = Field(default_factory=KeyframeParams)
     bundle: BundleParams = Field(default_factory=BundleParams)
+    loop: LoopClosureParams = Field(default_factory=LoopClosureParams)
+    keyframe_points: bool = True
+    """Also triangulate many structure-only corners between consecutive keyframes from the final
+    poses (sfm.densify.keyframe_pair_points): points for the editor's overlay, the ground plane
+    and the probes, at no per-frame cost; the poses do not use them."""

@@ -22,6 +22,9 @@ from panocomp.engine.io import json_safe, read_mask, write_ply
 from panocomp.engine.progress import Progress
 
 from .decoding import COLOUR_DOWNSAMPLE, DecodingFrames
+from .densify import keyframe_pair_points
+from .full_resolution import full_every, refine_full_resolution
+from .loop_closure import relink_tracks
 from .ground_plane import MIN_FLOOR_POINTS, fit_ground_plane
 from .params import DEFAULT_WORKING_WIDTH, SfmParams, TrackingParams
 from .reconstruct import Reconstruction, reconstruct
@@ -130,13 +133,29 @@ def track_video(video: str | os.PathLike, out_dir: str | os.PathLike, options: T
     size = working_size(info.width, info.height, opts.working_width)
     mask = build_mask(size[0], size[1], opts.nadir_mask_deg, opts.mask_path)
     # decoding runs in a background thread, overlapped with the forward tracking pass
-    with DecodingFrames(video, size, opts.start, opts.stop, progress) as frames:
+    n_est = (opts.stop if opts.stop is not None else info.frame_count) - opts.start
+    every = full_every(max(n_est, 1), info.width, info.height, opts.tracking.full_res_budget_mb) \
+        if opts.tracking.full_res else 0
+    with DecodingFrames(video, size, opts.start, opts.stop, progress, full_every=every) as frames:
         t1 = time.perf_counter()
         tracks = track_frames(frames, opts.tracking, mask, progress.sub("tracking") if progress else None)
         frames.wait()
         timings["tracking_s"] = time.perf_counter() - t1   # includes what decoding did not hide
         if frames.is_blank():
             raise InputError("the video is blank (constant colour): nothing to track", video)
+        if frames.full_every:
+            t_full = time.perf_counter()
+            tracks, full_report = refine_full_resolution(tracks, frames.full, opts.tracking)
+            full_report["every"] = frames.full_every
+            timings["full_resolution_s"] = time.perf_counter() - t_full
+            frames.full = []
+        else:
+            full_report = {"frames": 0, "note": "the video is not larger than the working size"
+                           if opts.tracking.full_res else "off"}
+        t_loop = time.perf_counter()
+        tracks, loop_report = relink_tracks(tracks, frames.grey, opts.sfm.loop, opts.sfm.two_view,
+                                            progress.sub("loop closure") if progress else None)
+        timings["loop_closure_s"] = time.perf_counter() - t_loop
         small, fps = frames.small, frames.fps
 
     t2 = time.perf_counter()
@@ -145,9 +164,20 @@ def track_video(video: str | os.PathLike, out_dir: str | os.PathLike, options: T
                       progress.sub("structure from motion") if progress else None)
     rec.trajectory.timestamps = (np.arange(n) + opts.start) / fps
     timings["sfm_s"] = time.perf_counter() - t2
+    colours = point_colours(tracks, rec.point_tracks, small)
+    if opts.sfm.keyframe_points and not rec.rotation_only:
+        t3 = time.perf_counter()
+        extra, extra_colours = keyframe_pair_points(frames.grey, rec.keyframes, rec.trajectory.rotations,
+                                                    rec.trajectory.centres, rec.registered, small,
+                                                    opts.tracking.features_for(*size), COLOUR_DOWNSAMPLE)
+        rec.points = np.vstack([rec.points, extra])
+        rec.point_tracks = np.concatenate([rec.point_tracks, np.full(len(extra), -1, np.int64)])
+        colours = np.vstack([colours, extra_colours])
+        rec.report["points_keyframe_pairs"] = int(len(extra))
+        rec.report["points"] = int(len(rec.points))
+        timings["keyframe_points_s"] = time.perf_counter() - t3
     camera_up = np.mean(rec.trajectory.rotations[:, :, 1], axis=0)
     plane, scale = apply_metric_scale(rec, opts.camera_height, camera_up)
-    colours = point_colours(tracks, rec.point_tracks, small)
     timings["total_s"] = time.perf_counter() - t0
 
     deg_to_px = size[0] / 360.0
@@ -158,6 +188,8 @@ def track_video(video: str | os.PathLike, out_dir: str | os.PathLike, options: T
                     "frames_tracked": n, "first_frame": opts.start}
     rep["working_size"] = list(size)
     rep["tracking"] = tracks.stats()
+    rep["loop_closure"] = loop_report
+    rep["full_resolution"] = full_report
     err = rep["reprojection_error_deg"]
     rep["reprojection_error_px"] = {k: (None if v is None else v * deg_to_px) for k, v in err.items()}
     rep["reprojection_error_px_note"] = "pixels of the working resolution (working_size)"

@@ -22,6 +22,7 @@ from panocomp.engine.geometry import (Trajectory, angular_distance, matrix_to_qu
                              slerp, triangulate_rays)
 from panocomp.engine.progress import Progress, report
 
+from .densify import densify
 from .bundle import bundle_adjust, observation_errors, robust_bundle_adjust
 from .params import SfmParams
 from .two_view import estimate_relative_pose, rotation_from_bearings
@@ -103,38 +104,81 @@ def _robust_rotation(b1, b2):
     return r, angular_distance(b1, b2 @ r.T)
 
 
-def select_keyframes(obs: _Observations, n_frames: int, params: SfmParams, progress=None):
+def _best_earlier_keyframe(obs: _Observations, keyframes: list[int], j: int, n_tracks: int):
+    """The earlier keyframe sharing most tracks with frame j (tracks re-identified by loop
+    closure), and how many it shares."""
+    tj, _ = obs.in_frame(j)
+    if len(tj) == 0 or not keyframes:
+        return None, 0
+    mask = np.zeros(n_tracks, bool)
+    mask[tj] = True
+    counts = np.array([int(mask[obs.in_frame(k)[0]].sum()) for k in keyframes])
+    best = int(len(counts) - 1 - np.argmax(counts[::-1]))     # the latest of the best
+    return keyframes[best], counts[best]
+
+
+@dataclass
+class KeyframeSelection:
+    keyframes: np.ndarray
+    parents: dict
+    """Keyframe → the earlier keyframe its pose is estimated from (default: the previous one)."""
+    breaks: list
+    """Frames where tracking broke and no earlier keyframe shares enough tracks: not joined."""
+    joined: list
+    """``(frame, earlier keyframe, shared tracks)`` of breaks joined to an earlier piece."""
+
+
+def select_keyframes(obs: _Observations, n_frames: int, params: SfmParams, progress=None) -> KeyframeSelection:
     """Greedy keyframes: next one when parallax, track loss or the step limit says so.
 
-    Returns keyframe indices and the frames where tracking broke (fewer than 8 shared tracks).
+    Where tracking broke (fewer than 8 tracks shared with the last keyframe), the frame is joined
+    to the earlier keyframe that shares the most (re-identified) tracks with it, if at least
+    ``loop.min_join_tracks``; otherwise it starts a piece that is not connected (``breaks``).
+    Frames with fewer than 8 observations are no keyframes (they stay unregistered).
     """
     kp = params.keyframes
+    n_tracks = int(obs.track.max()) + 1 if len(obs.track) else 0
     keyframes = [0]
-    breaks = []
+    parents: dict[int, int] = {}
+    breaks, joined = [], []
     last_count = len(obs.in_frame(0)[0])
     for j in range(1, n_frames):
         k = keyframes[-1]
+        count_j = int(obs.starts[j + 1] - obs.starts[j])
         common, b1, b2 = obs.shared(k, j)
         if len(common) < 8:
-            if j - 1 > k:
+            if count_j < 8:
+                continue
+            if j - 1 > k and obs.starts[j] - obs.starts[j - 1] >= 8:
                 keyframes.append(j - 1)
                 common, b1, b2 = obs.shared(j - 1, j)
             if len(common) < 8:
-                breaks.append(j)
+                best, shared = _best_earlier_keyframe(obs, keyframes, j, n_tracks)
+                if best is not None and shared >= params.loop.min_join_tracks:
+                    # a piece between an unjoined break and this one that the join bridges (the
+                    # frames of an occlusion): no keyframes, its frames stay unregistered
+                    bridged = [b for b in breaks if best < b <= j]
+                    if bridged:
+                        keyframes = [k for k in keyframes if k < bridged[0]]
+                        breaks = [b for b in breaks if b not in bridged]
+                    parents[j] = best
+                    joined.append((j, best, shared))
+                else:
+                    breaks.append(j)
                 keyframes.append(j)
-                last_count = len(obs.in_frame(j)[0])
+                last_count = count_j
                 continue
         _, err = _robust_rotation(b1, b2)
         parallax = np.rad2deg(np.median(err))
         if (parallax >= kp.min_parallax_deg or j - k >= kp.max_step
                 or len(common) < max(kp.min_shared_tracks, kp.min_shared_fraction * last_count)):
             keyframes.append(j)
-            last_count = len(obs.in_frame(j)[0])
+            last_count = count_j
         if j % 50 == 0:
             report(progress, j, n_frames, "keyframes")
     if keyframes[-1] != n_frames - 1:
         keyframes.append(n_frames - 1)
-    return np.unique(np.array(keyframes, np.int64)), breaks
+    return KeyframeSelection(np.unique(np.array(keyframes, np.int64)), parents, breaks, joined)
 
 
 def _resect_centre(rot_wc, bearings, points):
@@ -157,9 +201,12 @@ def _resect_centre(rot_wc, bearings, points):
 class _Builder:
     """Incremental keyframe reconstruction state."""
 
-    def __init__(self, obs, n_tracks, keyframes, params):
+    def __init__(self, obs, n_tracks, keyframes, params, parents: dict | None = None):
         self.obs, self.params = obs, params
         self.kf = keyframes
+        slot = {int(f): i for i, f in enumerate(keyframes)}
+        self.parent_slot = {slot[int(f)]: slot[int(p)] for f, p in (parents or {}).items()
+                            if int(f) in slot and int(p) in slot}
         n = len(keyframes)
         self.rot = np.repeat(np.eye(3)[None], n, 0)
         self.cen = np.zeros((n, 3))
@@ -175,36 +222,41 @@ class _Builder:
     def with_tracks(self, obs, n_tracks: int) -> "_Builder":
         """The same keyframe poses and gauge over new (split) tracks, which have no points yet."""
         other = _Builder(obs, n_tracks, self.kf, self.params)
+        other.parent_slot = self.parent_slot
         other.rot, other.cen, other.scale_pair = self.rot, self.cen, self.scale_pair
         other.rotation_only_pairs, other.inlier_ratios = self.rotation_only_pairs, self.inlier_ratios
         return other
 
     def add(self, k: int):
-        """Place keyframe k (k ≥ 1) relative to k−1, then triangulate what it newly sees."""
-        a, b = self.kf[k - 1], self.kf[k]
+        """Place keyframe k (k ≥ 1) relative to its parent (k−1, or the earlier keyframe a break
+        was joined to), then triangulate what it newly sees."""
+        pk = self.parent_slot.get(k, k - 1)
+        joined = pk != k - 1
+        a, b = self.kf[pk], self.kf[k]
         common, b1, b2 = self.obs.shared(a, b)
         res = estimate_relative_pose(b1, b2, self.params.two_view, self.rng)
         self.inlier_ratios.append(res.inlier_ratio)
-        rot_k = self.rot[k - 1] @ res.R
+        rot_k = self.rot[pk] @ res.R
         known = self.has_point[common] & res.inliers
         centre = None
         if res.rotation_only:
             self.rotation_only_pairs += 1
-            centre = self.cen[k - 1]
+            centre = self.cen[pk]
         elif known.sum() >= MIN_RESECTION_POINTS:
             centre = _resect_centre(rot_k, b2[known], self.points[common[known]])
-        chained = self.cen[k - 1] + (self.baseline if self.scale_pair is not None else 1.0) * (
-            self.rot[k - 1] @ res.t)
+        chained = self.cen[pk] + (self.baseline if self.scale_pair is not None else 1.0) * (
+            self.rot[pk] @ res.t)
         if centre is None or not np.all(np.isfinite(centre)):
             centre = chained
-        elif self.steps and np.linalg.norm(centre - self.cen[k - 1]) > MAX_STEP_RATIO * np.median(self.steps):
+        elif (not joined and self.steps
+              and np.linalg.norm(centre - self.cen[pk]) > MAX_STEP_RATIO * np.median(self.steps)):
             centre = chained   # an implausible jump: trust the chained direction and last baseline
         self.rot[k], self.cen[k] = rot_k, centre
-        if not res.rotation_only:
-            self.baseline = max(np.linalg.norm(self.cen[k] - self.cen[k - 1]), 1e-9)
+        if not res.rotation_only and not joined:
+            self.baseline = max(np.linalg.norm(self.cen[k] - self.cen[pk]), 1e-9)
             self.steps.append(self.baseline)
             if self.scale_pair is None:
-                self.scale_pair = (k - 1, k)
+                self.scale_pair = (pk, k)
         self.triangulate(k)
 
     def triangulate(self, upto: int):
@@ -423,14 +475,16 @@ def reconstruct(frame: np.ndarray, track: np.ndarray, bearings: np.ndarray, n_fr
     n_tracks = int(track.max()) + 1 if len(track) else 0
     obs = _Observations(frame, track, bearings, n_frames)
     warnings = []
-    keyframes, breaks = select_keyframes(obs, n_frames, params, progress)
+    selection = select_keyframes(obs, n_frames, params, progress)
+    keyframes, breaks = selection.keyframes, selection.breaks
     if breaks:
-        warnings.append(f"tracking broke at frames {breaks[:10]}{' …' if len(breaks) > 10 else ''}: "
-                        "poses after a break are not connected to the ones before")
+        warnings.append(f"tracking broke at frames {breaks[:10]}{' …' if len(breaks) > 10 else ''} and the "
+                        "place was not recognised again: poses after such a break are not connected to "
+                        "the ones before (an object placed before it jumps after it)")
     timings["keyframes_s"] = time.perf_counter() - t0
 
     t1 = time.perf_counter()
-    builder = _Builder(obs, n_tracks, keyframes, params)
+    builder = _Builder(obs, n_tracks, keyframes, params, selection.parents)
     for k in range(1, len(keyframes)):
         builder.add(k)
         if k % BA_EVERY_KEYFRAMES == 0:
@@ -474,12 +528,23 @@ def reconstruct(frame: np.ndarray, track: np.ndarray, bearings: np.ndarray, n_fr
     timings["track_splitting_s"] = time.perf_counter() - t4
 
     pts_mask = builder.has_point & np.all(np.isfinite(builder.points), axis=1)
+    points, point_ids = builder.points[pts_mask], np.flatnonzero(pts_mask)
+    n_structure = len(points)
+    if not rotation_only and len(errors):
+        t5 = time.perf_counter()
+        extra, extra_ids = densify(obs.frame, obs.track, obs.bearing, rot, cen, registered, pts_mask,
+                                   float(np.median(errors)), params.bundle.max_point_error_deg)
+        points, point_ids = np.vstack([points, extra]), np.concatenate([point_ids, extra_ids])
+        timings["densify_s"] = time.perf_counter() - t5
     traj = Trajectory(np.arange(n_frames) / fps, rot, cen)
     rep = {
         "frames": n_frames,
         "keyframes": int(len(keyframes)),
         "registered_frames": int(registered.sum()),
-        "points": int(pts_mask.sum()),
+        "points": int(len(points)),
+        "points_structure": int(n_structure),
+        "points_note": "points_structure: those of the keyframe bundle adjustment (they fix the poses); "
+                       "the others are tracks without one, triangulated from every frame's final pose",
         "observations_used": int(len(errors)),
         "observations_tracked": int(len(frame)),
         "observations_note": "the reprojection error is over the observations used: those of tracks "
@@ -494,9 +559,12 @@ def reconstruct(frame: np.ndarray, track: np.ndarray, bearings: np.ndarray, n_fr
         },
         "keyframe_ba": None if ba1 is None else {"iterations": ba1.iterations, "message": ba1.message},
         "track_splitting": splits,
+        "breaks": {"joined": [{"frame": int(f), "joined_to_keyframe": int(p), "shared_tracks": int(c)}
+                              for f, p, c in selection.joined],
+                   "not_joined": [int(f) for f in breaks]},
         "scale": "none (rotation only)" if rotation_only else "unit = first keyframe baseline",
         "timings_s": {k: round(v, 4) for k, v in timings.items()},
         "warnings": warnings,
     }
-    return Reconstruction(traj, builder.points[pts_mask], track_of[np.flatnonzero(pts_mask)], keyframes, registered,
+    return Reconstruction(traj, points, track_of[point_ids], keyframes, registered,
                           errors, "none" if rotation_only else "first_baseline", rotation_only, rep)

@@ -55,6 +55,7 @@ from panocomp.engine.progress import Progress, report
 
 from .klt import Klt
 from .live_points import LivePoints
+from .reacquire import Reacquirer
 from .params import TrackingParams
 from .sphere_views import EQUIRECT, ROTATED, SphereViews, ViewImages, wrap_half
 from .template_refinement import TemplateRefiner
@@ -171,6 +172,7 @@ class _Tracker:
         self.backward_obs: list[tuple[np.ndarray, np.ndarray, np.ndarray] | None] = [None] * n
         self._frame_positions = (np.zeros(0), np.zeros(0))   # of the live points, after advance
         self.cuts: set[int] = set()   # frames c whose forward step (c−1 → c) was a cut
+        self.reacquirer = Reacquirer(self, params)
 
     # --- helpers ---------------------------------------------------------------------------
     def _predict(self, u, v, view: int, r):
@@ -373,7 +375,14 @@ class _Tracker:
         report(progress, 1, total, f"tracking forward: frame 1/{n}, {len(live)} features")
         r_pc = np.eye(3)
         for c in range(1, n):
+            snapshot = live.copy() if prm.reacquire else None
             r_pc = self.advance(live, c - 1, c, r_pc, estimate=True)
+            if prm.reacquire:
+                if c in self.cuts:
+                    self.reacquirer.suspend(snapshot, c - 1, c)
+                if self.reacquirer.try_revive(live, c):
+                    self._frame_positions = self.views.to_frame(live.u, live.v, live.view)
+                    r_pc = np.eye(3)
             if len(live):
                 self._record(self.forward_obs, c, live.track_id, *self._frame_positions)
             low = len(live) < prm.replenish_below * self.max_features
@@ -384,7 +393,7 @@ class _Tracker:
             if detect:
                 self.detect(live, c)
                 last_detect = c
-            self._retain(live, (c,))
+            self._retain(live, (c,) + self.reacquirer.needed_frames())
             report(progress, c + 1, total, f"tracking forward: frame {c + 1}/{n}, "
                                            f"{len(live)} features")
 

@@ -10,9 +10,10 @@ from .render import SynthResult, area_downsample, render_synthetic
 from .renderer import SynthRenderer, render_frame_hdr
 from .scene import Box, Marker, Scene, make_scene
 from .tone import ToneCurve
+from .variation import Variation
 
 __all__ = [
     "render_synthetic", "SynthResult", "make_path", "make_path_info", "PATH_NAMES",
     "render_frame_hdr", "SynthRenderer",
-    "make_scene", "Scene", "Box", "Marker", "ToneCurve", "area_downsample",
+    "make_scene", "Scene", "Box", "Marker", "ToneCurve", "area_downsample", "Variation",
 ]

@@ -108,10 +108,31 @@ def _commit(tmp: Path, out_dir: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
 
 
+def _sub_frame_poses(traj: Trajectory, k: int, variation) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Poses of the sub-frames averaged for motion blur (centred on frame k), or frame k alone."""
+    if variation is None or variation.shutter <= 0 or variation.blur_samples < 2 or len(traj) < 2:
+        return [(traj.rotations[k], traj.centres[k])]
+    from ..geometry import matrix_to_quat, quat_to_matrix, slerp
+
+    n = len(traj)
+    out = []
+    for off in variation.shutter * (np.linspace(0.0, 1.0, variation.blur_samples) - 0.5):
+        a, b = (k, k + 1) if (off >= 0 and k + 1 < n) or k == 0 else (k - 1, k)
+        x = (k + off - a) / (b - a)
+        q = slerp(matrix_to_quat(traj.rotations[a][None]), matrix_to_quat(traj.rotations[b][None]),
+                  np.array([x]))
+        out.append((quat_to_matrix(q)[0], (1 - x) * traj.centres[a] + x * traj.centres[b]))
+    return out
+
+
 def render_synthetic(out_dir, path: str = "circle", frames: int = 60, width: int = 960, seed: int = 0,
                      fps: float = 30.0, light: str = "sun", samples: int = 2, env_width: int = 256,
-                     crf: int = 16, progress: Progress | None = None) -> SynthResult:
-    """Render a ground-truth synthetic 360° video into ``out_dir`` (see the module doc)."""
+                     crf: int = 16, progress: Progress | None = None, variation=None) -> SynthResult:
+    """Render a ground-truth synthetic 360° video into ``out_dir`` (see the module doc).
+
+    ``variation``: a :class:`engine.synth.variation.Variation` (``Variation.draw(seed)`` for a
+    benchmark scene: texture frequency, room size, furniture, exposure, noise, motion blur), or
+    None for the plain generator."""
     from ..video import VideoWriter
 
     width = _check_int("width", width, 64, even=True)
@@ -126,7 +147,7 @@ def render_synthetic(out_dir, path: str = "circle", frames: int = 60, width: int
     if light not in ("sun", "lamp"):
         raise InputError(f"unknown light {light!r}; valid: sun, lamp")
     out_dir = Path(out_dir)
-    scene = make_scene(seed, light)
+    scene = make_scene(seed, light, variation)
     traj, path_info = make_path_info(path, frames, fps, seed, scene)
     fps = float(fps)
     _prepare_out_dir(out_dir)
@@ -144,10 +165,16 @@ def render_synthetic(out_dir, path: str = "circle", frames: int = 60, width: int
             for k in range(frames):
                 report(progress, k, frames, f"frame {k + 1}/{frames}")
                 R, c = traj.rotations[k], traj.centres[k]
-                hdr = renderer.render(R, c)[..., :3]
+                subs = _sub_frame_poses(traj, k, variation)
+                if len(subs) > 1:   # motion blur: the mean radiance over the shutter
+                    hdr = sum(renderer.render(r_s, c_s)[..., :3] for r_s, c_s in subs) / len(subs)
+                else:
+                    hdr = renderer.render(R, c)[..., :3]
                 if tone is None:
-                    tone = ToneCurve.from_frame(hdr)
-                vw.write(tone.apply(hdr))
+                    tone = ToneCurve.from_frame(hdr) if variation is None else \
+                        ToneCurve.from_frame(hdr, key=variation.exposure_key)
+                ldr = tone.apply(hdr)
+                vw.write(ldr if variation is None else variation.add_noise(ldr, k, seed))
                 env = env_renderer.render(R, c)[..., :3] if env_renderer else area_downsample(hdr, env_width)
                 if not np.all(np.isfinite(env)):
                     raise RuntimeError(f"frame {k}: the HDR render contains NaN or inf")
@@ -161,6 +188,8 @@ def render_synthetic(out_dir, path: str = "circle", frames: int = 60, width: int
         doc = _scene_json(scene, seed=seed, path=path, path_info=path_info, frames=frames, fps=fps,
                           width=width, height=height, samples=samples, env_width=env_width,
                           crf=crf, tone=tone, n_points=len(pts))
+        if variation is not None:
+            doc["variation"] = variation.to_dict()
         atomic_write_text(tmp / "scene.json", json.dumps(doc, indent=2, ensure_ascii=False) + "\n")
         for r in (env_renderer, renderer):
             if r is not None:

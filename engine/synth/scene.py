@@ -259,10 +259,10 @@ def _furniture_templates(rng: np.random.Generator, kind: str, room_h: float):
 
 
 def _place_furniture(rng: np.random.Generator, room: np.ndarray, free_c: np.ndarray,
-                     window: dict) -> list[Box]:
+                     window: dict, count: tuple[int, int] = (6, 13)) -> list[Box]:
     X, Y, Z = room
     hx, hz = X / 2, Z / 2
-    n_objects = int(rng.integers(6, 13))
+    n_objects = int(rng.integers(*count))
     kinds = ["table", "shelf", "cabinet", "sofa", "pillar", "crate"]
     probs = np.array([0.2, 0.2, 0.22, 0.12, 0.1, 0.16])
     boxes: list[Box] = []
@@ -484,19 +484,26 @@ def _sun_floor_fraction(s: np.ndarray, window: dict, boxes: list[Box], room: np.
     return float(np.mean(floor))
 
 
-def make_scene(seed: int = 0, light: str = "sun") -> Scene:
-    """The room of ``seed`` (deterministic): size, window, furniture, materials and light."""
+def make_scene(seed: int = 0, light: str = "sun", variation=None) -> Scene:
+    """The room of ``seed`` (deterministic): size, window, furniture, materials and light.
+
+    ``variation`` (:class:`engine.synth.variation.Variation`): room scale, furniture count and
+    texture frequency of a benchmark scene; None = the plain generator."""
     if light not in ("sun", "lamp"):
         from ..errors import InputError
         raise InputError(f"unknown light {light!r}; valid: 'sun', 'lamp'")
     seed = int(seed)
     rng = _rng(seed, 0)
     room = np.array([rng.uniform(6.0, 9.0), rng.uniform(2.7, 3.2), rng.uniform(5.0, 8.0)])
+    if variation is not None:
+        room = room * np.array([variation.room_scale, min(variation.room_scale, 1.2), variation.room_scale])
+        room[[0, 2]] = np.maximum(room[[0, 2]], 2 * FREE_RADIUS + 0.6)
     cam_h = float(rng.uniform(1.5, 1.7))
     slack = np.maximum(room[[0, 2]] / 2 - FREE_RADIUS - 0.25, 0.0)
     free_c = rng.uniform(-1, 1, 2) * slack
     window = _make_window(rng, room)
-    boxes = _place_furniture(_rng(seed, 1), room, free_c, window)
+    boxes = _place_furniture(_rng(seed, 1), room, free_c, window,
+                             (6, 13) if variation is None else variation.furniture)
     mrng = _rng(seed, 2)
     mats = [_random_material(mrng, "floor"), _random_material(mrng, "ceiling")]
     mats += [_random_material(mrng, "wall") for _ in range(4)]
@@ -509,6 +516,12 @@ def make_scene(seed: int = 0, light: str = "sun") -> Scene:
         m = copy.deepcopy(obj_mat[b.obj])
         m.seed = float(mrng.uniform(0, 1000))
         mats.append(m)
+    if variation is not None and variation.texture_frequency != 1.0:
+        k = variation.texture_frequency
+        for m in mats:
+            m.fbm_scale *= k
+            m.spot_cell /= k
+            m.poster_cell /= k
     lt = make_light(seed, light, room, window, boxes)
     return Scene(seed=seed, room_size=room, boxes=boxes, materials=mats, window=window, light=lt,
                  camera_height=cam_h, free_centre=free_c)
