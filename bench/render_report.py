@@ -52,12 +52,12 @@ SPEED_ROWS = [
     ("composite_equirect", "composite only, equirect (frames in memory)"),
     ("composite_equirect_moving", "… the helmet sliding (its shadow map redrawn every frame)"),
     ("composite_equirect_all_faces", "… skips off (every cube face drawn whole, every pixel composited)"),
-    ("composite_equirect_no_plane", "… no ground plane (no plane pass, no shadows)"),
+    ("composite_equirect_no_plane", "… no ground plane (no plane change, no shadows)"),
     ("composite_equirect_no_objects", "… without objects"),
     ("perspective_1280x720", "viewport: perspective 1280×720 looking at the objects (4× MSAA)"),
     ("perspective_1280x720_no_msaa", "… without MSAA (`View(samples=0)`, while interacting)"),
     ("perspective_1280x720_objects_behind", "… looking away (objects culled)"),
-    ("perspective_1280x720_objects_behind_unculled", "… looking away, culling off"),
+    ("perspective_1280x720_objects_behind_unculled", "… looking away, skips off (drawn and composited whole)"),
 ]
 
 

@@ -56,7 +56,7 @@ class PassCounters:
 class FrameLayers:
     """A view's layers for ``camera_response.composite_over``: the objects (H, W, 4) premultiplied
     linear RGBA, and the relative change (H, W, 3) they make to the ground plane's light (its
-    shadows and occlusion; None: no plane pass), 0 where they change nothing."""
+    shadows and occlusion; None: the plane was not evaluated), 0 where they change nothing."""
 
     objects: np.ndarray
     plane_change: np.ndarray | None = None
@@ -88,7 +88,7 @@ class Renderer:
                  anisotropy: float | None = None):
         self._own_ctx = ctx is None
         self.ctx = create_context() if ctx is None else ctx
-        self.samples = self._samples(samples)
+        self.samples = max(0, min(int(samples), int(self.ctx.max_samples)))
         software = any(n in str(self.ctx.info.get("GL_RENDERER", "")).lower() for n in SOFTWARE_RASTERISERS)
         self.anisotropy = float(anisotropy) if anisotropy is not None else (1.0 if software else 8.0)
         self.skips = True
