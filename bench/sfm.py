@@ -85,7 +85,8 @@ def _floor(video: Path, size=None) -> float:
 
 
 def run_ours(seq: Path, out: Path, working_width=None, features=None, parallax=None, dense=None,
-             reuse: bool = False, loop: bool | None = None) -> dict:
+             reuse: bool = False, loop: bool | None = None, keyframe_points: bool | None = None,
+             full_res: bool | None = None) -> dict:
     """Track ``seq``'s video into ``out`` and score it; ``reuse``: score a finished earlier run
     in ``out`` (its report's own wall time) instead of running again."""
     from panocomp.sfm.pipeline import TrackOptions, track_video, working_size
@@ -103,6 +104,10 @@ def run_ours(seq: Path, out: Path, working_width=None, features=None, parallax=N
     if loop is not None:      # loop closure and re-acquisition after breaks
         opts.sfm.loop.enabled = loop
         opts.tracking.reacquire = loop
+    if keyframe_points is not None:
+        opts.sfm.keyframe_points = keyframe_points
+    if full_res is not None:
+        opts.tracking.full_res = full_res
     video = seq / "video.mp4"
     info = probe_video(video)
     if reuse and (out / "report.json").is_file():
@@ -213,14 +218,26 @@ def write_json(name: str, payload: dict, merge: bool = False) -> Path:
     return path
 
 
+VARIANTS = {  # row-name suffix: TrackOptions changes (issue 18's additions against the defaults)
+    "": {},
+    "before_issue18": {"loop": False, "keyframe_points": False},
+    "full_res": {"full_res": True},
+}
+
+
 def cmd_run(args):
     rows = {}
     for name in args.paths:
         seq = ensure_sequence(args.data, name, args.frames, args.width, args.seed)
-        print(f"panocomp on {seq.name} …", flush=True)
-        rows[name] = run_ours(seq, seq / "ours")
-        print(json.dumps(rows[name], indent=1), flush=True)
-    write_json(f"sfm_ours_{args.width}x{args.frames}.json", {"machine": machine(), "rows": rows}, merge=True)
+        for variant in args.variants:
+            label = f"{name}_{variant}" if variant else name
+            print(f"panocomp on {seq.name} ({variant or 'defaults'}) …", flush=True)
+            v = VARIANTS[variant]
+            rows[label] = run_ours(seq, seq / f"ours_{variant or 'default'}", loop=v.get("loop"),
+                                   keyframe_points=v.get("keyframe_points"), full_res=v.get("full_res"))
+            print(json.dumps(rows[label], indent=1), flush=True)
+            write_json(f"sfm_ours_{args.width}x{args.frames}.json", {"machine": machine(), "rows": dict(rows)},
+                       merge=True)
 
 
 def cmd_colmap(args):
@@ -347,6 +364,26 @@ def cmd_real(args):
         write_json("sfm_real_alcatraz.json", {"machine": machine(), "video": REAL_CLIP.name, "rows": rows})
 
 
+def _points_cell(r) -> str:
+    if "points" not in r:
+        return "–"
+    return f"{r['points']} ({r.get('points_structure') or r['points']})"
+
+
+def _loop_cell(r) -> str:
+    lc = r.get("loop_closure")
+    if not lc:
+        return "–"
+    if not lc.get("enabled"):
+        return "off"
+    return f"{len(r.get('loop_closures', []))} ({lc['tracks_merged']} tracks merged)"
+
+
+def _breaks_cell(r) -> str:
+    b = r.get("breaks")
+    return "–" if not b else f"{len(b['joined'])} / {len(b['not_joined'])}"
+
+
 def cmd_report(args):
     lines = ["# SfM benchmark", ""]
     for ours_file in sorted(RESULTS.glob("sfm_ours_*.json")):
@@ -357,14 +394,16 @@ def cmd_report(args):
         lines += [f"## {ours_file.stem}", "",
                   f"Machine: {m['cpu']}, {m['cores']} cores, Python {m['python']}; date {m['date']}; "
                   f"command `{m['command']}`.", "",
-                  "| path | ours mm (mean ± std) | % path | rot ° | reg. | time s | decode s | ×decode "
-                  "| pycolmap mm | pycolmap reg. | pycolmap s/frame | time ratio | paper mm |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "| path | ours mm (mean ± std) | ends / middle mm | points | % path | rot ° | reg. | time s | decode s "
+                  "| ×decode | pycolmap mm | pycolmap reg. | pycolmap s/frame | time ratio | paper mm |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for name, r in ours["rows"].items():
-            p = peer.get(name, {})
+            p = peer.get(name, {}) or peer.get(name.split("_before")[0].split("_full_res")[0], {})
             ratio = (p["per_frame_s"] / (r["wall_s"] / r["frames"])) if p.get("per_frame_s") else None
             lines.append(
-                f"| {name} | {r['pos_mean_mm']:.3f} ± {r['pos_std_mm']:.3f} | {r['pos_mean_pct']:.4f} | "
+                f"| {name} | {r['pos_mean_mm']:.3f} ± {r['pos_std_mm']:.3f} | "
+                + (f"{r['ends_mm']:.3f} / {r['middle_mm']:.3f}" if "ends_mm" in r else "–")
+                + f" | {r.get('points', '–')} | {r['pos_mean_pct']:.4f} | "
                 f"{r['rot_mean_deg']:.4f} | {r['registered']}/{r['frames']} | {r['wall_s']:.1f} | "
                 f"{r['decode_full_s']:.1f} | {r['ratio_to_decode']:.1f} | "
                 + (f"{p['pos_mean_mm']:.3f} ± {p['pos_std_mm']:.3f} | {p['registered']}/{p['frames']} | "
@@ -391,6 +430,9 @@ def cmd_report(args):
                          f"{r['dense_step']} | {r['pos_mean_mm']:.3f} | {r['wall_s'] / r['frames']:.3f} | "
                          f"{r['ratio_to_decode']:.1f} |")
         lines.append("")
+    import sfm_seeds
+
+    lines += sfm_seeds.markdown(RESULTS)
     real_file = RESULTS / "sfm_real_alcatraz.json"
     if real_file.is_file():
         real = json.loads(real_file.read_text())
@@ -398,13 +440,15 @@ def cmd_report(args):
         lines += [f"## Real handheld clip: {real['video']} (no ground truth)", "",
                   f"Machine: {m['cpu']}, {m['cores']} cores; date {m['date']}; command `{m['command']}`.", "",
                   "| run | working size | registered | median reproj. px (video) | p90 px | largest step ÷ median "
-                  "| median Δstep ÷ median step | observations used / tracked | time s | ×decode |",
-                  "|---|---|---|---|---|---|---|---|---|---|"]
+                  "| median Δstep ÷ median step | observations used / tracked | points (of the BA) | loop closures "
+                  "| breaks joined / not | time s | ×decode |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for name, r in real["rows"].items():
             lines.append(f"| {name} | {r['working_size'][0]}×{r['working_size'][1]} | {r['registered']}/{r['frames']} | "
                          f"{r['reproj_median_px']:.3f} | {r['reproj_p90_px']:.3f} | {r['max_step_over_median']:.2f} | "
                          f"{r['median_accel_over_median_step']:.3f} | {r['observations_used']} / "
-                         f"{r['observations_tracked']} | {r['wall_s']:.1f} | {r['wall_s'] / r['decode_full_s']:.1f} |")
+                         f"{r['observations_tracked']} | {_points_cell(r)} | {_loop_cell(r)} | {_breaks_cell(r)} | "
+                         f"{r['wall_s']:.1f} | {r['wall_s'] / r['decode_full_s']:.1f} |")
         lines += ["", "Reprojection errors are over the observations used (tracks, or consistent pieces of "
                   "drifting tracks, with a point; within 1°), in pixels of the 640-px video.", ""]
     out = RESULTS / "sfm.md"
@@ -425,6 +469,8 @@ def main():
     ap.add_argument("--data", type=Path, default=ROOT / "bench" / "data")
     ap.add_argument("--real-widths", type=int, nargs="+", default=[512, 640],
                     help="real: working widths to track the real clip at")
+    ap.add_argument("--variants", nargs="+", default=[""], choices=list(VARIANTS),
+                    help="run: '' (defaults), before_issue18, full_res")
     ap.add_argument("--legacy", action="store_true",
                     help="real: with loop closure, re-acquisition and keyframe points off (before issue 18)")
     args = ap.parse_args()

@@ -37,8 +37,10 @@ CONFIGS = {  # name: (working width, features at 1024 px, keyframe parallax °, 
     "w640_f1600": (640, 1600, 2.5, True),
     "w640_f1600_p1.5": (640, 1600, 1.5, True),
 }
-TIME_BUDGET = 6.0
-"""Configurations slower than this many × decoding (median over the training seeds) are not chosen."""
+TIME_BUDGET_FACTOR = 2.0
+"""Configurations slower than this many times the fastest (median wall time over the training
+seeds) are not chosen: on 640-px clips the ×decode ratio measures the SfM's fixed cost, not the
+per-pixel work the 6× target of 1920×960 footage is about."""
 
 
 def _bench_sfm():
@@ -122,7 +124,7 @@ def cmd_colmap(args):
         print(f"s{seed:02d} pycolmap: {r.get('pos_mean_mm')}", flush=True)
 
 
-def leave_one_seed_out(rows: list[dict], budget: float = TIME_BUDGET) -> dict:
+def leave_one_seed_out(rows: list[dict], budget: float = TIME_BUDGET_FACTOR) -> dict:
     """For each seed: the configuration chosen on the others and its error on this one."""
     configs = sorted({r["config"] for r in rows})
     seeds = sorted({r["seed"] for r in rows})
@@ -130,15 +132,10 @@ def leave_one_seed_out(rows: list[dict], budget: float = TIME_BUDGET) -> dict:
     complete = [c for c in configs if all((s, c) in table for s in seeds)]
 
     def choose(train):
-        best = None
-        for c in complete:
-            ratio = float(np.median([table[(s, c)]["ratio_to_decode"] for s in train]))
-            err = float(np.mean([table[(s, c)]["pos_mean_mm"] for s in train]))
-            if ratio <= budget and (best is None or err < best[1]):
-                best = (c, err)
-        if best is None:   # nothing within the budget: the fastest
-            best = (min(complete, key=lambda c: np.median([table[(s, c)]["ratio_to_decode"] for s in train])), None)
-        return best[0]
+        wall = {c: float(np.median([table[(s, c)]["wall_s"] for s in train])) for c in complete}
+        fastest = min(wall.values())
+        ok = [c for c in complete if wall[c] <= budget * fastest]
+        return min(ok, key=lambda c: float(np.mean([table[(s, c)]["pos_mean_mm"] for s in train])))
 
     held = []
     for s in seeds:
@@ -155,7 +152,7 @@ def leave_one_seed_out(rows: list[dict], budget: float = TIME_BUDGET) -> dict:
                   for c in complete}
     return {"chosen_on_all": choose(seeds), "held_out": held, "median_mm": float(np.median(errs)),
             "worst_mm": float(errs.max()), "worst_seed": worst["seed"], "worst_path": worst["path"],
-            "per_config": per_config, "seeds": seeds, "budget_x_decode": budget}
+            "per_config": per_config, "seeds": seeds, "budget_x_fastest": budget}
 
 
 def plot_spread(rows, loso, path: Path):
@@ -175,7 +172,6 @@ def plot_spread(rows, loso, path: Path):
                     fmt="o", color=col, ms=7, capsize=3, label=f"{c} (median, min–worst)")
         if c == loso["chosen_on_all"]:
             ax.scatter([np.median(x)], [st["median_mm"]], s=160, facecolors="none", edgecolors=col, lw=2)
-    ax.axvline(TIME_BUDGET, color="grey", ls=":", lw=1)
     ax.axhline(0.5, color="grey", ls=":", lw=1)
     ax.set_yscale("log")
     ax.set_xlabel("decode + tracking + SfM ÷ merely decoding (same run)")
@@ -195,6 +191,48 @@ def cmd_choose(args):
     path.write_text(json.dumps(payload, indent=1))
     plot_spread(payload["rows"], loso, RESULTS / f"sfm_seeds_spread_{args.width}x{args.frames}.png")
     print(json.dumps({k: v for k, v in loso.items() if k != "held_out"}, indent=1))
+
+
+def markdown(results: Path = RESULTS) -> list[str]:
+    """The bench/results/sfm.md section of every sfm_seeds_*.json that has a LOSO result."""
+    lines = []
+    for path in sorted(results.glob("sfm_seeds_[0-9]*x*.json")):
+        payload = json.loads(path.read_text())
+        loso = payload.get("leave_one_seed_out")
+        if not loso:
+            continue
+        m = payload["machine"]
+        size = path.stem.split("_")[-1]
+        peer = _load(results / f"sfm_seeds_colmap_{size}.json")["rows"]
+        peer = {r["seed"]: r for r in peer}
+        lines += [f"## {path.stem}: {len(loso['seeds'])} varied scenes, defaults by leave-one-seed-out "
+                  f"(plot: sfm_seeds_spread_{size}.png)", "",
+                  f"Machine: {m['cpu']}, {m['cores']} cores; date {m['date']}; command "
+                  "`python bench/sfm_seeds.py render|sweep|colmap|choose`.", "",
+                  f"Chosen on all seeds: **{loso['chosen_on_all']}**. Held out (each seed scored with the "
+                  f"configuration chosen on the others): median **{loso['median_mm']:.3f} mm**, worst "
+                  f"**{loso['worst_mm']:.3f} mm** (seed {loso['worst_seed']}, {loso['worst_path']}).", "",
+                  "| configuration | median mm | worst mm | mean mm | median ×decode |", "|---|---|---|---|---|"]
+        for c, st in sorted(loso["per_config"].items()):
+            lines.append(f"| {c} | {st['median_mm']:.3f} | {st['worst_mm']:.3f} | {st['mean_mm']:.3f} | "
+                         f"{st['median_ratio']:.1f} |")
+        lines += ["", "| seed | path | chosen (on the others) | mm | ends mm | middle mm | ×decode | pycolmap mm |"
+                  " texture freq. | room scale | noise | shutter |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        rows = {(r["seed"], r["config"]): r for r in payload["rows"]}
+        for h in loso["held_out"]:
+            v = rows[(h["seed"], h["chosen"])].get("variation") or {}
+            p = peer.get(h["seed"], {})
+            pm = f"{p['pos_mean_mm']:.3f}" if p.get("pos_mean_mm") is not None else (p.get("error", "–") if p else "–")
+            lines.append(f"| {h['seed']} | {h['path']} | {h['chosen']} | {h['mm']:.3f} | {h['ends_mm']:.3f} | "
+                         f"{h['middle_mm']:.3f} | {h['ratio_to_decode']:.1f} | {pm} | "
+                         f"{v.get('texture_frequency', 1):.2f} | {v.get('room_scale', 1):.2f} | "
+                         f"{v.get('noise_codes', 0):.1f} | {v.get('shutter', 0):.2f} |")
+        lines += ["", "Clips of 60 frames at 640×320 (a full circle in 2 s: fast motion), rendered by "
+                  "`engine.synth` with `Variation.draw(seed)`; errors after Sim(3) alignment; \"ends\" = first "
+                  "and last 10 % of the frames, \"middle\" = the central 10 %. ×decode on such small clips is "
+                  "dominated by the SfM's fixed cost (not comparable to the 1920×960 target); the LOSO choice "
+                  f"only admits configurations within {TIME_BUDGET_FACTOR}× the fastest one's time.", ""]
+    return lines
 
 
 def main():

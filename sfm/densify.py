@@ -77,7 +77,7 @@ def keyframe_pair_points(grey, keyframes, rotations, centres, registered, small,
 
     from panocomp.engine.geometry import bearing_to_pixel, pixel_to_bearing
 
-    n, h, w = len(grey), grey[0].shape[0], grey[0].shape[1]
+    h, w = grey[0].shape[0], grey[0].shape[1]
     kf = [int(k) for k in keyframes if registered[int(k)]]
     pts_all, col_all = [], []
     crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 0.01)

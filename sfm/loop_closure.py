@@ -4,16 +4,19 @@ KLT follows a feature only while it stays in view; when the camera comes back to
 or tracking breaks (blur, an occluding hand, a dropped stretch) the same 3-D points are tracked
 again under new track ids, and nothing ties the two stretches of the path. Here upright ORB
 descriptors are computed at the tracked positions on every ``sample_every``-th frame (and around
-each break), each sample frame's features are matched against those of every earlier sample
-(ratio test against the best other track), and the matches of one frame pair are verified
+each break), each sample frame's features are matched against those of the earlier samples that
+look most alike (a yaw-invariant place signature, :func:`place_signature`) and of the frames
+just before a break (mutual nearest neighbours, ratio test), and the matches of one frame pair are verified
 geometrically: a relative pose (essential matrix or pure rotation, RANSAC on the bearings,
 :func:`sfm.two_view.estimate_relative_pose`) must explain at least ``min_inliers`` of them and
 ``min_inlier_ratio`` of the pair's matches. The inlier pairs' tracks are merged into one track
 (union-find; never two observations of one track in a frame), so the reconstruction's points
 are re-observed where the place is seen again and the keyframe bundle adjustment, with its
 robust loss, closes the loop; a piece after a break that shares merged tracks with earlier
-keyframes is joined to them (:func:`sfm.reconstruct.select_keyframes`). A wrong merge that
-slips through is cut again by the reconstruction's drifting-track split.
+keyframes is joined to them (:func:`sfm.reconstruct.select_keyframes`). (Short breaks are
+bridged first by the tracker itself, :mod:`sfm.reacquire`, which finds the very features again;
+this module is what is left for revisits and for breaks the tracker could not bridge.) A wrong
+merge that slips through is cut again by the reconstruction's drifting-track split.
 """
 from __future__ import annotations
 
@@ -31,8 +34,6 @@ MIN_CONTINUING = 8
 """A frame where fewer tracks continue from the previous one is a break (as for keyframes)."""
 SEAM_PAD = 40
 """Columns wrapped onto each side of the image so that descriptors straddle the seam."""
-KNN = 4
-"""Neighbours asked of the matcher: the same track is described in several samples."""
 MAX_PAIRS_PER_SAMPLE = 3
 """Earlier frames a sample frame is verified against (those most of its matches point to)."""
 
@@ -156,7 +157,7 @@ def relink_tracks(tracks: Tracks, grey, params: LoopClosureParams | None = None,
     breaks = np.array(report["breaks"], np.int64)
     max_dist = params.max_distance if params.descriptor == "orb" else params.max_distance_sift
     store: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}   # frame → (tracks, obs, desc)
-    db_desc, db_frame = np.zeros((0, describe.width), describe.dtype), np.zeros(0, np.int64)
+    signatures: dict[int, np.ndarray] = {}
     loops = []
     for qi, f in enumerate(frames.tolist()):
         s = slice(starts[f], starts[f + 1])
@@ -165,8 +166,8 @@ def relink_tracks(tracks: Tracks, grey, params: LoopClosureParams | None = None,
             continue
         q_track = tracks.track[s][idx].astype(np.int64)
         q_obs = starts[f] + idx
-        for j in _candidate_frames(matcher, desc, db_desc, db_frame, f, _before_breaks(f, breaks, store), params,
-                                   max_dist):
+        signature = place_signature(grey[f])
+        for j in _candidate_frames(signature, signatures, f, _before_breaks(f, breaks, store), params):
             d_track, d_obs, d_desc = store[j]
             qa, da = _pair_matches(matcher, desc, d_desc, q_track, d_track, merges, params, max_dist)
             if len(qa) < params.min_inliers:
@@ -182,8 +183,7 @@ def relink_tracks(tracks: Tracks, grey, params: LoopClosureParams | None = None,
                 loops.append({"frame": int(f), "earlier_frame": int(j), "inliers": int(ok.sum()),
                               "tracks_merged": int(merged)})
         store[f] = (q_track, q_obs, desc)
-        db_desc = np.concatenate([db_desc, desc])
-        db_frame = np.concatenate([db_frame, np.full(len(desc), f, np.int64)])
+        signatures[f] = signature
         if progress is not None and qi % 10 == 0:
             from panocomp.engine.progress import report as progress_report
             progress_report(progress, qi, len(frames), "loop closure")
@@ -216,18 +216,23 @@ def _before_breaks(f: int, breaks: np.ndarray, store: dict) -> list[int]:
     return out
 
 
-def _candidate_frames(matcher, desc, db_desc, db_frame, f: int, after_break: list, params,
-                      max_distance: float) -> list[int]:
-    """Earlier sample frames that look most like frame f: each feature's nearest descriptors in
-    the whole database vote for the frames they were sampled in (the sample just before a break
-    always competes: the place is most likely the one tracking lost)."""
-    if len(db_desc) == 0:
-        return []
-    knn = matcher.knnMatch(desc, db_desc, k=min(KNN, len(db_desc)))
-    hits = [m.trainIdx for ms in knn for m in ms if m.distance <= max_distance]
-    votes = np.bincount(db_frame[hits], minlength=f) if hits else np.zeros(f, np.int64)
-    votes[max(0, f - params.sample_every):] = 0          # the previous sample: KLT's neighbourhood
-    order = [int(j) for j in np.argsort(-votes, kind="stable")[:MAX_PAIRS_PER_SAMPLE] if votes[j] > 0]
+def place_signature(img: np.ndarray) -> np.ndarray:
+    """A small yaw-invariant description of a frame: the magnitudes of the first harmonics of
+    each row of a 64×32 thumbnail (a turn of the camera only shifts the rows), normalised."""
+    th = cv2.resize(np.asarray(img), (64, 32), interpolation=cv2.INTER_AREA).astype(np.float64)[5:27]
+    mag = np.abs(np.fft.rfft(th - th.mean(axis=1, keepdims=True), axis=1))[:, 1:17]
+    v = mag.ravel()
+    return v / max(float(np.linalg.norm(v)), 1e-12)
+
+
+def _candidate_frames(signature: np.ndarray, earlier: dict, f: int, after_break: list, params) -> list[int]:
+    """Earlier sample frames that look most like frame f (place signatures; the previous sample
+    is KLT's neighbourhood), and the frames just before a break (the place tracking lost)."""
+    frames = [j for j in earlier if j < f - params.sample_every]
+    order = []
+    if frames:
+        sim = np.array([float(earlier[j] @ signature) for j in frames])
+        order = [frames[i] for i in np.argsort(-sim, kind="stable")[:MAX_PAIRS_PER_SAMPLE]]
     return order + [j for j in after_break if j not in order]
 
 
