@@ -65,11 +65,12 @@ POLE_LATITUDE_DEG = 60.0
 
 
 def keyframe_pair_points(grey, keyframes, rotations, centres, registered, small, features: int,
-                         downsample: int, win: int = 13, levels: int = 3, stride: int = 1,
-                         min_angle_deg: float = PAIR_MIN_ANGLE_DEG):
+                         downsample: int, win: int = 13, levels: int = 2, stride: int = 1,
+                         min_angle_deg: float = PAIR_MIN_ANGLE_DEG, pair_every: int = 2):
     """Structure-only points between consecutive keyframes: many corners of keyframe a found in
     keyframe b by KLT (starting from where the known rotation puts them, forward–backward
-    checked) and triangulated from the two known poses. Nothing here runs per frame.
+    checked) and triangulated from the two known poses, on every ``pair_every``-th pair.
+    Nothing here runs per frame.
 
     Returns points (K, 3) and their colours (K, 3) uint8 (``small``: the colour frames at
     1/``downsample`` of the working size)."""
@@ -83,6 +84,7 @@ def keyframe_pair_points(grey, keyframes, rotations, centres, registered, small,
     crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 0.01)
     r0, r1 = int(h * (0.5 - POLE_LATITUDE_DEG / 180.0)), int(h * (0.5 + POLE_LATITUDE_DEG / 180.0))
     pairs = list(zip(kf[:-stride], kf[stride:])) if len(kf) > stride else list(zip(kf[:-1], kf[1:]))
+    pairs = pairs[::pair_every]          # every other pair: half the cost, most of the coverage
     for a, b in pairs:
         if np.linalg.norm(centres[b] - centres[a]) <= 0:
             continue

@@ -17,7 +17,7 @@ def test_keyframe_pairs_add_points_on_the_surfaces():
     small = np.repeat(frames[:, ::4, ::4, None], 3, axis=3)
     kf = np.arange(0, n, 5)
     pts, col = keyframe_pair_points(frames, kf, rots, centres, np.ones(n, bool), small, 200, 4)
-    assert len(pts) > 1000 and col.shape == (len(pts), 3) and col.dtype == np.uint8
+    assert len(pts) > 800 and col.shape == (len(pts), 3) and col.dtype == np.uint8
     # on walls 3–4 m away, seen from 0.27 m apart at 512 px: a few cm (the structure of tracks
     # over many frames is finer; these are for the overlay, the ground plane and the probes)
     wall = np.abs(np.min(ROOM[None] - np.abs(pts), axis=1))   # distance to the nearest wall (m)
