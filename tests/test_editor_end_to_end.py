@@ -160,12 +160,13 @@ def position(doc, box) -> np.ndarray:
     return np.asarray(doc.object(box).position, np.float64)
 
 
-def undo_redo(qtbot, window, check_before, check_after) -> None:
-    """Ctrl+Z brings the state before back, Ctrl+Shift+Z the state after."""
+def undo_redo(qtbot, window, what: str, before, after) -> None:
+    """Ctrl+Z brings the state before ``what`` back (``before()`` holds), Ctrl+Shift+Z the state
+    after it."""
     qtbot.keyClick(window, Qt.Key_Z, Qt.ControlModifier)
-    check_before()
+    assert before(), f"Ctrl+Z did not undo {what}"
     qtbot.keyClick(window, Qt.Key_Z, Qt.ControlModifier | Qt.ShiftModifier)
-    check_after()
+    assert after(), f"Ctrl+Shift+Z did not redo {what}"
 
 
 # --- the test ------------------------------------------------------------------------------------
@@ -244,8 +245,8 @@ def test_a_user_session_from_a_new_video_to_an_export(qtbot, tmp_path, dialogs):
     assert doc.selection == (box,)
     wait_full_frame(qtbot, vp, frame)
     shoot(w, "03_dropped")
-    undo_redo(qtbot, w, lambda: doc.objects == [] or pytest.fail("undo left the box"),
-              lambda: np.allclose(position(doc, box), dropped) or pytest.fail("redo lost the box"))
+    undo_redo(qtbot, w, "the drop", lambda: doc.objects == [],
+              lambda: np.allclose(position(doc, box), dropped))
     doc.select([box])
 
     # the gizmo's x handle dragged: along x only, one undo step
@@ -263,8 +264,8 @@ def test_a_user_session_from_a_new_video_to_an_export(qtbot, tmp_path, dialogs):
     gizmoed = position(doc, box)
     assert stack.index() == steps + 1 and gizmoed[0] > dropped[0] + 0.05
     assert gizmoed[1] == dropped[1] and gizmoed[2] == dropped[2]
-    undo_redo(qtbot, w, lambda: np.allclose(position(doc, box), dropped) or pytest.fail("gizmo undo"),
-              lambda: np.allclose(position(doc, box), gizmoed) or pytest.fail("gizmo redo"))
+    undo_redo(qtbot, w, "the gizmo move", lambda: np.allclose(position(doc, box), dropped),
+              lambda: np.allclose(position(doc, box), gizmoed))
 
     # G, X, the mouse, a click: along x only, one undo step
     vp.setFocus()
@@ -280,16 +281,16 @@ def test_a_user_session_from_a_new_video_to_an_export(qtbot, tmp_path, dialogs):
     grabbed = position(doc, box)
     assert vp.modal is None and stack.index() == steps + 2
     assert grabbed[0] < gizmoed[0] - 0.05 and grabbed[1] == gizmoed[1] and grabbed[2] == gizmoed[2]
-    undo_redo(qtbot, w, lambda: np.allclose(position(doc, box), gizmoed) or pytest.fail("G X undo"),
-              lambda: np.allclose(position(doc, box), grabbed) or pytest.fail("G X redo"))
+    undo_redo(qtbot, w, "G X", lambda: np.allclose(position(doc, box), gizmoed),
+              lambda: np.allclose(position(doc, box), grabbed))
 
     # a keyframe here (I), then at the second frame a move keys itself
     vp.setFocus()
     qtbot.keyClick(vp, Qt.Key_I)
     obj = doc.object(box)
     assert [round(k.time * doc.fps) for k in obj.keyframes] == [KEYS[0]]
-    undo_redo(qtbot, w, lambda: doc.object(box).keyframes == [] or pytest.fail("key undo"),
-              lambda: len(doc.object(box).keyframes) == 1 or pytest.fail("key redo"))
+    undo_redo(qtbot, w, "the first keyframe", lambda: doc.object(box).keyframes == [],
+              lambda: len(doc.object(box).keyframes) == 1)
     bar = timeline.bar
     qtbot.mouseClick(bar, Qt.LeftButton, pos=QPoint(int(bar.x_of(KEYS[1])), bar.height() // 2))
     assert doc.frame == KEYS[1]
@@ -305,8 +306,8 @@ def test_a_user_session_from_a_new_video_to_an_export(qtbot, tmp_path, dialogs):
     assert [round(k.time * doc.fps) for k in keyed.keyframes] == list(KEYS)
     first, second = (np.asarray(k.position, np.float64) for k in keyed.keyframes)
     assert np.allclose(first, grabbed) and second[0] > grabbed[0] + 0.1 and second[2] == grabbed[2]
-    undo_redo(qtbot, w, lambda: len(doc.object(box).keyframes) == 1 or pytest.fail("2nd key undo"),
-              lambda: len(doc.object(box).keyframes) == 2 or pytest.fail("2nd key redo"))
+    undo_redo(qtbot, w, "the keyed move", lambda: len(doc.object(box).keyframes) == 1,
+              lambda: len(doc.object(box).keyframes) == 2)
     assert bar.keys == list(KEYS)                           # the timeline shows both keys
     shoot(w, "05_two_keyframes")
 
@@ -346,8 +347,8 @@ def test_a_user_session_from_a_new_video_to_an_export(qtbot, tmp_path, dialogs):
         assert np.linalg.norm(drawn[f] - expect) < 4.0, (f, drawn[f], expect)
     assert len(set(presented)) >= 4                          # frames came on screen while dragging
     assert np.linalg.norm(drawn[KEYS[1]] - drawn[KEYS[0]]) > 20          # it moved on screen
-    undo_redo(qtbot, w, lambda: doc.object(box).cast_shadows or pytest.fail("shadow undo"),
-              lambda: not doc.object(box).cast_shadows or pytest.fail("shadow redo"))
+    undo_redo(qtbot, w, "the shadow switched off", lambda: doc.object(box).cast_shadows,
+              lambda: not doc.object(box).cast_shadows)
     qtbot.keyClick(w, Qt.Key_Z, Qt.ControlModifier)        # the shadow back for the pictures
     assert doc.object(box).cast_shadows
     vp.set_overlay("grid", True)
