@@ -220,7 +220,7 @@ def write_json(name: str, payload: dict, merge: bool = False) -> Path:
 
 VARIANTS = {  # row-name suffix: TrackOptions changes (issue 18's additions against the defaults)
     "": {},
-    "before_issue18": {"loop": False, "keyframe_points": False},
+    "before_issue18": {"loop": False, "keyframe_points": False, "working_width": 512},
     "full_res": {"full_res": True},
 }
 
@@ -233,7 +233,7 @@ def cmd_run(args):
             label = f"{name}_{variant}" if variant else name
             print(f"panocomp on {seq.name} ({variant or 'defaults'}) …", flush=True)
             v = VARIANTS[variant]
-            rows[label] = run_ours(seq, seq / f"ours_{variant or 'default'}", loop=v.get("loop"),
+            rows[label] = run_ours(seq, seq / f"ours_{variant or 'default'}", v.get("working_width"), loop=v.get("loop"),
                                    keyframe_points=v.get("keyframe_points"), full_res=v.get("full_res"))
             print(json.dumps(rows[label], indent=1), flush=True)
             write_json(f"sfm_ours_{args.width}x{args.frames}.json", {"machine": machine(), "rows": dict(rows)},

@@ -15,10 +15,11 @@ from pydantic_core import PydanticCustomError
 from panocomp.engine.errors import InputError
 from panocomp.engine.schema import error_line
 
-DEFAULT_WORKING_WIDTH = 512
-"""Equirect width the track stage decodes and tracks at: the fastest point of the benchmark's
-Pareto front (bench/results/sfm.md) that keeps every row ≤ 1 mm, within 6× of decoding;
-768 halves the error at about twice the time."""
+DEFAULT_WORKING_WIDTH = 640
+"""Equirect width the track stage decodes and tracks at. Chosen by leave-one-seed-out over 20
+varied synthetic scenes (bench/sfm_seeds.py, bench/results/sfm.md, issue 18): 640 beat 512 (with
+800 or 1600 features) in 19 of 20 folds (held-out median 0.82 mm vs 0.94 mm at 512); on 1920×960
+footage it costs about 1.3× the time of 512."""
 
 
 class Parameters(BaseModel):
