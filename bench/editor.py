@@ -309,6 +309,16 @@ def child_stall(project: str, profile: str | None) -> None:
                 spans[label].append((time.monotonic(), time.monotonic() - t))
         setattr(cls, name, wrapper)
 
+    if os.environ.get("BENCH_QUEUED_PROGRESS"):        # the experiment: the bar repainted later, not at once
+        progress = tasks_panel.JobRow._progress
+
+        def queued(self, ev):
+            self.bar.setUpdatesEnabled(False)
+            try:
+                progress(self, ev)
+            finally:
+                self.bar.setUpdatesEnabled(True)
+        tasks_panel.JobRow._progress = queued
     timed(tasks_panel.JobRow, "handle", "job event")
     timed(viewport.Viewport, "paintGL", "viewport paint")
     app, w = _open_window(project)
