@@ -326,12 +326,10 @@ def test_a_user_session_from_a_new_video_to_an_export(qtbot, tmp_path, dialogs):
     vp.frame_presented.connect(presented.append)
     y_bar = bar.height() // 2
     qtbot.mousePress(bar, Qt.LeftButton, pos=QPoint(int(bar.x_of(KEYS[0])), y_bar))
-    for f in range(KEYS[0], KEYS[1] + 1):
+    for f in [*range(KEYS[0] + 1, KEYS[1] + 1), *range(KEYS[1] - 1, mid - 1, -1)]:   # there and back
         qtbot.mouseMove(bar, QPoint(int(bar.x_of(f)), y_bar))
-        qtbot.wait(15)
-    for f in range(KEYS[1], mid - 1, -1):
-        qtbot.mouseMove(bar, QPoint(int(bar.x_of(f)), y_bar))
-        qtbot.wait(15)
+        qtbot.waitUntil(lambda: presented[-1:] == [f], timeout=10000)       # each frame dragged over is shown
+        assert doc.frame == f
     qtbot.mouseRelease(bar, Qt.LeftButton, pos=QPoint(int(bar.x_of(mid)), y_bar))
     drawn = {}
     for f in (mid, KEYS[0], KEYS[1]):
@@ -345,7 +343,6 @@ def test_a_user_session_from_a_new_video_to_an_export(qtbot, tmp_path, dialogs):
         drawn[f] = eye.drawn_centre(f)
         expect = np.array(eye.pixel(box_middle(want, tall), f))
         assert np.linalg.norm(drawn[f] - expect) < 4.0, (f, drawn[f], expect)
-    assert len(set(presented)) >= 4                          # frames came on screen while dragging
     assert np.linalg.norm(drawn[KEYS[1]] - drawn[KEYS[0]]) > 20          # it moved on screen
     undo_redo(qtbot, w, "the shadow switched off", lambda: doc.object(box).cast_shadows,
               lambda: not doc.object(box).cast_shadows)
