@@ -1,6 +1,6 @@
 """HDR-recovery (ITM) benchmark: every method on every HDR map of ../shared/assets/hdr + synth maps.
 
-    python bench/lighting.py [--methods gamma,classical,learned,blend] [--no-synth] [--out bench/results]
+    python bench/lighting.py [--methods gamma,regions,classical,learned,blend] [--no-synth] [--out bench/results]
 
 For each ground-truth HDR map: an 8-bit LDR is made (auto exposure: median Rec.709 luminance → 0.18,
 clip at 1, sRGB OETF, round), each method recovers HDR from it, and lighting/hdr_metrics.py measures
@@ -11,7 +11,9 @@ from the LDR itself on the clear-sun maps and on 60 procedural hazy skies with a
 Time is per frame at 1024×512 (the map's own size), wall clock, this machine. The maps in
 tools/train_itm.py HOLDOUT and the synthetic maps (seeds not used in training) were never seen by the
 learned model; the headline medians are over the held-out real maps. Skips cleanly when the maps are
-absent. Results: bench/results/lighting.md and lighting.json.
+absent. Results: bench/results/lighting.md and lighting.json. Five held-out maps are few and
+alike: the evaluation over every real map, each scored by a choice made without it, is
+bench/itm_loo.py (bench/results/itm_loo.md).
 """
 from __future__ import annotations
 
@@ -247,7 +249,7 @@ def write_md(res: dict, path: Path) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--methods", default="gamma,classical,learned,blend")
+    ap.add_argument("--methods", default="gamma,regions,classical,learned,blend")
     ap.add_argument("--no-synth", action="store_true")
     ap.add_argument("--out", type=Path, default=RESULTS)
     args = ap.parse_args(argv)

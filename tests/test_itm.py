@@ -52,7 +52,7 @@ def test_classical_is_monotone_in_the_code():
 
 def test_methods_give_finite_nonnegative_hdr():
     ldr = _ldr(_scene())
-    for m in ("gamma", "classical", "auto"):
+    for m in ("gamma", "regions", "classical", "auto"):
         out = recover_hdr(ldr, m)
         assert out.shape == ldr.shape and out.dtype == np.float32
         assert np.all(np.isfinite(out)) and out.min() >= 0
@@ -172,7 +172,7 @@ def test_blend_is_the_geometric_mean_of_learned_and_classical():
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(arrays(np.uint8, st.tuples(st.integers(16, 24), st.integers(32, 48), st.just(3))),
-       st.sampled_from(["gamma", "classical", "learned", "blend", "auto"]))
+       st.sampled_from(["gamma", "regions", "classical", "learned", "blend", "auto"]))
 def test_recover_hdr_never_nan(img, method):
     if method in ("learned", "blend") and not model_available():
         method = "classical"
@@ -189,6 +189,69 @@ def test_recover_hdr_never_nan(img, method):
 def test_pathological_saturation_patterns(fill):
     img = np.full((16, 32, 3), fill, np.uint8)
     img[::2, ::3] = 255 - fill
-    for m in ("gamma", "classical", *(("learned", "blend") if model_available() else ())):
+    for m in ("gamma", "regions", "classical", *(("learned", "blend") if model_available() else ())):
         out = recover_hdr(img, m)
         assert np.all(np.isfinite(out)) and out.min() >= 0
+
+
+# --- regions (lighting/itm/expansion.py) -------------------------------------------------------
+
+def test_regions_is_the_inverse_response_where_nothing_clips():
+    """Never worse than doing nothing: no clipped pixel, no expansion (within 1 %: exactly)."""
+    from panocomp.lighting.itm.expansion import expand_regions
+
+    rng = np.random.default_rng(3)
+    ldr = np.clip(_ldr(_scene()) * 0.9, 0, 249).astype(np.uint8)        # up to code 249: no clip
+    ldr[10:20, 10:40] = rng.integers(230, 250, (10, 30, 3))             # nearly clipped, not clipped
+    out = recover_hdr(ldr, "regions")
+    np.testing.assert_allclose(out, inverse_gamma(ldr), rtol=0.01, atol=0)
+    assert np.array_equal(expand_regions(ldr), inverse_gamma(ldr))
+
+
+def test_regions_expands_only_clipped_pixels_and_compact_sources_most():
+    from panocomp.lighting.itm.expansion import expand_regions
+
+    ldr = _ldr(_scene())
+    out, lin = expand_regions(ldr), inverse_gamma(ldr)
+    clipped = ldr.max(-1) >= 250
+    assert np.array_equal(out[~clipped], lin[~clipped])
+    assert out.dtype == np.float32 and np.all(np.isfinite(out)) and out.min() >= 0
+    # the small white sun hides far more per pixel than the 3× window (same law, decided by size)
+    assert out[18:23, 58:63].mean() > 2 * out[52:68, 152:188].mean() > 2 * 1.0
+    # the expansion ramps up from the rim: deepest pixel of the sun brightest, rim near the clip
+    sun = out[..., 0][14:27, 54:67]
+    r, c = np.unravel_index(np.argmax(sun), sun.shape)
+    assert abs(r + 14 - 20) <= 1 and abs(c + 54 - 60) <= 1
+    assert out[20, 57, 0] < 0.5 * sun.max()
+
+
+def test_regions_caps_a_wide_clipped_sky():
+    """A broad sky just over the clip is no sun: its energy stays within Γ × the rest's."""
+    from panocomp.engine.geometry import row_solid_angles
+    from panocomp.lighting.itm.expansion import DEFAULT_PARAMS, expand_regions
+
+    h, w = 128, 256
+    hdr = np.full((h, w, 3), 0.2, np.float32)
+    hdr[: h // 3] = 1.3                                             # an overcast sky over the clip
+    ldr = _ldr(hdr)
+    out = expand_regions(ldr)
+    sa = row_solid_angles(w, h)[:, None]
+    y = out.mean(-1) * sa
+    sky = ldr.max(-1) >= 250
+    assert y[sky].sum() <= DEFAULT_PARAMS.energy_cap * y[~sky].sum() * 1.0001
+    assert np.all(np.isfinite(out)) and out[sky].max() < 1e3
+
+
+def test_region_depth_is_the_angle_to_the_unclipped_rim_across_the_seam():
+    from panocomp.lighting.itm.regions import find_regions
+
+    h, w = 64, 128
+    ldr = np.full((h, w, 3), 100, np.uint8)
+    ldr[28:36, -4:] = 255                                           # one blob across u = 0
+    ldr[28:36, :4] = 255
+    reg = find_regions(ldr, inverse_gamma(ldr))
+    assert reg.n == 1 and reg.white[1] == pytest.approx(1.0)
+    px = np.pi / h
+    assert reg.depth_max[1] == pytest.approx(3.5 * px, rel=0.15)     # 4 px from the rim, less ½
+    assert reg.depth[32, 0] == pytest.approx(reg.depth[32, -1], rel=1e-6)
+    assert reg.omega[1] == pytest.approx(64 * (2 * np.pi / w) * px, rel=0.02)

@@ -274,7 +274,8 @@ def register(sub) -> None:
     s.add_argument("out", metavar="OUT.exr")
     s.add_argument("--method", default="auto", choices=ITM_METHODS,
                    help="auto (default: what the benchmark chose, now blend), blend (learned × classical), "
-                        "learned, classical or gamma (inverse display curve only)")
+                        "regions (each clipped region's energy from its size and colour), learned, "
+                        "classical or gamma (inverse display curve only)")
     s.set_defaults(func=cmd_itm)
 
     s = sub.add_parser("settings", help="show or change a project's settings (probe segments, camera "
@@ -282,6 +283,7 @@ def register(sub) -> None:
     s.add_argument("project")
     s.add_argument("assignments", nargs="*", metavar="KEY=VALUE",
                    help="VALUE is JSON: probe_segments=6 camera_height_m=1.6 level=vertical_lines "
-                        "ground_selection=[3,17,42] 'lights=[{\"direction\":[0,1,1]}]'; KEY=null "
+                        "ground_selection=[3,17,42] 'lights=[{\"direction\":[0,1,1]}]' "
+                        "hdri=site.exr (your HDR panorama of the place: the probes' light); KEY=null "
                         "restores the default")
     s.set_defaults(func=cmd_settings)

@@ -10,7 +10,8 @@
 ``probes/``                  probes.json, probe_XX.exr, probe_XX_ggx.npz (lighting.probes)
 ``lights.json``              key light(s), levelled world: the user's (settings.lights) or those of
                              the shot (lighting.scene_lights)
-``report.json``              timings, sources, warnings, ``probes_key``
+``report.json``              timings, sources, warnings, ``probes_key``, ``hdri`` (settings.hdri:
+                             its rotation, exposure scales and alignment residual, else null)
 ===========================  =================================================================
 
 It needs the track entry (else: "run `panocomp process PROJECT` first"). An entry whose probes
@@ -31,12 +32,13 @@ from panocomp.engine.geometry import Trajectory, write_tum
 from panocomp.engine.io import read_mask, save_npz, write_json
 from panocomp.engine.progress import Progress, report
 
-from .stage_inputs import (LIGHT_STAGE, SCHEMA_VERSION, StageResult, check_video, light_key, mask_path,
-                           probe_nadir_deg, probes_key, project_cache)
+from .stage_inputs import (LIGHT_STAGE, SCHEMA_VERSION, StageResult, check_video, hdri_path, light_key,
+                           mask_path, probe_nadir_deg, probes_key, project_cache)
 from .track_stage import find_track_result, load_track_result, video_trajectory
 
 NOMINAL_CAMERA_HEIGHT_M = 1.6    # a hand-held or tripod 360° camera: the scale without camera_height_m
 NOMINAL_POINT_DISTANCE_M = 3.0   # without a floor either: a room's points are about 3 m away
+HDRI_WEAK_RESIDUAL = 0.5         # settings.hdri: 1 − edge correlation above this earns a warning
 
 
 def assumed_metres_per_unit(ground_doc: dict, points: np.ndarray, centres: np.ndarray,
@@ -152,6 +154,7 @@ def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress 
     mpu, scale, scale_warning = assumed_metres_per_unit(ground_doc, points, traj.centres, cams)
     warnings += [scale_warning] if scale_warning else []
     mask = mask_path(project)
+    hdri = hdri_path(project)
     probes_dir = out / "probes"
     reused = None if probes_key is None else reuse_probes(project_cache(project), probes_key, probes_dir)
     if reused is not None:
@@ -163,8 +166,18 @@ def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress 
                                   spacing=DEFAULT_SPACING_M / mpu if mpu else DEFAULT_SPACING_M,
                                   probe_width=settings.probe_width or DEFAULT_PROBE_WIDTH,
                                   user_mask=None if mask is None else read_mask(mask),
-                                  itm_method=settings.itm_method,
+                                  itm_method="gamma" if hdri else settings.itm_method,
                                   metres_per_unit=(mpu, scale) if mpu else None)
+        if hdri is not None:          # the user's HDRI replaces the recovered HDR of every probe
+            from panocomp.lighting.hdri_probes import replace_probe_maps
+
+            replace_probe_maps(video, probes_dir, hdri, probe_nadir_deg(project),
+                               None if mask is None else read_mask(mask))
+            probes_doc = load_probes(probes_dir)
+    hdri_report = probes_doc.get("hdri")
+    if hdri_report and hdri_report["residual"] > HDRI_WEAK_RESIDUAL:
+        warnings.append(f"the HDRI matches the video only loosely (alignment residual "
+                        f"{hdri_report['residual']:.2f}): check its rotation in the probes")
     timings["probes_s"] = time.perf_counter() - t
     report(progress, 3, 4, "key light")
 
@@ -186,7 +199,7 @@ def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress 
     timings["total_s"] = time.perf_counter() - t0
     rep = {"schema_version": SCHEMA_VERSION, "stage": LIGHT_STAGE, "frames": info.frame_count,
            "up_source": ground_doc["up_source"], "probes": len(probes_doc["probes"]),
-           "lights": len(lights), "lights_source": source, "itm": probes_doc["itm"],
+           "lights": len(lights), "lights_source": source, "itm": probes_doc["itm"], "hdri": hdri_report,
            "probes_key": probes_key, "probes_reused_from": None if reused is None else reused.name,
            "timings_s": {k: round(v, 3) for k, v in timings.items()}, "warnings": warnings}
     write_json(out / "report.json", rep)

@@ -55,6 +55,23 @@ def mask_path(project) -> Path | None:
     return p
 
 
+def hdri_path(project) -> Path | None:
+    """The user's HDR panorama (settings.hdri, relative to the project folder), or None."""
+    h = project.settings.hdri
+    if not h:
+        return None
+    p = project.resolve(str(h))
+    if not p.is_file():
+        raise InputError("HDRI not found (settings.hdri)", p)
+    return p
+
+
+def light_inputs(project) -> list[Path]:
+    """The files the light stage hashes: :func:`stage_inputs` and the HDRI when there is one."""
+    hdri = hdri_path(project)
+    return stage_inputs(project) + ([hdri] if hdri is not None else [])
+
+
 def stage_inputs(project) -> list[Path]:
     """The files both stages hash: the video, and the mask when there is one."""
     mask = mask_path(project)
@@ -96,6 +113,7 @@ def light_params(project) -> dict:
     from panocomp.lighting.probes import DEFAULT_PROBE_WIDTH
 
     s = project.settings
+    hdri = {"hdri": True} if hdri_path(project) is not None else {}    # absent: old keys stay valid
     return {"version": LIGHT_VERSION, "probe_segments": s.probe_segments,
             "camera_height_m": s.camera_height_m,
             "nadir_mask_deg": probe_nadir_deg(project),
@@ -107,7 +125,7 @@ def light_params(project) -> dict:
             "itm_method": s.itm_method,
             "level": s.level,
             "itm_resolved": resolve_auto() if s.itm_method == "auto" else s.itm_method,
-            "ggx": [DEFAULT_LEVELS, DEFAULT_BASE_WIDTH]}
+            "ggx": [DEFAULT_LEVELS, DEFAULT_BASE_WIDTH], **hdri}
 
 
 def track_key(project, progress=None) -> str:
@@ -116,7 +134,7 @@ def track_key(project, progress=None) -> str:
 
 
 def light_key(project, track: str, progress=None) -> str:
-    return project_cache(project).key(LIGHT_STAGE, light_params(project), stage_inputs(project),
+    return project_cache(project).key(LIGHT_STAGE, light_params(project), light_inputs(project),
                                       upstream=[track], progress=progress)
 
 
@@ -124,4 +142,4 @@ def probes_key(project, track: str) -> str:
     """What a light entry's probes depend on: its key's inputs less :data:`LIGHTS_ONLY`, so that
     placing or re-estimating lights reuses the probes (their inverse tone mapping is the slow part)."""
     params = {k: v for k, v in light_params(project).items() if k not in LIGHTS_ONLY}
-    return project_cache(project).key(PROBES, params, stage_inputs(project), upstream=[track])
+    return project_cache(project).key(PROBES, params, light_inputs(project), upstream=[track])

@@ -23,8 +23,9 @@ from ..geometry.rotations import quat_canonical
 
 SCHEMA_VERSION = 1
 ASSET_SUFFIXES = (".glb", ".gltf")
+HDRI_SUFFIXES = (".exr", ".hdr")
 MAX_LIGHTS = 8
-ItmMethod = Literal["auto", "blend", "learned", "classical", "gamma"]
+ItmMethod = Literal["auto", "regions", "blend", "learned", "classical", "gamma"]
 """HDR recovery of the probe frames (lighting.itm): auto = the benchmark's winner."""
 LevelMode = Literal["auto", "ground", "vertical_lines", "camera"]
 """Where the horizon comes from (lighting/levelling.py)."""
@@ -44,6 +45,12 @@ def _integral(v: Any) -> Any:
 def _nonempty(s: str) -> str:
     if not s.strip():
         raise ValueError("must not be empty")
+    return s
+
+
+def _hdr_file(s: str) -> str:
+    if not s.lower().endswith(HDRI_SUFFIXES):
+        raise ValueError(f"expected an HDR panorama ({' or '.join(HDRI_SUFFIXES)}), got {s!r}")
     return s
 
 
@@ -262,6 +269,7 @@ class Settings(Document):
     max_lights: Annotated[WholeNumber, Field(ge=1, le=MAX_LIGHTS)] = 1  # dominant lights estimated
     probe_width: Annotated[WholeNumber, Field(ge=64)] | None = None  # probe equirect width (1024)
     itm_method: ItmMethod = "auto"
+    hdri: Annotated[Name, AfterValidator(_hdr_file)] | None = None  # the place's HDR panorama: probe light
     level: LevelMode = "auto"
     export: ExportSettings = Field(default_factory=ExportSettings)
 

@@ -1,8 +1,9 @@
 """HDR recovery (inverse tone mapping) of 8-bit 360° frames: ``recover_hdr``, ``load_ldr``, ``itm_file``.
 
-Methods: ``gamma`` (inverse sRGB only), ``classical`` (classical.py: inverse sRGB + saturated-blob
-expansion), ``learned`` (learned.py: ONNX model), ``blend`` (the two blended, ``blend_itm``),
-``auto`` = ``AUTO_METHOD``, the benchmark winner.
+Methods: ``gamma`` (inverse sRGB only), ``regions`` (expansion.py: inverse sRGB + each clipped
+region's hidden energy from what the region is), ``classical`` (classical.py: inverse sRGB +
+saturated-blob expansion), ``learned`` (learned.py: ONNX model), ``blend`` (the two blended,
+``blend_itm``), ``auto`` = ``AUTO_METHOD``, the benchmark winner.
 Output is linear float32 RGB, scaled so that the LDR clip level is 1.0; always finite and ≥ 0.
 """
 from __future__ import annotations
@@ -29,6 +30,10 @@ BLEND_WEIGHT = 0.5
 # 0.88 / 1.10 / 1.25 / 1.44, shadow-share error 0.050 / 0.098 / 0.112 / 0.319, at 0.28 / 0.14 / 0.14
 # / 0.03 s per 1024×512 frame (on the two synthetic held-out rooms learned alone does better:
 # diffuse 0.144 and 0.171 against 0.225 and 0.297).
+# Leave one map out over all 15 real maps (bench/results/itm_loo.md, 2026-12-17, log-average auto
+# exposure): regions 0.263 diffuse / 0.150 shadow share (its parameters never chosen on the map
+# scored) against blend 0.247 / 0.043 on the five maps its model never saw (on those five regions
+# is 0.233 / 0.169): regions is not better at shadows, so blend stays the default.
 AUTO_METHOD = "blend"
 
 
@@ -67,6 +72,10 @@ def recover_hdr(ldr_uint8_rgb: np.ndarray, method: str = "auto") -> np.ndarray:
         from .classical import inverse_gamma
 
         out = inverse_gamma(ldr)
+    elif method == "regions":
+        from .expansion import expand_regions
+
+        out = expand_regions(ldr)
     elif method == "classical":
         from .classical import classical_itm
 
