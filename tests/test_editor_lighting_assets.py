@@ -136,6 +136,29 @@ def test_lighting_panel_handles_add_and_ground(qtbot, context, tmp_path):
     assert "Camera 1.50 m above the floor" in panel.ground_label.text()
 
 
+def test_lighting_panel_uses_the_users_hdri(qtbot, context, tmp_path, monkeypatch):
+    from panocomp.app.editor import lighting_panel
+    from panocomp.app.editor.lighting_panel import LightingPanel
+
+    hdri = context.document.project.root / "place.hdr"
+    cv2.imwrite(str(hdri), np.full((16, 32, 3), 0.5, np.float32))
+    panel = LightingPanel(context)
+    qtbot.addWidget(panel)
+    assert "recovered" in panel.hdri_label.text() and not panel.hdri_clear.isEnabled()
+    monkeypatch.setattr(lighting_panel, "ask_hdri_file", lambda parent, start="": "")
+    assert not panel.choose_hdri()                       # cancelled: nothing changes
+    monkeypatch.setattr(lighting_panel, "ask_hdri_file", lambda parent, start="": str(hdri))
+    assert panel.choose_hdri()
+    assert context.document.project.settings.hdri == "place.hdr"        # stored relative to the project
+    assert panel.hdri_label.text().startswith("place.hdr") and "Process" in panel.hdri_label.text()
+    monkeypatch.setattr(lighting_panel, "ask_hdri_file", lambda parent, start="": str(tmp_path / "x.png"))
+    with qtbot.waitSignal(context.error, timeout=1000) as said:
+        assert not panel.choose_hdri()                   # not an HDR file: refused with a message
+    assert "settings.hdri" in said.args[0]
+    context.undo_stack.undo()
+    assert context.document.project.settings.hdri is None and "recovered" in panel.hdri_label.text()
+
+
 # --------------------------------------------------------------------------------------------
 # thumbnails
 

@@ -1,10 +1,12 @@
 """The lighting panel: the shot's key lights (kind, direction, intensity, colour; add, remove, back to
-the estimated ones), the probe count and the ground plane (re-fitted from points picked in the
+the estimated ones), the probe count, the user's own HDRI in place of the recovered HDR, and the ground plane (re-fitted from points picked in the
 viewport). Every change is an undoable settings edit through the context; what the light stage
 would have to rebuild is said in a banner with a Process button (``process_requested``). The
 viewport draws a handle per light (:meth:`LightingPanel.light_handles`) and drags it through
 :meth:`LightingPanel.set_light_direction`."""
 from __future__ import annotations
+
+from pathlib import Path
 
 from PySide6.QtCore import Qt, Signal
 from PySide6.QtGui import QColor, QIcon, QPainter, QPixmap
@@ -19,7 +21,15 @@ from .document_binding import DocumentBinding
 KINDS = (("sun", "Sun (directional)"), ("lamp", "Lamp (point)"))
 STALE_TEXT = "Lighting out of date — Process to update"
 UNPROCESSED_TEXT = "No lighting yet — Process to estimate it"
-_RELEVANT = {"lights", "probe_segments", "ground_selection"}
+_RELEVANT = {"lights", "probe_segments", "ground_selection", "hdri"}
+HDRI_FILTER = "HDR panoramas (*.exr *.hdr)"
+
+
+def ask_hdri_file(parent: QWidget, start: str = "") -> str:
+    """The HDR panorama the user picks ('' when cancelled); tests replace it."""
+    from PySide6.QtWidgets import QFileDialog
+
+    return QFileDialog.getOpenFileName(parent, "Light the shot with an HDRI", start, HDRI_FILTER)[0]
 
 
 def _spin(lo: float, hi: float, decimals: int, suffix: str = "", wrap: bool = False) -> QDoubleSpinBox:
@@ -140,9 +150,22 @@ class LightingPanel(QWidget):
         self.probes.valueChanged.connect(self._probes_changed)
         self.probes_label = QLabel()
         self.probes_label.setStyleSheet("color: gray; font-style: italic;")
+        self.hdri_label = QLabel(objectName="lighting_hdri")
+        self.hdri_label.setWordWrap(True)
+        self.hdri_button = QPushButton("Use HDRI…", objectName="lighting_hdri_choose")
+        self.hdri_button.setToolTip("a real HDR panorama shot at the location replaces the HDR recovered "
+                                    "from the video; it is aligned to the video when Process runs")
+        self.hdri_button.clicked.connect(self.choose_hdri)
+        self.hdri_clear = QPushButton("Recover from video", objectName="lighting_hdri_clear")
+        self.hdri_clear.clicked.connect(lambda: self.set_hdri(None))
+        hdri_buttons = QHBoxLayout()
+        hdri_buttons.addWidget(self.hdri_button)
+        hdri_buttons.addWidget(self.hdri_clear)
         probes_form = QFormLayout(probes_box)
         probes_form.addRow("Along the path", self.probes)
         probes_form.addRow(self.probes_label)
+        probes_form.addRow("Light from", self.hdri_label)
+        probes_form.addRow(hdri_buttons)
 
         ground_box = QGroupBox("Ground plane")
         self.ground_label = QLabel(objectName="lighting_ground")
@@ -277,6 +300,23 @@ class LightingPanel(QWidget):
         self.probes_label.setText("" if built is None else f"{built} probe{'s' if built != 1 else ''} "
                                   f"in the {'current' if self.state.current else 'last'} lighting")
         self.probes_label.setVisible(built is not None)
+        self._show_hdri()
+
+    def _show_hdri(self) -> None:
+        doc = self.document
+        hdri = None if doc is None else doc.project.settings.hdri
+        text = "the video (HDR recovered by inverse tone mapping)" if hdri is None else Path(hdri).name
+        report = None
+        if hdri is not None and self.state and self.state.entry is not None and self.state.current:
+            from panocomp.app.pipeline.light_stage import read_report
+
+            report = read_report(self.state.entry).get("hdri")
+        if report:
+            text += f" — aligned, residual {report['residual']:.2f}"
+        elif hdri is not None:
+            text += " — aligned when Process runs"
+        self.hdri_label.setText(text)
+        self.hdri_clear.setEnabled(hdri is not None)
 
     def _show_ground(self) -> None:
         st, doc = self.state, self.document
@@ -331,6 +371,24 @@ class LightingPanel(QWidget):
         from panocomp.app.pipeline.edits import change_settings
 
         self.context.attempt(lambda: change_settings(doc, "Probe count", probe_segments=value or None))
+
+    def choose_hdri(self) -> bool:
+        doc = self.document
+        if doc is None:
+            return False
+        path = ask_hdri_file(self, str(doc.project.root))
+        return bool(path) and self.set_hdri(path)
+
+    def set_hdri(self, path) -> bool:
+        """Light the probes from the HDR panorama at ``path`` (None: from the video again)."""
+        doc = self.document
+        if doc is None:
+            return False
+        from panocomp.app.pipeline.edits import change_settings
+
+        stored = None if path is None else doc.project.store_path(path)
+        return self.context.attempt(lambda: change_settings(
+            doc, "Use HDRI" if path is not None else "Recover HDR from the video", hdri=stored))
 
     # -- public API (the viewport and the tests call these) -------------------------------------
 
