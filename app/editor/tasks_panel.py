@@ -164,7 +164,12 @@ class JobRow(QFrame):
             fraction = min((self._outer[0] + inner) / self._outer[1], 1.0)
         else:
             fraction = inner
+        # QProgressBar.setValue repaints at once, and in a window holding a QOpenGLWidget that
+        # recomposes the whole window per progress event (47 ms each here, bench/results/editor.md):
+        # with updates off around it, the repaint joins the next queued one
+        self.bar.setUpdatesEnabled(False)
         self.bar.setValue(int(round(1000 * fraction)))
+        self.bar.setUpdatesEnabled(True)
         self.status.setText(_what(ev))
         self.eta.setText(_eta_text(ev.eta_s))       # of this step (its name is in the status line)
         self.progressed.emit(fraction, self.status.text(), self.eta.text())
