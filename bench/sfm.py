@@ -134,7 +134,7 @@ def run_ours(seq: Path, out: Path, working_width=None, features=None, parallax=N
                 "reproj_median_px": report["reprojection_error_px"]["median"],
                 "points": report["points"], "loop_closure": {k: v for k, v in report.get("loop_closure", {}).items()
                                                              if k != "loop_closures"},
-                "breaks": report.get("breaks"),
+                "breaks": report.get("breaks"), "tracking_breaks": report.get("tracking_breaks"),
                 "working_size": list(size)})
     # the floor: merely decoding the same video, at its own size (what the target is stated against)
     res["ratio_to_decode"] = wall / res["decode_full_s"]
@@ -316,6 +316,38 @@ def plot_sweep(rows, path: Path):
     print(f"wrote {path}")
 
 
+def occluded_copy(seq: Path, out: Path, a: int, b: int) -> Path:
+    """``seq`` with frames [a, b) replaced by a hand over the lens (dark noise): a tracking break."""
+    from panocomp.engine.video import VideoReader, VideoWriter
+
+    if (out / "video.mp4").is_file():
+        return out
+    out.mkdir(parents=True, exist_ok=True)
+    shutil.copy(seq / "groundtruth.tum", out / "groundtruth.tum")
+    rng = np.random.default_rng(0)
+    with VideoReader(seq / "video.mp4") as reader, \
+            VideoWriter(out / "video.mp4", reader.width, reader.height, reader.fps, crf=16) as writer:
+        for i, frame in reader.frames():
+            writer.write((rng.random(frame.shape) * 40 + 20).astype(np.uint8) if a <= i < b else frame)
+    return out
+
+
+def cmd_break(args):
+    """A circle_jitter video with a 6-frame occlusion in the middle: before/after issue 18."""
+    seq = ensure_sequence(args.data, "circle_jitter", args.frames, args.width, args.seed)
+    a = args.frames * 5 // 12
+    occ = occluded_copy(seq, args.data / f"occluded_{seq.name}", a, a + 6)
+    rows = {}
+    for variant in ("", "before_issue18"):
+        v = VARIANTS[variant]
+        r = run_ours(occ, occ / f"ours_{variant or 'default'}", v.get("working_width"), loop=v.get("loop"),
+                     keyframe_points=v.get("keyframe_points"))
+        r["occluded_frames"] = [a, a + 6]
+        rows[variant or "defaults"] = r
+        print(json.dumps(r, indent=1), flush=True)
+    write_json(f"sfm_break_{args.width}x{args.frames}.json", {"machine": machine(), "rows": rows})
+
+
 REAL_CLIP = ROOT.parent / "shared" / "assets" / "video" / "alcatraz_walk_ricoh_640x322.mp4"
 
 
@@ -379,6 +411,14 @@ def _loop_cell(r) -> str:
     return f"{len(r.get('loop_closures', []))} ({lc['tracks_merged']} tracks merged)"
 
 
+def _reacquired_cell(r) -> str:
+    tb = r.get("tracking_breaks") or {}
+    rq = tb.get("reacquired") or []
+    if not rq:
+        return "none" if tb else "–"
+    return "; ".join(f"{x['tracks']} of {x['of']} in frame {x['frame']} (from {x['from_frame']})" for x in rq)
+
+
 def _breaks_cell(r) -> str:
     b = r.get("breaks")
     return "–" if not b else f"{len(b['joined'])} / {len(b['not_joined'])}"
@@ -433,6 +473,21 @@ def cmd_report(args):
     import sfm_seeds
 
     lines += sfm_seeds.markdown(RESULTS)
+    for f in sorted(RESULTS.glob("sfm_break_*.json")):
+        b = json.loads(f.read_text())
+        m = b["machine"]
+        lines += [f"## {f.stem}: a tracking break (frames {next(iter(b['rows'].values()))['occluded_frames']} "
+                  "covered by a hand: dark noise)", "",
+                  f"Machine: {m['cpu']}, {m['cores']} cores; date {m['date']}; command `{m['command']}`.", "",
+                  "| run | working size | mm (all frames) | ends / middle mm | registered | tracks re-acquired "
+                  "| breaks joined / not | points |",
+                  "|---|---|---|---|---|---|---|---|"]
+        for name, r in b["rows"].items():
+            lines.append(f"| {name} | {r['working_size'][0]}×{r['working_size'][1]} | {r['pos_mean_mm']:.3f} | "
+                         f"{r['ends_mm']:.3f} / {r['middle_mm']:.3f} | {r['registered']}/{r['frames']} | "
+                         f"{_reacquired_cell(r)} | {_breaks_cell(r)} | {r['points']} |")
+        lines += ["", "The occluded frames are unregistered and interpolated (counted in the error); before issue 18 "
+                  "the piece after the break was an unconnected reconstruction.", ""]
     real_file = RESULTS / "sfm_real_alcatraz.json"
     if real_file.is_file():
         real = json.loads(real_file.read_text())
@@ -458,7 +513,7 @@ def cmd_report(args):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("command", choices=["run", "colmap", "reeval-colmap", "sweep", "real", "report"])
+    ap.add_argument("command", choices=["run", "colmap", "reeval-colmap", "sweep", "real", "break", "report"])
     ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--width", type=int, default=1920)
     ap.add_argument("--seed", type=int, default=1)
@@ -475,7 +530,7 @@ def main():
                     help="real: with loop closure, re-acquisition and keyframe points off (before issue 18)")
     args = ap.parse_args()
     {"run": cmd_run, "colmap": cmd_colmap, "reeval-colmap": cmd_reeval_colmap, "sweep": cmd_sweep,
-     "real": cmd_real, "report": cmd_report}[args.command](args)
+     "real": cmd_real, "break": cmd_break, "report": cmd_report}[args.command](args)
 
 
 if __name__ == "__main__":

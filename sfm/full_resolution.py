@@ -158,7 +158,7 @@ def refine_full_resolution(tracks: Tracks, full: list, params: TrackingParams) -
     report["frames"] = len(frames)
     report["time_s"] = round(time.perf_counter() - t0, 4)
     out = Tracks(tracks.frame, tracks.track, u, v, tracks.width, tracks.height, tracks.n_frames, tracks.n_tracks,
-                 tracks.detected_frame)
+                 tracks.detected_frame, tracks.breaks)
     return out, report
 
 

@@ -195,7 +195,7 @@ def relink_tracks(tracks: Tracks, grey, params: LoopClosureParams | None = None,
         det = np.full(len(uniq), np.iinfo(np.int64).max)
         np.minimum.at(det, new_id, tracks.detected_frame.astype(np.int64))
         tracks = Tracks(tracks.frame, new_id[tracks.track], tracks.u, tracks.v, tracks.width, tracks.height,
-                        tracks.n_frames, len(uniq), det)
+                        tracks.n_frames, len(uniq), det, tracks.breaks)
     report["time_s"] = round(time.perf_counter() - t0, 4)
     return tracks, report
 

@@ -189,6 +189,10 @@ def track_video(video: str | os.PathLike, out_dir: str | os.PathLike, options: T
     rep["working_size"] = list(size)
     rep["tracking"] = tracks.stats()
     rep["loop_closure"] = loop_report
+    rep["tracking_breaks"] = tracks.breaks or {"cuts": [], "reacquired": []}
+    rep["tracking_breaks_note"] = ("cuts: frames where most tracks failed at once; reacquired: the features "
+                                   "live before a cut found again (sfm.reacquire), joining the pieces; "
+                                   "breaks: what the reconstruction joined or could not join")
     rep["full_resolution"] = full_report
     err = rep["reprojection_error_deg"]
     rep["reprojection_error_px"] = {k: (None if v is None else v * deg_to_px) for k, v in err.items()}

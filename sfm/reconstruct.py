@@ -10,6 +10,10 @@
    fixed structure (optionally a joint adjustment over every few frames).
 5. Tracks that drift (a feature sliding on its object) are cut into consistent pieces and the
    keyframe BA and second pass run again from the poses found, until little changes.
+6. Where tracking broke, a frame that shares re-identified tracks (sfm.reacquire, sfm.loop_closure)
+   with an earlier keyframe is placed from that keyframe: the pieces are one trajectory; a break
+   that nothing bridges is reported (``breaks.not_joined`` and a warning).
+7. Tracks left without a point are triangulated from every frame's final pose (sfm.densify).
 """
 from __future__ import annotations
 

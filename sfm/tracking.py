@@ -467,8 +467,10 @@ class _Tracker:
         new_id = np.cumsum(keep_track) - 1
         sel = keep_track[tid]
         det_frame = np.concatenate(self.detected_frame)
-        return Tracks(frame[sel], new_id[tid[sel]], u[sel], v[sel], self.w, self.h, self.n_frames,
-                      int(keep_track.sum()), det_frame[keep_track])
+        out = Tracks(frame[sel], new_id[tid[sel]], u[sel], v[sel], self.w, self.h, self.n_frames,
+                     int(keep_track.sum()), det_frame[keep_track])
+        out.breaks = {"cuts": sorted(self.cuts), "reacquired": self.reacquirer.revived}
+        return out
 
 
 def track_frames(frames, params: TrackingParams | None = None, mask=None,

@@ -43,6 +43,9 @@ class Tracks:
     n_frames: int
     n_tracks: int
     detected_frame: np.ndarray | None = None
+    breaks: dict | None = None
+    """What the tracker did at cuts (not saved): ``{"cuts": [frames], "reacquired": [{"frame",
+    "from_frame", "tracks", "of"}]}`` (sfm.reacquire); None when not tracked here."""
 
     def __post_init__(self) -> None:
         self.frame, self.track = _i32(self.frame), _i32(self.track)

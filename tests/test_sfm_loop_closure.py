@@ -38,6 +38,7 @@ def test_tracks_are_reacquired_after_an_occlusion():
     ref[tr[::-1]] = wb[::-1]                      # each track's first observation
     err_px = angular_distance(wb, ref[tr]) * W / (2 * np.pi)
     assert np.percentile(err_px, 95) < 1.0
+    assert tracks.breaks["reacquired"] and tracks.breaks["reacquired"][0]["from_frame"] == 13
     off = track_frames(frames, TrackingParams(reacquire=False))
     assert not np.any((off.first_frames() < 14) & (off.last_frames() >= 18))
 
