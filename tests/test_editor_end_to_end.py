@@ -3,11 +3,15 @@ project from a `panocomp synth` video, Process from the tasks panel, a glTF drop
 moved with the gizmo and with G + X, keyed at two frames and scrubbed between them (where the box is
 drawn is checked against engine.geometry's projection of the interpolated position, never the
 renderer), every step undone and redone, saved, closed, reopened the same, and a range exported
-and read back. Screenshots of the main states go to bench/results/editor/ (look at them)."""
+and read back. Screenshots of the main states go to $PANOCOMP_SCREENSHOTS when it is set (the
+committed ones: PANOCOMP_SCREENSHOTS=bench/results/editor), else to the test's temporary folder;
+look at them."""
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -32,7 +36,7 @@ from scene_inputs import write_box_gltf  # noqa: E402
 
 pytestmark = gl
 ROOT = Path(__file__).resolve().parents[1]
-SHOTS = ROOT / "bench" / "results" / "editor"
+SHOTS = Path(os.environ["PANOCOMP_SCREENSHOTS"]) if os.environ.get("PANOCOMP_SCREENSHOTS") else None
 WINDOW = (1280, 800)
 BOX = (0.12, 0.3)      # half width and height of the box, in camera heights (SfM's scale varies)
 KEYS = (4, 12)         # the two keyframes' frames
@@ -84,10 +88,11 @@ def settle():
 
 
 def shoot(window, name: str) -> Path:
-    """The window as on screen (the GL viewport included), under bench/results/editor/."""
+    """The window as on screen (the GL viewport included), into SHOTS or the temporary folder."""
     settle()
-    SHOTS.mkdir(parents=True, exist_ok=True)
-    path = SHOTS / f"{name}.png"
+    folder = SHOTS or Path(tempfile.gettempdir()) / "panocomp-editor-shots"
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"{name}.png"
     assert window.screen().grabWindow(window.winId()).save(str(path))
     return path
 
