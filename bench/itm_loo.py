@@ -4,8 +4,8 @@
 
 For each real HDR map an 8-bit LDR is made as a camera would (auto exposure: the log-average
 luminance → 0.18, the protocol of issue 17; and the median → 0.18, bench/lighting.py's), clipped
-at 1, sRGB, 8 bit. The ``regions`` method (lighting/itm/expansion.py) has five numbers and one
-switch (``GRID``); for each map M they are chosen on the *other* real maps (both exposures) and
+at 1, sRGB, 8 bit. The ``regions`` method (lighting/itm/expansion.py) has five numbers, one
+switch and the glare model's slope and core (``GRID``; ``--glare-slopes 3`` forces the glare model on); for each map M they are chosen on the *other* real maps (both exposures) and
 ``--procedural`` maps of tools/procedural_env.py (which train, never score), by
 
     median diffuse si-RMSE + median shadow-share error + mean max(0, diffuse − gamma's − 0.02)
@@ -50,7 +50,7 @@ EXPOSURES = ("logavg", "median")          # the first is scored in the headline
 SUN_SCENES = {"sky.hdr", "immenstadter_horn_1k.hdr", "kiara_1_dawn_1k.hdr"}
 GRID = {"log_ratio": (2.0, 2.5, 3.0, 3.5, 4.0), "size_exponent": (0.25, 0.5), "colour_weight": (1.0, 2.0, 4.0),
         "energy_cap": (3.0, 5.0, float("inf")), "source_deg": (2.0, 6.0, 20.0, float("inf")),
-        "glare_exponent": (0.0,), "per_channel": (False,)}
+        "glare_exponent": (0.0,), "per_channel": (False,), "glare_slope": (0.0, 2.5, 3.0), "core_deg": (0.27,)}
 PROCEDURAL_SEEDS = 7000                    # tools/procedural_env.py; the trainer's seeds are < 5000
 LOW_WIDTH = 128                            # the sphere renders' map width (hdr_metrics default)
 SHARE_CANDIDATES = 6000
@@ -95,7 +95,7 @@ class FastMap:
         self.name, self.exposure = name, exposure
         h, w = ldr.shape[:2]
         lin = linearise(ldr).astype(np.float64)
-        regions = find_regions(ldr, lin)
+        regions = find_regions(ldr, lin, glare=True)
         self.regions = regions
         sa = np.broadcast_to(row_solid_angles(w, h)[:, None], (h, w))
         y = lin @ LUMA
@@ -138,10 +138,10 @@ class FastMap:
         self.big = np.flatnonzero(big)
         self.kd_t, self.kg_t = kd[:, touched].astype(np.float64), kg[:, touched].astype(np.float64)
         self.terms = {}
-        for p in GRID["source_deg"]:
-            for pc in GRID["per_channel"]:
-                _, _, weight, norm, _ = expansion_terms(ldr, ExpansionParams(source_deg=p, per_channel=pc),
-                                                        regions)
+        for p, pc, gs, cd in itertools.product(GRID["source_deg"], GRID["per_channel"], GRID["glare_slope"],
+                                               GRID["core_deg"]):
+                _, _, weight, norm, _ = expansion_terms(
+                    ldr, ExpansionParams(source_deg=p, per_channel=pc, glare_slope=gs, core_deg=cd), regions)
                 pat = lin[mask] * weight[mask] / np.where(norm[lab] > 0, norm[lab], 1.0)[:, None]
                 val = pat * (sa[mask] / cell_sa)[:, None]     # low-resolution radiance per unit excess
                 big_d = np.zeros((len(self.big), kd.shape[0], 3))
@@ -155,7 +155,7 @@ class FastMap:
                 yu = (pat @ LUMA)[up]
                 ymat = sp.csr_matrix((yu, (np.arange(len(yu)) + n_un, lab[up])), shape=(len(cand), n))
                 dtot = np.bincount(lab[up], yu * wc[pix[up]], n)
-                self.terms[(p, pc)] = (big_d, big_g, small_mats, ymat, dtot)
+                self.terms[(p, pc, gs, cd)] = (big_d, big_g, small_mats, ymat, dtot)
 
     def errors(self, params) -> tuple[float, float, float]:
         from panocomp.lighting.hdr_metrics import si_rmse
@@ -164,7 +164,8 @@ class FastMap:
         ratio = region_ratios(self.regions, self.unclipped, params)
         c = (ratio - 1.0) * self.regions.clip_energy
         c[0] = 0.0
-        big_d, big_g, small_mats, ymat, dtot = self.terms[(params.source_deg, params.per_channel)]
+        big_d, big_g, small_mats, ymat, dtot = self.terms[(params.source_deg, params.per_channel,
+                                                     params.glare_slope, params.core_deg)]
         cb = c[self.big]
         extra = np.stack([m @ c for m in small_mats], axis=-1)
         de = self.base_d + np.tensordot(cb, big_d, 1) + self.kd_t @ extra
@@ -294,7 +295,8 @@ def ExpansionParamsGamma():
     from panocomp.lighting.itm.expansion import ExpansionParams
 
     return ExpansionParams(log_ratio=-50.0, size_exponent=0.0, colour_weight=0.0, energy_cap=0.0,
-                           source_deg=GRID["source_deg"][0], per_channel=GRID["per_channel"][0])
+                           source_deg=GRID["source_deg"][0], per_channel=GRID["per_channel"][0],
+                           glare_slope=GRID["glare_slope"][0], core_deg=GRID["core_deg"][0])
 
 
 def summarise(rows: list[dict], holdout: list[str]) -> dict:
@@ -358,11 +360,11 @@ def write_md(res: dict, path: Path) -> None:
         lines.append(f"| {r['map']} | {r['exposure']} | {r['method']}{star} | {r['diffuse_si_rmse']:.3f} | "
                      f"{r['glossy_si_rmse']:.3f} | {r['shadow_share_gt']:.3f} | {r['shadow_share_est']:.3f} | "
                      f"{r['shadow_share_error']:.3f} | {sun} |")
-    lines += ["", "## Parameters chosen per held-out map", "", "| map | a | k | β | Γ | τ (°) | g | per channel |",
-              "|---|---|---|---|---|---|---|---|"]
+    lines += ["", "## Parameters chosen per held-out map", "", "| map | a | k | β | Γ | τ (°) | g | per channel | glare p | θ_c (°) |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
     for name, p in res["chosen_per_fold"].items():
         lines.append(f"| {name} | {p['a']} | {p['k']} | {p['beta']} | {p['gamma_cap']} | {p['tau_deg']} | {p['g']} "
-                     f"| {p['per_channel']} |")
+                     f"| {p['per_channel']} | {p.get('p', 0.0)} | {p.get('core_deg', '')} |")
     path.write_text("\n".join(lines) + "\n")
 
 
@@ -372,7 +374,11 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=RESULTS)
     ap.add_argument("--resummarise", action="store_true",
                     help="recompute the summary and the markdown from the rows of OUT/itm_loo.json")
+    ap.add_argument("--glare-slopes", type=float, nargs="+", default=None,
+                    help="replace the grid's glare slopes p (e.g. 3 alone: the glare model forced on)")
     args = ap.parse_args(argv)
+    if args.glare_slopes:
+        GRID["glare_slope"] = tuple(args.glare_slopes)
     if args.resummarise:
         res = json.loads((args.out / "itm_loo.json").read_text())
         res["summary"] = summarise(res["rows"], res["holdout_of_learned"])

@@ -255,3 +255,67 @@ def test_region_depth_is_the_angle_to_the_unclipped_rim_across_the_seam():
     assert reg.depth_max[1] == pytest.approx(3.5 * px, rel=0.15)     # 4 px from the rim, less ½
     assert reg.depth[32, 0] == pytest.approx(reg.depth[32, -1], rel=1e-6)
     assert reg.omega[1] == pytest.approx(64 * (2 * np.pi / w) * px, rel=0.02)
+
+
+def _glare_scene(w=256, p=3.0, core_deg=3.0, amp=2.0):
+    """A grey sky and a source at (row h/3, col w/3) whose radiance falls off as
+    amp · (max(θ, θ_c) / 10°)^−p — a compact source in its own radial glare; its bearing."""
+    from panocomp.engine.geometry import pixel_grid_bearings
+
+    h = w // 2
+    dirs = pixel_grid_bearings(w, h)
+    c = dirs[h // 3, w // 3]
+    th = np.arccos(np.clip(dirs @ c, -1, 1))
+    prof = amp * (np.maximum(th, np.deg2rad(core_deg)) / np.deg2rad(10.0)) ** -p
+    hdr = (0.05 + prof)[..., None] * np.ones(3)
+    return hdr.astype(np.float32), c
+
+
+def test_glare_fit_finds_a_radial_falloff_around_a_source_and_none_around_a_sky():
+    from panocomp.lighting.itm.regions import find_regions
+
+    hdr, c = _glare_scene()
+    ldr = _ldr(hdr)
+    reg = find_regions(ldr, inverse_gamma(ldr), glare=True)
+    assert reg.n == 1
+    assert np.degrees(np.arccos(np.clip(reg.centre[1] @ c, -1, 1))) < 1.5      # within a pixel or two
+    assert reg.ring_q[1] > 0.9                                                   # the ring falls off radially
+    flat = np.full((128, 256, 3), 0.2, np.float32)
+    flat[:40] = 1.5                                                              # a broad clipped sky
+    ldr2 = _ldr(flat)
+    reg2 = find_regions(ldr2, inverse_gamma(ldr2), glare=True)
+    assert reg2.n == 1 and reg2.ring_q[1] < 0.1
+
+
+def test_glare_ratio_recovers_the_clipped_energy_of_a_matching_profile():
+    from panocomp.engine.geometry import row_solid_angles
+    from panocomp.lighting.itm.expansion import ExpansionParams, glare_ratio
+    from panocomp.lighting.itm.regions import find_regions
+
+    hdr, _ = _glare_scene()
+    ldr = _ldr(hdr)
+    reg = find_regions(ldr, inverse_gamma(ldr), glare=True)
+    sa = row_solid_angles(256, 128)[:, None]
+    m = reg.labels == 1
+    true_ratio = float((hdr.mean(-1) * sa)[m].sum()) / reg.clip_energy[1]
+    est = glare_ratio(reg, ExpansionParams(glare_slope=3.0, core_deg=3.0))[1]
+    assert true_ratio > 5 and 0.5 < est / true_ratio < 2.0
+    # a shallower assumed slope extrapolates less energy
+    assert glare_ratio(reg, ExpansionParams(glare_slope=2.0, core_deg=3.0))[1] < est
+
+
+def test_regions_with_the_glare_model_puts_the_energy_at_the_fitted_centre():
+    from panocomp.engine.geometry import pixel_grid_bearings
+    from panocomp.lighting.itm.expansion import ExpansionParams, expand_regions
+
+    hdr, c = _glare_scene()
+    ldr = _ldr(hdr)
+    out = expand_regions(ldr, ExpansionParams(glare_slope=3.0, core_deg=3.0, energy_cap=float("inf")))
+    lin = inverse_gamma(ldr)
+    clipped = ldr.max(-1) >= 250
+    assert np.array_equal(out[~clipped], lin[~clipped]) and np.all(np.isfinite(out))
+    y = out.mean(-1)
+    peak = pixel_grid_bearings(256, 128)[np.unravel_index(np.argmax(y), y.shape)]
+    assert np.degrees(np.arccos(np.clip(peak @ c, -1, 1))) < 1.5
+    # off by default: the defaults' output is unchanged by the fit
+    assert np.array_equal(expand_regions(ldr), expand_regions(ldr, ExpansionParams(glare_slope=0.0)))

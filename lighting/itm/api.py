@@ -33,7 +33,9 @@ BLEND_WEIGHT = 0.5
 # Leave one map out over all 15 real maps (bench/results/itm_loo.md, 2026-12-17, log-average auto
 # exposure): regions 0.263 diffuse / 0.150 shadow share (its parameters never chosen on the map
 # scored) against blend 0.247 / 0.043 on the five maps its model never saw (on those five regions
-# is 0.233 / 0.169): regions is not better at shadows, so blend stays the default.
+# is 0.233 / 0.169): regions is not better at shadows, so blend stays the default. Its glare model
+# (a region's energy extrapolated from the unclipped ring around it, expansion.py item 4) was chosen
+# in 0 of 15 folds; forced on it scores 0.331 / 0.163 — not kept.
 AUTO_METHOD = "blend"
 
 

@@ -11,6 +11,13 @@ across the seam and the poles (lighting.sphere). For each region:
   clip in all channels — the sun, a lamp — rather than a coloured sky or wall over it in one);
 - ``clip_energy``: ∫ Y dω of its inverse-response (clipped) luminance.
 
+- the glare around it (``glare_fit``): the region's centre (its deepest pixel) and a line fitted
+  to log Y against log θ on the unclipped ring ``δ_max < θ < RING_FACTOR · δ_max + RING_DEG``
+  around that centre (solid-angle weighted): ``ring_x``, ``ring_y`` the ring's mean log θ and
+  log Y (a profile ``C θ^−p`` of any fixed slope p passes through them), ``ring_q`` the fit's R²
+  (0 where the ring does not fall off away from the centre): how radial the surroundings are —
+  high for a compact source in its own glare, low for a broad sky or wall.
+
 These are what the expansion (expansion.py) decides a region's radiance from. (The brightness of
 the unclipped ring around a region, a sign of glare, was measured too while developing them: it
 told the real maps' sources apart no better than size and colour, and was left out.) The depth of a frame
@@ -28,6 +35,9 @@ from panocomp.engine.geometry import pixel_grid_bearings, row_solid_angles
 CLIP_CODE = 250
 WHITE_CODE = 250
 WORK_WIDTH = 1024
+RING_FACTOR = 3.0            # the glare ring reaches RING_FACTOR · δ_max + RING_DEG from the centre
+RING_DEG = 2.0
+RING_MIN_PX = 8              # fewer unclipped ring pixels: no fit (ring_q = 0)
 COARSE_WIDTH = 256           # the depth deeper than FINE_PX pixels of this grid comes from it
 FINE_PX = 4
 
@@ -40,6 +50,10 @@ class ClippedRegions:
     depth_max: np.ndarray     # (n + 1,) rad
     white: np.ndarray         # (n + 1,) share of the region's solid angle that clips in every channel
     clip_energy: np.ndarray   # (n + 1,) ∫ Y_lin dω over the region
+    centre: np.ndarray | None = None   # (n + 1, 3) unit bearing of each region's deepest pixel
+    ring_x: np.ndarray | None = None   # (n + 1,) mean log θ (rad) of the unclipped ring
+    ring_y: np.ndarray | None = None   # (n + 1,) mean log Y there
+    ring_q: np.ndarray | None = None   # (n + 1,) R² of log Y ~ log θ there, 0 without a falloff
 
     @property
     def n(self) -> int:
@@ -97,8 +111,9 @@ def _tree_depth(clipped: np.ndarray, bound: float) -> np.ndarray:
     return out
 
 
-def find_regions(ldr: np.ndarray, lin: np.ndarray) -> ClippedRegions:
-    """The clipped regions of ``ldr`` (uint8 RGB) with ``lin`` its inverse-response image."""
+def find_regions(ldr: np.ndarray, lin: np.ndarray, glare: bool = False) -> ClippedRegions:
+    """The clipped regions of ``ldr`` (uint8 RGB) with ``lin`` its inverse-response image
+    (``glare``: with the glare ring fitted, :func:`glare_fit`)."""
     import cv2
 
     from panocomp.lighting.sphere import sphere_components
@@ -128,4 +143,57 @@ def find_regions(ldr: np.ndarray, lin: np.ndarray) -> ClippedRegions:
         depth = np.where(clipped, np.maximum(depth.astype(np.float64), 0.25 * np.pi / h), 0.0)
     depth_max = np.zeros(n + 1)
     np.maximum.at(depth_max, flat, depth.ravel())
-    return ClippedRegions(labels, depth, omega, depth_max, white, clip_energy)
+    regions = ClippedRegions(labels, depth, omega, depth_max, white, clip_energy)
+    return glare_fit(regions, lin) if glare else regions
+
+
+def glare_fit(regions: ClippedRegions, lin: np.ndarray) -> ClippedRegions:
+    """``regions`` with ``centre``, ``ring_x``, ``ring_y``, ``ring_q`` filled in (see the module
+    docstring): one k-d tree of the unclipped pixels' bearings, one ball query per region."""
+    from scipy.spatial import cKDTree
+
+    h, w = regions.labels.shape
+    n = regions.n
+    dirs = pixel_grid_bearings(w, h).reshape(-1, 3)
+    sa = np.broadcast_to(row_solid_angles(w, h)[:, None], (h, w)).ravel()
+    lab = regions.labels.ravel()
+    logy = np.log(np.maximum(np.asarray(lin, np.float64) @ LUMA, 1e-4)).ravel()
+    deep = np.full(n + 1, -1.0)
+    arg = np.zeros(n + 1, np.int64)
+    order = np.lexsort((regions.depth.ravel(), lab))          # the last pixel of each label is its deepest
+    last = np.r_[np.flatnonzero(np.diff(lab[order])), len(order) - 1]
+    arg[lab[order[last]]] = order[last]
+    deep[lab[order[last]]] = regions.depth.ravel()[order[last]]
+    centre = dirs[arg]
+    rx, ry, rq = np.zeros(n + 1), np.zeros(n + 1), np.zeros(n + 1)
+    un = np.flatnonzero(lab == 0)
+    if n == 0 or len(un) < RING_MIN_PX:
+        return _with_ring(regions, centre, rx, ry, rq)
+    tree = cKDTree(dirs[un])
+    outer = RING_FACTOR * regions.depth_max + np.deg2rad(RING_DEG)
+    chord = 2.0 * np.sin(np.minimum(outer, np.pi) / 2.0)
+    balls = tree.query_ball_point(centre[1:], chord[1:])
+    half_px = 0.5 * np.pi / h
+    for b, idx in enumerate(balls, start=1):
+        if len(idx) < RING_MIN_PX:
+            continue
+        px = un[np.asarray(idx)]
+        th = np.arccos(np.clip(dirs[px] @ centre[b], -1.0, 1.0))
+        keep = th > regions.depth_max[b] + half_px
+        if keep.sum() < RING_MIN_PX:
+            continue
+        x, y, wt = np.log(th[keep]), logy[px[keep]], sa[px[keep]]
+        wt = wt / wt.sum()
+        mx, my = float(wt @ x), float(wt @ y)
+        vx, vy = float(wt @ (x - mx) ** 2), float(wt @ (y - my) ** 2)
+        rx[b], ry[b] = mx, my
+        if vx > 0 and vy > 0:
+            cov = float(wt @ ((x - mx) * (y - my)))
+            rq[b] = cov * cov / (vx * vy) if cov < 0 else 0.0     # R² of a falling line, else 0
+    return _with_ring(regions, centre, rx, ry, rq)
+
+
+def _with_ring(regions, centre, rx, ry, rq) -> ClippedRegions:
+    from dataclasses import replace
+
+    return replace(regions, centre=centre, ring_x=rx, ring_y=ry, ring_q=rq)
