@@ -86,7 +86,7 @@ def _floor(video: Path, size=None) -> float:
 
 def run_ours(seq: Path, out: Path, working_width=None, features=None, parallax=None, dense=None,
              reuse: bool = False, loop: bool | None = None, keyframe_points: bool | None = None,
-             full_res: bool | None = None) -> dict:
+             full_res: bool | None = None, split_rounds: int | None = None) -> dict:
     """Track ``seq``'s video into ``out`` and score it; ``reuse``: score a finished earlier run
     in ``out`` (its report's own wall time) instead of running again."""
     from panocomp.sfm.pipeline import TrackOptions, track_video, working_size
@@ -108,6 +108,8 @@ def run_ours(seq: Path, out: Path, working_width=None, features=None, parallax=N
         opts.sfm.keyframe_points = keyframe_points
     if full_res is not None:
         opts.tracking.full_res = full_res
+    if split_rounds is not None:
+        opts.sfm.bundle.split_rounds = split_rounds
     video = seq / "video.mp4"
     info = probe_video(video)
     if reuse and (out / "report.json").is_file():
@@ -220,7 +222,7 @@ def write_json(name: str, payload: dict, merge: bool = False) -> Path:
 
 VARIANTS = {  # row-name suffix: TrackOptions changes (issue 18's additions against the defaults)
     "": {},
-    "before_issue18": {"loop": False, "keyframe_points": False, "working_width": 512},
+    "before_issue18": {"loop": False, "keyframe_points": False, "working_width": 512, "split_rounds": 3},
     "full_res": {"full_res": True},
 }
 
@@ -234,7 +236,8 @@ def cmd_run(args):
             print(f"panocomp on {seq.name} ({variant or 'defaults'}) …", flush=True)
             v = VARIANTS[variant]
             rows[label] = run_ours(seq, seq / f"ours_{variant or 'default'}", v.get("working_width"), loop=v.get("loop"),
-                                   keyframe_points=v.get("keyframe_points"), full_res=v.get("full_res"))
+                                   keyframe_points=v.get("keyframe_points"), full_res=v.get("full_res"),
+                                   split_rounds=v.get("split_rounds"))
             print(json.dumps(rows[label], indent=1), flush=True)
             write_json(f"sfm_ours_{args.width}x{args.frames}.json", {"machine": machine(), "rows": dict(rows)},
                        merge=True)
@@ -341,7 +344,7 @@ def cmd_break(args):
     for variant in ("", "before_issue18"):
         v = VARIANTS[variant]
         r = run_ours(occ, occ / f"ours_{variant or 'default'}", v.get("working_width"), loop=v.get("loop"),
-                     keyframe_points=v.get("keyframe_points"))
+                     keyframe_points=v.get("keyframe_points"), split_rounds=v.get("split_rounds"))
         r["occluded_frames"] = [a, a + 6]
         rows[variant or "defaults"] = r
         print(json.dumps(r, indent=1), flush=True)
@@ -369,6 +372,7 @@ def cmd_real(args):
             opts.sfm.loop.enabled = False
             opts.tracking.reacquire = False
             opts.sfm.keyframe_points = False
+            opts.sfm.bundle.split_rounds = 3
             label += "_before_issue18"
         out = args.data / "real" / label
         t = time.perf_counter()

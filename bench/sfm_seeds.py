@@ -29,13 +29,15 @@ from common import SHARED_TUM, machine  # noqa: E402
 
 RESULTS = ROOT / "bench" / "results"
 PATH_CYCLE = ["circle_jitter", "line_jitter", "tum", "circle", "tumble"]
-CONFIGS = {  # name: (working width, features at 1024 px, keyframe parallax °, loop closure)
+CONFIGS = {  # name: (working width, features at 1024 px, keyframe parallax °, loop closure[, split rounds])
     "w512_f800": (512, 800, 2.5, True),
     "w512_f800_noloop": (512, 800, 2.5, False),
     "w640_f800": (640, 800, 2.5, True),
     "w512_f1600": (512, 1600, 2.5, True),
     "w640_f1600": (640, 1600, 2.5, True),
     "w640_f1600_p1.5": (640, 1600, 1.5, True),
+    "w640_f800_split1": (640, 800, 2.5, True, 1),
+    "w640_f800_split2": (640, 800, 2.5, True, 2),
 }
 TIME_BUDGET_FACTOR = 2.0
 """Configurations slower than this many times the fastest (median wall time over the training
@@ -95,8 +97,9 @@ def cmd_sweep(args):
         for name in args.configs:
             if (seed, name) in done and not args.again:
                 continue
-            ww, feat, par, loop = CONFIGS[name]
-            r = run_ours(seq, args.data / "seeds_runs" / f"{seq.name}_{name}", ww, feat, par, None, loop=loop)
+            ww, feat, par, loop, *split = CONFIGS[name]
+            r = run_ours(seq, args.data / "seeds_runs" / f"{seq.name}_{name}", ww, feat, par, None, loop=loop,
+                         split_rounds=split[0] if split else None)
             r.update({"seed": seed, "config": name, "path": PATH_CYCLE[seed % len(PATH_CYCLE)],
                       "variation": json.loads((seq / "scene.json").read_text()).get("variation")})
             payload["rows"] = [x for x in payload["rows"] if (x["seed"], x["config"]) != (seed, name)] + [r]

@@ -274,8 +274,11 @@ class BundleParams(Parameters):
     pose_iterations: int = 8
     """Gauss–Newton steps of the second pass (per-frame pose refinement)."""
     min_observations: int = 2
-    split_rounds: int = 3
-    """Rounds of cutting drifting tracks into consistent pieces and solving again (0 = never)."""
+    split_rounds: int = 1
+    """Rounds of cutting drifting tracks into consistent pieces and solving again (0 = never).
+    One round, chosen by leave-one-seed-out over 20 varied scenes (issue 18, bench/sfm_seeds.py):
+    the lowest mean error of the configurations tried at a third of the time of three rounds
+    (three: a lower median but long tracks cut into more pieces, the loop's ends worse)."""
     split_factor: float = 2.5
     """A track is cut where its error exceeds this multiple of the median error …"""
     split_floor_deg: float = 0.15

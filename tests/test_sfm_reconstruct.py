@@ -66,7 +66,9 @@ def test_drifting_tracks_are_cut_into_consistent_pieces():
     no_split = SfmParams()
     no_split.bundle.split_rounds = 0
     plain = reconstruct(fr, tr, b, len(rot), params=no_split)
-    split = reconstruct(fr, tr, b, len(rot))
+    rounds = SfmParams()
+    rounds.bundle.split_rounds = 3     # the mechanism over several rounds (the default is one)
+    split = reconstruct(fr, tr, b, len(rot), params=rounds)
     assert split.report["track_splitting"], "drifting tracks must be cut"
     assert split.registered.all() and np.all(np.isfinite(split.trajectory.centres))
     assert path_error(split, cen) < 0.85 * path_error(plain, cen)
