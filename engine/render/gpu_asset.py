@@ -116,3 +116,12 @@ def texture_for(ctx, handle: AssetHandle, image: int, srgb: bool, nearest: bool,
 
 __all__ = ["AssetHandle", "GpuPrimitive", "upload_asset", "texture_for", "TEXTURE_SLOTS", "SRGB_SLOTS",
            "ALPHA_MODES", "GL_NEAREST"]
+
+
+def joint_texture(ctx, joints):
+    """A skin's (J, 4, 4) joint matrices as a 4 × J RGBA32F texture (one texel per matrix column,
+    fetched by the vertex shader), nearest-sampled."""
+    data = np.ascontiguousarray(np.swapaxes(np.asarray(joints, np.float32), 1, 2))
+    tex = ctx.texture((4, len(data)), 4, data.tobytes(), dtype="f4")
+    tex.filter = (ctx.NEAREST, ctx.NEAREST)
+    return tex

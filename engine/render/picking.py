@@ -14,6 +14,7 @@ import numpy as np
 
 from .frame_scene import FrameScene, ObjectStyle
 from .gl_program import ProgramVariants, gl_matrix, set_uniform
+from .gpu_asset import joint_texture
 from .views import depth_range, projection_matrix, view_matrix
 
 NO_OBJECT = -1
@@ -70,10 +71,7 @@ class IdPass:
                 tex = None
                 if item.skin is not None:
                     if item.skin not in skins:
-                        joints = np.asarray(asset.joint_matrices(item.skin, world), np.float32)
-                        tex = self.ctx.texture((4, len(joints)), 4, np.ascontiguousarray(
-                            np.swapaxes(joints, 1, 2)).tobytes(), dtype="f4")
-                        tex.filter = (self.ctx.NEAREST, self.ctx.NEAREST)
+                        tex = joint_texture(self.ctx, asset.joint_matrices(item.skin, world))
                         skins[item.skin] = tex
                         temps.append(tex)
                     tex = skins[item.skin]

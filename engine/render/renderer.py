@@ -25,7 +25,7 @@ from .brdf_lut import load_split_sum_lut
 from .composite_pass import CompositePass
 from .frame_scene import DirectionalLight, FrameScene, ObjectStyle, Probe
 from .gl_program import gl_matrix as _mat
-from .gpu_asset import AssetHandle, upload_asset
+from .gpu_asset import AssetHandle, joint_texture, upload_asset
 from .local_scene import Caster, PlanePatch, plane_patch
 from .object_pass import UNITS, Draw, ObjectPass
 from .regions import Region, box_scissor, equirect_regions, full_region, union_rect
@@ -186,10 +186,7 @@ class Renderer:
                 skin_tex = None
                 if item.skin is not None:
                     if item.skin not in skins:
-                        joints = np.asarray(asset.joint_matrices(item.skin, world), np.float32)
-                        tex = self.ctx.texture((4, len(joints)), 4, np.ascontiguousarray(
-                            np.swapaxes(joints, 1, 2)).tobytes(), dtype="f4")
-                        tex.filter = (self.ctx.NEAREST, self.ctx.NEAREST)
+                        tex = joint_texture(self.ctx, asset.joint_matrices(item.skin, world))
                         skins[item.skin] = tex
                         temps.append(tex)
                     skin_tex = skins[item.skin]
