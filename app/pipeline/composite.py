@@ -199,9 +199,7 @@ class Compositor:
 
 def render_still(project, frame: int, out: str | Path, view: View = View()) -> Path:
     """Frame ``frame`` composited, written to ``out`` (PNG, atomically)."""
-    import cv2
-
-    from panocomp.engine.atomic import atomic_write_bytes
+    from panocomp.engine.io import write_png
     from panocomp.engine.video import VideoReader
 
     reader = VideoReader(project.video_path)
@@ -213,12 +211,7 @@ def render_still(project, frame: int, out: str | Path, view: View = View()) -> P
         raise UsageError(f"frame {frame} is outside the video (frames 0–{reader.frame_count - 1})")
     with Compositor(project) as comp:
         img = comp.composite(frame, video_frame, view)
-    ok, data = cv2.imencode(".png", np.ascontiguousarray(img[..., ::-1]))
-    if not ok:
-        raise InputError("cannot encode the PNG", out)
-    out = Path(out)
-    atomic_write_bytes(out, data.tobytes())
-    return out
+    return write_png(out, img)
 
 
 __all__ = ["View", "Compositor", "render_still", "shot_lighting", "object_style",

@@ -158,17 +158,9 @@ def render_thumbnail(path: str | os.PathLike, size: int = THUMBNAIL_SIZE, render
 def write_thumbnail(path: str | os.PathLike, out: str | os.PathLike, size: int = THUMBNAIL_SIZE,
                     renderer=None) -> Path:
     """The model's thumbnail as a PNG at ``out``, written atomically (a reader never sees half)."""
-    import cv2
+    from panocomp.engine.io import write_png
 
-    from panocomp.engine.atomic import atomic_write_bytes
-
-    img = render_thumbnail(path, size, renderer)
-    ok, data = cv2.imencode(".png", np.ascontiguousarray(img[..., ::-1]))
-    if not ok:
-        raise InputError("cannot encode the PNG", out)
-    out = Path(out)
-    atomic_write_bytes(out, data.tobytes())
-    return out
+    return write_png(out, render_thumbnail(path, size, renderer))
 
 
 def thumbnail_cache_dir() -> Path:

@@ -69,6 +69,20 @@ WHITE_CODE = 252               # every pixel ≥ this in every channel: complete
 FLAT_RANGE = 2                 # every channel within this many codes: one flat colour
 
 
+def write_png(path: str | os.PathLike, rgb: np.ndarray) -> Path:
+    """An (H, W, 3) uint8 RGB image as a PNG at ``path``, written atomically (a reader never sees half)."""
+    import cv2
+
+    from panocomp.engine.atomic import atomic_write_bytes
+
+    ok, data = cv2.imencode(".png", np.ascontiguousarray(np.asarray(rgb)[..., ::-1]))
+    if not ok:
+        raise InputError("cannot encode the PNG", path)
+    path = Path(path)
+    atomic_write_bytes(path, data.tobytes())
+    return path
+
+
 def check_equirect_size(img: np.ndarray, path=None) -> None:
     h, w = np.shape(img)[:2]
     if w < MIN_EQUIRECT_SIZE[0] or h < MIN_EQUIRECT_SIZE[1]:
