@@ -125,3 +125,23 @@ def joint_texture(ctx, joints):
     tex = ctx.texture((4, len(data)), 4, data.tobytes(), dtype="f4")
     tex.filter = (ctx.NEAREST, ctx.NEAREST)
     return tex
+
+
+def primitive_draws(ctx, asset, handle: "AssetHandle", world, model: np.ndarray, temps: list):
+    """(uploaded primitive, model matrix, joint texture or None) of each primitive ``asset`` draws
+    at node matrices ``world`` under ``model``; a skin's joint texture is built once per call and
+    appended to ``temps`` (released after the frame). A skinned primitive's matrix is ``model``
+    alone: its joints carry the node transforms."""
+    skins: dict[int, object] = {}
+    for item in asset.draw_list(world):
+        prim = handle.primitives.get((item.mesh, item.primitive))
+        if prim is None:
+            continue
+        tex = None
+        if item.skin is not None:
+            if item.skin not in skins:
+                skins[item.skin] = joint_texture(ctx, asset.joint_matrices(item.skin, world))
+                temps.append(skins[item.skin])
+            tex = skins[item.skin]
+        m = model if item.skin is not None else model @ np.asarray(item.model_matrix, np.float64)
+        yield prim, m, tex

@@ -14,7 +14,7 @@ import numpy as np
 
 from .frame_scene import FrameScene, ObjectStyle
 from .gl_program import ProgramVariants, gl_matrix, set_uniform
-from .gpu_asset import joint_texture
+from .gpu_asset import primitive_draws
 from .views import depth_range, projection_matrix, view_matrix
 
 NO_OBJECT = -1
@@ -63,19 +63,7 @@ class IdPass:
             centre = (model @ np.append(0.5 * (lo + hi), 1.0))[:3]
             scale = float(np.max(np.linalg.norm(model[:3, :3], axis=0)))
             spheres.append((centre, max(0.5 * float(np.linalg.norm(hi - lo)) * scale, 1e-6)))
-            skins: dict[int, object] = {}
-            for item in asset.draw_list(world):
-                prim = handle.primitives.get((item.mesh, item.primitive))
-                if prim is None:
-                    continue
-                tex = None
-                if item.skin is not None:
-                    if item.skin not in skins:
-                        tex = joint_texture(self.ctx, asset.joint_matrices(item.skin, world))
-                        skins[item.skin] = tex
-                        temps.append(tex)
-                    tex = skins[item.skin]
-                m = model if item.skin is not None else model @ np.asarray(item.model_matrix, np.float64)
+            for prim, m, tex in primitive_draws(self.ctx, asset, handle, world, model, temps):
                 draws.append((index, prim, m, tex))
         return draws, spheres, temps
 

@@ -25,7 +25,7 @@ from .brdf_lut import load_split_sum_lut
 from .composite_pass import CompositePass
 from .frame_scene import DirectionalLight, FrameScene, ObjectStyle, Probe
 from .gl_program import gl_matrix as _mat
-from .gpu_asset import AssetHandle, joint_texture, upload_asset
+from .gpu_asset import AssetHandle, primitive_draws, upload_asset
 from .local_scene import Caster, PlanePatch, plane_patch
 from .object_pass import UNITS, Draw, ObjectPass
 from .regions import Region, box_scissor, equirect_regions, full_region, union_rect
@@ -180,17 +180,7 @@ class Renderer:
                 casters.append(Caster(centre, max(radius, 1e-6), corners.min(axis=0), corners.max(axis=0)))
                 key.append((id(handle), model.tobytes(), anim, t))
             probe = self._probe_binding(scene, centre)
-            skins: dict[int, object] = {}
-            for item in asset.draw_list(world):
-                prim = handle.primitives[(item.mesh, item.primitive)]
-                skin_tex = None
-                if item.skin is not None:
-                    if item.skin not in skins:
-                        tex = joint_texture(self.ctx, asset.joint_matrices(item.skin, world))
-                        skins[item.skin] = tex
-                        temps.append(tex)
-                    skin_tex = skins[item.skin]
-                m = model if item.skin is not None else model @ np.asarray(item.model_matrix, np.float64)
+            for prim, m, skin_tex in primitive_draws(self.ctx, asset, handle, world, model, temps):
                 draws.append(Draw(handle, prim, m, skin_tex, style, probe, (m @ np.append(prim.centroid, 1.0))[:3]))
         return _Prepared(draws, spheres, boxes, casters, tuple(key), temps)
 
