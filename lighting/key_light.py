@@ -208,15 +208,16 @@ def estimate_key_light(image, max_lights: int = 1, rotation=None, margin_deg: fl
 def energy_around(hdr: np.ndarray, direction, radius: float, ring_deg: float = 5.0) -> np.ndarray:
     """RGB ∫(L − B)⁺ dω of a linear equirect map over the disc of ``radius`` (radians, grown by
     1° and two pixels for blur) around ``direction`` (the map's frame); B: the median of a
-    ``ring_deg`` ring outside it. What a light found as a clipped LDR blob holds in a recovered map
-    even where the map has no peak of its own to detect."""
+    ``ring_deg`` ring (two pixels at least) outside it. What a light found as a clipped LDR blob
+    holds in a recovered map even where the map has no peak of its own to detect."""
     lin = np.asarray(hdr, np.float32)[..., :3]
     h, w = lin.shape[:2]
     d = np.asarray(direction, np.float64).reshape(3)
     d = d / np.linalg.norm(d)
     ang = np.arccos(np.clip(pixel_grid_bearings(w, h) @ d, -1.0, 1.0))
-    r = float(radius) + np.deg2rad(1.0) + 2.0 * np.pi / w
-    disc, ring = ang <= r, (ang > r) & (ang <= r + np.deg2rad(ring_deg))
+    pixel = 2.0 * np.pi / w
+    r = float(radius) + np.deg2rad(1.0) + 2.0 * pixel
+    disc, ring = ang <= r, (ang > r) & (ang <= r + max(np.deg2rad(ring_deg), 2.0 * pixel))
     if not disc.any() or not ring.any():
         return np.zeros(3)
     omega = np.broadcast_to(row_solid_angles(w, h)[:, None], (h, w))

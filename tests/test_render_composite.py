@@ -58,14 +58,17 @@ def test_a_key_light_is_taken_out_of_the_probe_irradiance_once():
     assert irradiance_sh9(rest, dirs).min() > -1e-6
 
 
-def write_shot(project, probe_radiance=0.4, lights=()):
+def write_shot(project, probe_radiance=0.4, lights=(), blob=None):
     """Track and light entries for the project's current key: the scene_inputs camera path, a floor at
-    y = 0, one uniform probe, ``lights`` (lights.json entries)."""
+    y = 0, one uniform probe (``blob``: (mask, radiance) of a brighter patch in its map), ``lights``
+    (lights.json entries)."""
     from panocomp.lighting.prefilter import prefilter_ggx
 
     def probes_and_lights(folder):
         (folder / "probes").mkdir()
         env = np.full((32, 64, 3), probe_radiance, np.float32)
+        if blob is not None:
+            env[blob[0]] = blob[1]
         chain = prefilter_ggx(env, levels=3, base_width=32)
         chain.save(folder / "probes" / "probe_00_ggx.npz")
         (folder / "probes" / "probes.json").write_text(json.dumps({"schema_version": 1, "itm": ["test"], "probes": [
@@ -81,20 +84,34 @@ def test_shot_lighting_reads_probes_and_lights(tmp_path):
     from panocomp.app.pipeline.composite import shot_lighting
     from panocomp.engine.render import DirectionalLight, PointLight
 
+    from panocomp.engine.geometry import pixel_grid_bearings, row_solid_angles
+
     project = make_project(tmp_path)
-    entry = write_shot(project, lights=[
-        {"kind": "sun", "direction": [0.0, 2.0, 0.0], "intensity": [0.1, 0.1, 0.1]},
+    side = np.array([1.0, 0.0, 0.0])
+    blob = pixel_grid_bearings(64, 32) @ side > np.cos(np.deg2rad(8.0))      # the sun's clipped disc
+    entry = write_shot(project, blob=(blob, 3.0), lights=[
+        {"kind": "sun", "direction": side.tolist(), "intensity": [40.0, 40.0, 40.0]},   # from the floor
         {"kind": "lamp", "direction": [0.0, 1.0, 0.0], "position": [0.0, 3.5, 0.0], "intensity": [0.5, 0.5, 0.5]}])
     probes, lights = shot_lighting(entry)
     assert len(probes.probes) == 1 and probes.blend_distance == pytest.approx(0.5)
     sun, lamp = lights
-    assert isinstance(sun, DirectionalLight) and np.allclose(sun.direction, [0, 1, 0]) and not sun.specular
+    assert isinstance(sun, DirectionalLight) and np.allclose(sun.direction, side) and not sun.specular
     # the lamp's irradiance at the probe (2 m below it) times d²
     assert isinstance(lamp, PointLight) and np.allclose(lamp.intensity, 0.5 * 4.0)
     doc = json.loads((entry / "probes" / "probes.json").read_text())
-    up, before = (irradiance_sh9(sh, [0.0, 1.0, 0.0]) for sh in (probes.probes[0].sh9, doc["probes"][0]["sh9"]))
-    # both lights' share taken out: a delta's order-2 SH irradiance in its own direction is 1.0625 E
-    assert np.allclose(up, before - 1.0625 * (0.1 + 0.5), atol=1e-6)
+    stored = np.asarray(doc["probes"][0]["sh9"])
+    # of each light, what the map holds is taken out of the SH9, no more: the sun's blob (its
+    # energy above the uniform 0.4, the map the probe stores), nothing of the lamp the map lacks
+    from panocomp.lighting.prefilter import GGXChain
+
+    m = GGXChain.load(entry / "probes" / "probe_00_ggx.npz").mips[0]
+    held = np.einsum("h,hwc->c", row_solid_angles(m.shape[1], m.shape[0]), np.maximum(m - 0.4, 0.0))
+    assert held[0] < 0.1 * 40.0
+    at_sun, before = (irradiance_sh9(sh, side) for sh in (probes.probes[0].sh9, stored))
+    # a delta's order-2 SH irradiance in its own direction is 1.0625 E
+    assert np.allclose(at_sun, before - 1.0625 * held, rtol=0.03)
+    assert np.allclose(irradiance_sh9(probes.probes[0].sh9, -side), irradiance_sh9(stored, -side) + 0.0625 * 0.5 * held,
+                       rtol=0.05)
 
 
 @gl

@@ -5,10 +5,12 @@ The world is the light stage's levelled world in its units (``trajectory_levelle
 camera-to-world pose per video frame). A frame comes out in the footage's own orientation (the
 camera's rotation: the original video plus the objects) or, ``stabilised``, world-aligned (the
 levelled video). The probes light the objects; the key lights of ``lights.json`` are punctual
-lights. Both come from the same shot, so a key light is already in the probes' maps: its share
-of their SH9 irradiance is taken out (the punctual light puts it back with its exact direction
-and its shadow) and its highlight stays with the GGX maps (``specular=False``): nothing is counted
-twice. The ground plane of ``ground.json`` is the local scene the objects shadow (differential
+lights. Both come from the same shot, so a key light is already in the probes' maps, as far as
+the clipped footage kept it: what a map holds around the light (``energy_around``, never more
+than the light's own irradiance) is taken out of its SH9 irradiance (the punctual light puts the
+light back whole, with its exact direction and its shadow) and its highlight stays with the GGX
+maps (``specular=False``): nothing is counted twice, and a sun measured from the floor it lights
+takes out only the blob the map kept, not the probe's ambient. The ground plane of ``ground.json`` is the local scene the objects shadow (differential
 rendering: the video under it is its colour).
 """
 from __future__ import annotations
@@ -56,6 +58,7 @@ def _lamp_intensity(entry: dict, probe_positions: np.ndarray) -> np.ndarray:
 def shot_lighting(entry: Path) -> tuple[ProbeSet, list]:
     """The probes and key lights of a light entry, as the renderer takes them."""
     from panocomp.lighting.prefilter import GGXChain
+    from panocomp.lighting.key_light import energy_around
     from panocomp.lighting.sh import without_light
     from panocomp.lighting.probes import load_probes
 
@@ -63,26 +66,30 @@ def shot_lighting(entry: Path) -> tuple[ProbeSet, list]:
     ground = read_entry_json(entry / "ground.json")
     lights_doc = read_entry_json(entry / "lights.json")
     positions = np.array([pr["position"] for pr in doc["probes"]], np.float64)
-    lights, taken = [], []          # per light: (direction from each probe, irradiance at each probe)
+    lights, taken = [], []   # per light: (direction from each probe, irradiance at each probe, radius)
     for lt in lights_doc.get("lights", []):
+        radius = np.deg2rad(float(lt.get("angular_radius_deg") or 0.0))
         if lt.get("kind") == "lamp" and lt.get("position") is not None:
             pos = np.asarray(lt["position"], np.float64)
             intensity = _lamp_intensity(lt, positions)
             lights.append(PointLight(position=pos, intensity=intensity, specular=False))
             to = pos - positions
             d2 = np.maximum(np.sum(to * to, axis=1), 1e-12)
-            taken.append((to, intensity[None, :] / d2[:, None]))
+            taken.append((to, intensity[None, :] / d2[:, None], radius))
         else:
             d = np.asarray(lt["direction"], np.float64)
             e = np.asarray(lt["intensity"], np.float64)
             lights.append(DirectionalLight(direction=d / np.linalg.norm(d), irradiance=e, specular=False))
-            taken.append((np.tile(d, (len(positions), 1)), np.tile(e, (len(positions), 1))))
+            taken.append((np.tile(d, (len(positions), 1)), np.tile(e, (len(positions), 1)), radius))
     probes = []
     for k, pr in enumerate(doc["probes"]):
         chain = GGXChain.load(entry / "probes" / pr["ggx"])
         sh = np.asarray(pr["sh9"], np.float64)
-        for dirs, irr in taken:
-            sh = without_light(sh, dirs[k], irr[k])
+        for dirs, irr, radius in taken:
+            # what the map holds of the light: a sun measured from the floor it lights is far
+            # brighter than the clipped blob the map kept, and only the blob is in the SH9
+            held = energy_around(chain.mips[0], dirs[k], radius)
+            sh = without_light(sh, dirs[k], np.minimum(irr[k], held))
         probes.append(Probe(position=positions[k], sh9=sh, mips=tuple(chain.mips), roughness=chain.roughness))
     mpu = ground.get("metres_per_unit")
     return ProbeSet(probes, blend_distance=PROBE_BLEND_M / float(mpu) if mpu else PROBE_BLEND_M), lights
