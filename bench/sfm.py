@@ -86,7 +86,7 @@ def _floor(video: Path, size=None) -> float:
 
 def run_ours(seq: Path, out: Path, working_width=None, features=None, parallax=None, dense=None,
              reuse: bool = False, loop: bool | None = None, keyframe_points: bool | None = None,
-             full_res: bool | None = None, split_rounds: int | None = None) -> dict:
+             full_res: bool | None = None, split_rounds: int | None = None, bundle: dict | None = None) -> dict:
     """Track ``seq``'s video into ``out`` and score it; ``reuse``: score a finished earlier run
     in ``out`` (its report's own wall time) instead of running again."""
     from panocomp.sfm.pipeline import TrackOptions, track_video, working_size
@@ -110,6 +110,8 @@ def run_ours(seq: Path, out: Path, working_width=None, features=None, parallax=N
         opts.tracking.full_res = full_res
     if split_rounds is not None:
         opts.sfm.bundle.split_rounds = split_rounds
+    for key, value in (bundle or {}).items():   # any other sfm.bundle parameter
+        setattr(opts.sfm.bundle, key, value)
     video = seq / "video.mp4"
     info = probe_video(video)
     if reuse and (out / "report.json").is_file():

@@ -38,7 +38,10 @@ CONFIGS = {  # name: (working width, features at 1024 px, keyframe parallax °, 
     "w640_f1600_p1.5": (640, 1600, 1.5, True),
     "w640_f800_split1": (640, 800, 2.5, True, 1),
     "w640_f800_split2": (640, 800, 2.5, True, 2),
+    "w640_f800_split1_rob1": (640, 800, 2.5, True, 1, {"robust_min_dropped": 0.01}),
 }
+"""The last entry stops the robust BA rounds once one leaves out < 1 % of the observations
+(``sfm.bundle.robust_min_dropped``; the defaults run rounds until nothing changes)."""
 TIME_BUDGET_FACTOR = 2.0
 """Configurations slower than this many times the fastest (median wall time over the training
 seeds) are not chosen: on 640-px clips the ×decode ratio measures the SfM's fixed cost, not the
@@ -97,9 +100,9 @@ def cmd_sweep(args):
         for name in args.configs:
             if (seed, name) in done and not args.again:
                 continue
-            ww, feat, par, loop, *split = CONFIGS[name]
+            ww, feat, par, loop, *rest = CONFIGS[name]
             r = run_ours(seq, args.data / "seeds_runs" / f"{seq.name}_{name}", ww, feat, par, None, loop=loop,
-                         split_rounds=split[0] if split else None)
+                         split_rounds=rest[0] if rest else None, bundle=rest[1] if len(rest) > 1 else None)
             r.update({"seed": seed, "config": name, "path": PATH_CYCLE[seed % len(PATH_CYCLE)],
                       "variation": json.loads((seq / "scene.json").read_text()).get("variation")})
             payload["rows"] = [x for x in payload["rows"] if (x["seed"], x["config"]) != (seed, name)] + [r]

@@ -253,7 +253,8 @@ def robust_bundle_adjust(rotations, centres, points, cam, pt, bearings,
     """Bundle adjustment that drops gross outliers between rounds.
 
     Huber bounds an outlier's pull but does not remove it; observations whose error exceeds
-    ``max_point_error_deg`` after a round are left out of the next one.
+    ``max_point_error_deg`` after a round are left out of the next one, until a round leaves out
+    fewer than ``robust_min_dropped`` of them.
     """
     params = params or BundleParams()
     keep = np.ones(len(cam), bool)
@@ -265,9 +266,12 @@ def robust_bundle_adjust(rotations, centres, points, cam, pt, bearings,
         rot, cen, pts = res.rotations, res.centres, res.points
         err = observation_errors(rot, cen, pts, cam, pt, bearings)
         new_keep = keep & (err <= np.deg2rad(params.max_point_error_deg))
-        if np.array_equal(new_keep, keep):
+        dropped = int(keep.sum() - new_keep.sum())
+        if dropped == 0:
             break
         keep = new_keep
+        if dropped < params.robust_min_dropped * len(cam):
+            break   # so few left out cannot move the solution: no further round
     res.errors_rad = observation_errors(rot, cen, pts, cam, pt, bearings)
     res.initial_cost = initial
     res.inliers = keep
@@ -298,10 +302,13 @@ def _reduced_camera_system(u, gc, gp, vinv, wblk, cam_slot, pt_obs, n_free):
             continue
         o = order[a:b]
         wd = np.zeros((nc, p1 - p0, 3))
+        y = np.zeros((nc, p1 - p0, 3))
         rows = 6 * cam_slot[o][:, None] + np.arange(6)[None]           # (k,6)
-        # each (camera, point) pair occurs once, so plain assignment is a sum
-        wd[rows, (pt_obs[o] - p0)[:, None]] = wblk[o]
-        y = np.einsum("anj,njk->ank", wd, vinv[p0:p1])
+        cols = (pt_obs[o] - p0)[:, None]
+        # each (camera, point) pair occurs once, so plain assignment is a sum; W·V⁻¹ per
+        # observation (a batched 6×3 · 3×3 product) rather than over the dense (camera, point) grid
+        wd[rows, cols] = wblk[o]
+        y[rows, cols] = np.matmul(wblk[o], vinv[pt_obs[o]])
         y2 = y.reshape(nc, -1)
         s -= y2 @ wd.reshape(nc, -1).T
         rhs += y2 @ gp[p0:p1].ravel()

@@ -285,6 +285,11 @@ class BundleParams(Parameters):
     """… and at least this (degrees; noise alone never reaches it at working resolution)."""
     max_point_error_deg: float = 1.0
     """Observations with a final error above this are dropped before the last solve."""
+    robust_min_dropped: float = Field(0.0, ge=0.0, le=1.0)
+    """A robust BA round (sfm.bundle.robust_bundle_adjust) that leaves out fewer than this share
+    of its observations is the last one (0 = rounds until nothing changes). 0.01 saves 4–21 % of
+    the SfM's CPU time on the 1920 benchmark clips but raises their error by 2–5 % (and ties over
+    20 varied seeds, bench/results/sfm.md, issue 18): off by default."""
 
 
 class LoopClosureParams(Parameters):

@@ -187,6 +187,23 @@ def test_bundle_adjustment_converges(outliers):
     assert np.all(np.isfinite(res.errors_rad))
 
 
+def test_robust_rounds_stop_once_few_are_left_out():
+    """A robust round that leaves out fewer than robust_min_dropped of the observations is the last:
+    with 10 % gross outliers the first round drops them, the next one drops almost nothing and the
+    solution equals the one of rounds until nothing changes."""
+    rng = np.random.default_rng(8)
+    rot, cen, x, cam, pt, b = synthetic_ba(rng, outliers=0.1)
+    rot_n = rot @ rotation_from_rotvec(rng.normal(0, 0.01, rot.shape[:1] + (3,)))
+    cen_n, x_n = cen + rng.normal(0, 0.03, cen.shape), x + rng.normal(0, 0.05, x.shape)
+    rot_n[0], cen_n[0], cen_n[1] = rot[0], cen[0], cen[1]
+    quick = robust_bundle_adjust(rot_n, cen_n, x_n, cam, pt, b, BundleParams(robust_min_dropped=0.01), rounds=4,
+                                 scale_pair=(0, 1))
+    full = robust_bundle_adjust(rot_n, cen_n, x_n, cam, pt, b, BundleParams(robust_min_dropped=0.0), rounds=4,
+                                scale_pair=(0, 1))
+    assert quick.inliers.mean() > 0.85 and np.mean(quick.inliers != full.inliers) < 0.01
+    assert np.abs(quick.centres - full.centres).max() < 2e-4
+
+
 def test_bundle_pose_only_and_quaternion_sign_free():
     rng = np.random.default_rng(9)
     rot, cen, x, cam, pt, b = synthetic_ba(rng, n_cam=5)
