@@ -216,6 +216,9 @@ def test_a_user_session_from_a_new_video_to_an_export(qtbot, tmp_path, dialogs):
     assert ev.state == "done", row.error.text()
     lap["process"] = time.monotonic() - t0
     qtbot.waitUntil(lambda: tasks.stale == [], timeout=15000)
+    # the results are read off the UI thread, then uploaded at the next paint
+    qtbot.waitUntil(lambda: not vp.loader.busy and vp.loader.bundle is not None and vp.loader.bundle.entry is not None,
+                    timeout=15000)
     eye = Eye(vp)
     assert eye.world.floor_y is not None and len(eye.traj) == 30
     frame = KEYS[0]
@@ -231,6 +234,7 @@ def test_a_user_session_from_a_new_video_to_an_export(qtbot, tmp_path, dialogs):
     vp.set_view(np.arctan2(d[0], -d[2]), np.arcsin(d[1] / np.linalg.norm(d)) + 0.15, np.deg2rad(90.0))
     vp.set_overlay("grid", True)
     wait_full_frame(qtbot, vp, frame)
+    qtbot.waitUntil(lambda: vp.scene.world is not None, timeout=5000)
     assert vp.scene.world is not None and not vp.message.isVisible()
     shoot(w, "02_processed")
 

@@ -20,6 +20,14 @@ SUN = {"kind": "sun", "direction": [0.0, 0.5, -0.8660254], "intensity": [2.0, 1.
 LAMP = {"kind": "lamp", "direction": [0.6, 0.8, 0.0], "position": [1.2, 3.1, 0.0], "intensity": [0.5, 0.5, 0.5]}
 
 
+def results_read(qtbot, context) -> None:
+    """Wait for the stage results, read off the UI thread (ShotLoader), to reach the panels."""
+    from panocomp.app.editor.shot_loader import ShotLoader
+
+    loader = ShotLoader.shared(context)
+    qtbot.waitUntil(lambda: not loader.busy and loader.bundle is not None, timeout=20000)
+
+
 def screenshot(widget, tmp_path: Path, name: str) -> Path:
     """The widget as the user sees it, in tmp_path and in $PANOCOMP_SCREENSHOTS when set."""
     from PySide6.QtWidgets import QApplication
@@ -65,6 +73,7 @@ def test_lighting_panel_lists_and_edits_the_lights(qtbot, context, tmp_path):
 
     panel = LightingPanel(context)
     qtbot.addWidget(panel)
+    results_read(qtbot, context)
     panel.resize(340, 720)
     panel.show()
     settings = lambda: context.document.project.settings
@@ -100,6 +109,7 @@ def test_lighting_panel_handles_add_and_ground(qtbot, context, tmp_path):
 
     panel = LightingPanel(context)
     qtbot.addWidget(panel)
+    results_read(qtbot, context)
     panel.resize(340, 720)
     panel.show()
     settings = lambda: context.document.project.settings
@@ -144,6 +154,7 @@ def test_lighting_panel_uses_the_users_hdri(qtbot, context, tmp_path, monkeypatc
     cv2.imwrite(str(hdri), np.full((16, 32, 3), 0.5, np.float32))
     panel = LightingPanel(context)
     qtbot.addWidget(panel)
+    results_read(qtbot, context)
     assert "recovered" in panel.hdri_label.text() and not panel.hdri_clear.isEnabled()
     monkeypatch.setattr(lighting_panel, "ask_hdri_file", lambda parent, start="": "")
     assert not panel.choose_hdri()                       # cancelled: nothing changes

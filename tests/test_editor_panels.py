@@ -62,6 +62,14 @@ def context(tmp_path, qtbot):
         pb.close()
 
 
+def results_read(qtbot, context) -> None:
+    """Wait for the stage results, read off the UI thread (ShotLoader), to reach the panels."""
+    from panocomp.app.editor.shot_loader import ShotLoader
+
+    loader = ShotLoader.shared(context)
+    qtbot.waitUntil(lambda: not loader.busy and loader.bundle is not None, timeout=20000)
+
+
 def screenshot(widget, tmp_path: Path, name: str) -> Path:
     """The widget as the user sees it, in tmp_path and in $PANOCOMP_SCREENSHOTS when set."""
     path = tmp_path / f"{name}.png"
@@ -208,6 +216,7 @@ def test_outliner_lists_the_scene_and_edits_are_undoable(context, qtbot, tmp_pat
     doc = context.document
     outliner = Outliner(context)
     win = window_with(qtbot, outliner, "outliner", (300, 330))
+    results_read(qtbot, context)
     groups = outliner.groups
     assert groups["Objects"].text(0) == "Objects (2)"
     assert [groups["Objects"].child(i).text(0) for i in range(2)] == ["box", "crate"]
@@ -276,6 +285,7 @@ def test_inspector_shows_metres_and_degrees_and_edits_move_the_object(context, q
     q = quat_from_yaw_pitch_roll(*np.radians([30.0, 10.0, -5.0]))
     assert context.push(edits.transform(doc, "box", rotation=q))
     inspector = Inspector(context)
+    results_read(qtbot, context)
     win = window_with(qtbot, inspector, "inspector", (380, 640))
     assert inspector.stack.currentIndex() == 0                              # nothing selected
     doc.select(["box"])
@@ -336,6 +346,7 @@ def test_inspector_follows_the_play_head_on_animated_channels(context, qtbot, tm
     doc.set_frame(10)
     context.push(edits.transform(doc, "box", position=[3.0 / MPU, 0.0, -4.0 / MPU]))   # keyed at 10
     inspector = Inspector(context)
+    results_read(qtbot, context)
     win = window_with(qtbot, inspector, "inspector", (380, 640))
     x = _spin(inspector, "position_x")
     assert x.value() == pytest.approx(3.0) and inspector.keys["position"].state == "keyed"
@@ -371,6 +382,7 @@ def test_panels_rebind_to_a_new_document(context, qtbot, tmp_path):
         win.addDockWidget(area, dock)
     win.resize(1200, 600)
     win.show()
+    results_read(qtbot, context)
     old = context.document
     old.select(["box"])
     assert inspector.object_id == "box"
@@ -380,6 +392,7 @@ def test_panels_rebind_to_a_new_document(context, qtbot, tmp_path):
     other = SceneDocument(make_project(tmp_path / "other"))
     context.set_document(other)
     assert outliner.groups["Objects"].text(0) == "Objects (0)" and inspector.stack.currentIndex() == 0
+    results_read(qtbot, context)
     assert outliner.groups["Lights"].child(0).text(0) == "not processed yet"
     old.select(["crate"])                              # the old document is no longer observed
     assert inspector.object_id is None and outliner.selected_ids() == []
@@ -405,6 +418,7 @@ def test_inspector_lists_the_models_animations_and_sets_clip_and_speed(context, 
     doc = context.document
     scene_edit.add_object(doc, model, at=[0.0, 0.0, -3.0], name="bob")
     inspector = Inspector(context)
+    results_read(qtbot, context)
     win = window_with(qtbot, inspector, "inspector", (380, 760))
     doc.select(["bob"])
     clip = inspector.clip

@@ -20,7 +20,8 @@ from panocomp.engine.scene import asset_path, channel_at, quat_from_yaw_pitch_ro
 from .document_binding import DocumentBinding
 from .inspector_widgets import (ANIMATED_STYLE, KEYED_STYLE, ColourButton, FieldSpin, KeyButton, OverrideField,
                                 Vec3Row)
-from .scene_info import SceneInfo, scene_info
+from .scene_info import SceneInfo, info_of
+from .shot_loader import ShotLoader
 
 REST_POSE = "(rest pose)"
 _animation_names: dict[str, tuple[float, list[str] | str]] = {}   # asset path → (mtime, names | error)
@@ -86,11 +87,12 @@ class Inspector(QWidget):
         self._build(self.page)
         scroll.setHorizontalScrollBarPolicy(Qt.ScrollBarAlwaysOff)      # narrower docks stop at the fields' width
         scroll.setMinimumWidth(self.page.minimumSizeHint().width() + scroll.verticalScrollBar().sizeHint().width() + 2)
+        self.loader = ShotLoader.shared(context)       # the results (units, floor), read off the UI thread
+        self.loader.loaded.connect(lambda _bundle: self._results_changed())
         self._binding = DocumentBinding(context, self, {
             "object_changed": self._object_changed, "object_removed": self._object_removed,
             "object_added": self._object_added, "selection_changed": self._selection_changed,
-            "frame_changed": self._frame_changed, "results_changed": self._results_changed,
-            "settings_changed": self._settings_changed,
+            "frame_changed": self._frame_changed,
         }, on_document=self._document_replaced)
 
     # -- layout ---------------------------------------------------------------------------------
@@ -215,16 +217,12 @@ class Inspector(QWidget):
             return None
 
     def _document_replaced(self, doc) -> None:
-        self.info = scene_info(None if doc is None else doc.project)
+        self.info = info_of(self.loader.bundle, doc)
         self._selection_changed(() if doc is None else doc.selection)
 
     def _results_changed(self) -> None:
-        self.info = scene_info(None if self.document is None else self.document.project)
+        self.info = info_of(self.loader.bundle, self.document)
         self.refresh()
-
-    def _settings_changed(self, keys: tuple) -> None:
-        if "camera_height_m" in keys:
-            self._results_changed()
 
     def _selection_changed(self, ids: tuple) -> None:
         self.object_id = ids[-1] if ids else None

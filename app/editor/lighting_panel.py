@@ -17,6 +17,7 @@ from PySide6.QtWidgets import (QAbstractSpinBox, QColorDialog, QComboBox, QDoubl
 from panocomp.app.pipeline import light_edit as le
 
 from .document_binding import DocumentBinding
+from .shot_loader import ShotLoader
 
 KINDS = (("sun", "Sun (directional)"), ("lamp", "Lamp (point)"))
 STALE_TEXT = "Lighting out of date — Process to update"
@@ -70,9 +71,12 @@ class LightingPanel(QWidget):
         self.picked_points: list[int] = []
         self._updating = False
         self._build()
+        self._stale = (True, None)           # light_edit.light_stale of what is shown
+        self.loader = ShotLoader.shared(context)       # the results, read off the UI thread
+        self.loader.loaded.connect(self._loaded)
         self._binding = DocumentBinding(context, self, {
-            "settings_changed": self._settings_changed, "results_changed": self.refresh,
-        }, on_document=lambda _doc: self.refresh())
+            "settings_changed": self._settings_changed,
+        }, on_document=self._document_replaced)
 
     # -- layout ----------------------------------------------------------------------------------
 
@@ -213,10 +217,28 @@ class LightingPanel(QWidget):
     def _settings_changed(self, keys) -> None:
         self.refresh()
 
-    def refresh(self) -> None:
-        """Read the project's lights, probes and ground again (a settings edit, a stage finished)."""
+    def _document_replaced(self, doc) -> None:
+        bundle = self.loader.bundle
+        if doc is None or (bundle is not None and bundle.project is doc.project):
+            self.refresh(bundle)
+        else:                                # until the loader has read the new project's results
+            self.state = None
+            self.setEnabled(False)
+            self.banner.hide()
+
+    def _loaded(self, bundle) -> None:
+        if bundle.lighting is not None:
+            self.refresh(bundle)
+
+    def refresh(self, bundle=None) -> None:
+        """Read the project's lights, probes and ground again (a settings edit), or show those of
+        a ShotLoader ``bundle`` (a stage finished, a project opened: read off the UI thread)."""
         doc = self.document
-        self.state = None if doc is None else le.lighting_state(doc.project)
+        if bundle is not None and doc is not None and bundle.lighting is not None:
+            self.state, self._stale = bundle.lighting, bundle.light_stale
+        else:
+            self.state = None if doc is None else le.lighting_state(doc.project)
+            self._stale = (True, None) if doc is None else le.light_stale(doc.project)
         self.setEnabled(doc is not None)
         self._updating = True
         try:
@@ -232,7 +254,7 @@ class LightingPanel(QWidget):
         if self.document is None:
             self.banner.hide()
             return
-        stale, why = le.light_stale(self.document.project)
+        stale, why = self._stale
         self.banner_label.setText(why or (STALE_TEXT if self.state.processed else UNPROCESSED_TEXT))
         self.process_button.setEnabled(why is None)
         self.banner.setVisible(stale)

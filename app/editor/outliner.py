@@ -10,7 +10,8 @@ from PySide6.QtWidgets import QAbstractItemView, QTreeWidget, QTreeWidgetItem, Q
 from panocomp.app.pipeline import edits
 
 from .document_binding import DocumentBinding
-from .scene_info import SceneInfo, light_label, scene_info
+from .scene_info import SceneInfo, info_of, light_label
+from .shot_loader import ShotLoader
 
 ROLE_ID = Qt.UserRole + 1          # an object item's object id
 ROLE_KIND = Qt.UserRole + 2        # "object" | "light" | "ground" | "probes" | "group"
@@ -60,10 +61,11 @@ class Outliner(QWidget):
         self.tree.itemChanged.connect(self._item_changed)
         self.tree.itemSelectionChanged.connect(self._tree_selection_changed)
         self.tree.itemActivated.connect(self._activated)
+        self.loader = ShotLoader.shared(context)       # the results, read off the UI thread
+        self.loader.loaded.connect(lambda _bundle: self._results_changed())
         self._binding = DocumentBinding(context, self, {
             "object_added": self._object_added, "object_removed": self._object_removed,
             "object_changed": self._object_changed, "selection_changed": self._document_selection,
-            "settings_changed": self._settings_changed, "results_changed": self._results_changed,
         }, on_document=self._document_replaced)
 
     def sizeHint(self):
@@ -144,13 +146,10 @@ class Outliner(QWidget):
         if item is not None and set(fields) & {"name", "visible", "asset", "keyframes"}:
             self._fill_object(item, self.document.object(object_id))
 
-    def _settings_changed(self, keys: tuple) -> None:
-        if set(keys) & {"lights", "camera_height_m", "probe_segments", "max_lights"}:
-            self._results_changed()
-
     def _results_changed(self) -> None:
+        """Show the lights and the ground of the loader's bundle (nothing yet while it reads)."""
         doc = self.document
-        self.info = scene_info(None if doc is None else doc.project)
+        self.info = info_of(self.loader.bundle, doc)
         lights = self.groups["Lights"]
         lights.takeChildren()
         for i, lt in enumerate(self.info.lights):

@@ -45,15 +45,16 @@ class OverlayData:
         return 1.0 / (self.metres_per_unit or 1.0)
 
 
-def load_overlay_data(project) -> OverlayData:
-    """The overlays of the project's current light entry; empty ones where a file is missing."""
+def load_overlay_data(project, entry=None) -> OverlayData:
+    """The overlays of the project's current light entry (``entry``: looked up already); empty
+    ones where a file is missing."""
     from panocomp.app.pipeline.light_stage import light_result
     from panocomp.engine.errors import PanocompError
     from panocomp.engine.geometry import read_tum
 
     data = OverlayData()
     try:
-        entry = light_result(project)
+        entry = light_result(project) if entry is None else entry
     except (PanocompError, OSError, ValueError):
         entry = None
     if entry is None:

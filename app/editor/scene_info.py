@@ -9,7 +9,7 @@ import numpy as np
 
 from panocomp.engine.errors import PanocompError
 from panocomp.app.pipeline.light_stage import light_result, read_entry_json
-from panocomp.app.pipeline.scene_edit import SceneWorld, scene_world, units_text
+from panocomp.app.pipeline.scene_edit import SceneWorld, units_text
 
 
 @dataclass
@@ -41,18 +41,23 @@ class SceneInfo:
         return np.asarray(v, np.float64) / (self.metres_per_unit or 1.0)
 
 
-def scene_info(project) -> SceneInfo:
+_LOOK_UP = object()
+
+
+def scene_info(project, entry=_LOOK_UP) -> SceneInfo:
+    """``entry``: the project's light entry when the caller has looked it up (None: there is none)."""
     if project is None:
         return SceneInfo()
+    if entry is _LOOK_UP:
+        try:
+            entry = light_result(project)
+        except (PanocompError, OSError, ValueError):
+            entry = None
     try:
-        world = scene_world(project)
+        world = None if entry is None else world_of(entry)
     except (PanocompError, OSError, ValueError):
         world = None
     info = SceneInfo(world=world, units=units_text(world), ground_y=None if world is None else world.floor_y)
-    try:
-        entry = light_result(project)
-    except (PanocompError, OSError, ValueError):
-        entry = None
     if entry is not None:
         try:
             doc = read_entry_json(entry / "lights.json")
@@ -70,6 +75,23 @@ def scene_info(project) -> SceneInfo:
     return info
 
 
+def info_of(bundle, doc) -> SceneInfo:
+    """The SceneInfo of a ShotLoader's bundle when it is of ``doc``'s project (else an empty one)."""
+    if bundle is None or doc is None or bundle.project is not doc.project:
+        return SceneInfo()
+    return bundle.info
+
+
+def world_of(entry) -> SceneWorld:
+    """``scene_edit.scene_world`` of a light entry already looked up (the lookup costs the most)."""
+    from panocomp.engine.geometry import read_tum
+
+    ground = read_entry_json(entry / "ground.json")
+    floor, mpu = ground.get("floor_y_levelled"), ground.get("metres_per_unit")
+    return SceneWorld(entry, None if floor is None else float(floor), None if not mpu else float(mpu),
+                      read_tum(entry / "trajectory_levelled.tum"))
+
+
 def light_label(light: dict) -> str:
     """"Sun · az 120°, el 35°" from a lights.json entry (or a user light)."""
     kind = str(light.get("kind", "light")).capitalize()
@@ -81,4 +103,4 @@ def light_label(light: dict) -> str:
     return f"{kind} · az {az:.0f}°, el {el:.0f}°"
 
 
-__all__ = ["SceneInfo", "scene_info", "light_label"]
+__all__ = ["SceneInfo", "scene_info", "world_of", "info_of", "light_label"]

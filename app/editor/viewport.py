@@ -123,6 +123,11 @@ class Viewport(ViewportInput, QOpenGLWidget):
 
             self.playback = Playback.shared(context)
         self.playback.frame_ready.connect(self._frame_ready)
+        from .shot_loader import ShotLoader
+
+        self.scene.background = True          # the results are read off the UI thread …
+        self.loader = ShotLoader.shared(context)
+        self.loader.loaded.connect(self._shot_loaded)
         self._binding = DocumentBinding(context, self, {
             "object_added": self._objects_changed, "object_removed": self._object_removed,
             "object_changed": self._objects_changed, "selection_changed": lambda _ids: self.update(),
@@ -251,9 +256,16 @@ class Viewport(ViewportInput, QOpenGLWidget):
     def _document_replaced(self, doc) -> None:
         self.modal = None
         self.scene.set_document(doc)
+        bundle = self.loader.bundle
+        if doc is not None and bundle is not None and bundle.project is doc.project:
+            self.scene.take(bundle)
         pb = self.playback
         image = pb.current_image() if pb is not None else None
         self._video = (pb.shown_frame, image, pb.shown_is_proxy) if image is not None else (None, None, False)
+        self.update()
+
+    def _shot_loaded(self, bundle) -> None:
+        self.scene.take(bundle)               # … and uploaded at the next paint
         self.update()
 
     def _results_changed(self) -> None:
@@ -300,7 +312,7 @@ class Viewport(ViewportInput, QOpenGLWidget):
         except Exception as exc:  # no usable GL: say so in the viewport, keep the editor running
             self.ctx, self.gl_error = None, f"OpenGL 3.3 is not available for the viewport ({exc})"
             return
-        self.scene.results_changed()
+        self.scene.rebuild()
         self.context().aboutToBeDestroyed.connect(self._release_gl)
 
     def _release_gl(self) -> None:

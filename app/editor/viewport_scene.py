@@ -38,6 +38,8 @@ class ViewportScene:
         self.broken: dict[str, str] = {}  # object id → why it is not drawn
         self.render_error = ""            # why the last image has no objects drawn ("" when it has)
         self.version = 0                  # bumps whenever the composited image may change
+        self.background = False           # the results come read by a ShotLoader (:meth:`take`)
+        self._bundle = None               # the ShotBundle the shot is built from (None: read it here)
         self._stale_results = True
         self._keep_stale = False
         self._stale_objects = True
@@ -47,9 +49,29 @@ class ViewportScene:
     # -- invalidation (the widget calls these from the document's signals) -----------------------
     def set_document(self, doc) -> None:
         self.document = doc
+        if self.background:                # nothing of the last document stays while the new one reads
+            self._drop_compositor()
+            self.world, self.overlay, self.hint, self._bundle = None, OverlayData(), "", None
+            self.version += 1
+            return
         self.results_changed()
 
+    def take(self, bundle) -> None:
+        """The loader read the document's results: the shot is built from them at the next paint
+        (only the GL upload is left to do there)."""
+        self._bundle = bundle
+        self._stale_results = True
+        self.version += 1
+
+    def rebuild(self) -> None:
+        """Build the shot again from what was read (GL just came up)."""
+        self._stale_results = True
+        self.version += 1
+
     def results_changed(self) -> None:
+        if self.background:                # the loader reads them and calls take()
+            return
+        self._bundle = None
         self._stale_results = True
         self._keep_stale = False
         self.version += 1
@@ -57,6 +79,9 @@ class ViewportScene:
     def settings_changed(self) -> None:
         """The settings changed (a light, the ground points …): the shot is rebuilt from the entry
         of the new settings if one exists, else the last one stays on screen until Process."""
+        if self.background:
+            return
+        self._bundle = None
         self._stale_results = True
         self._keep_stale = True
         self.version += 1
@@ -80,46 +105,45 @@ class ViewportScene:
     def refresh(self) -> None:
         """Rebuild what went stale (called at paint time, with the GL context current)."""
         if self._stale_results:
+            bundle = self._bundle
+            if bundle is None and not self.background:
+                from .shot_bundle import read_bundle
+
+                doc = self.document
+                bundle = read_bundle(None if doc is None else doc.project, () if doc is None else doc.objects,
+                                     self._keep_stale)
             self._stale_results = False
-            self._stale_objects = True
-            self._rebuild()
+            if bundle is not None:
+                self._stale_objects = True
+                self._rebuild(bundle)
         if self._stale_objects:
             self._stale_objects = False
             self._hand_objects()
 
-    def _rebuild(self) -> None:
+    def _rebuild(self, bundle) -> None:
         from panocomp.app.pipeline.composite import Compositor
-        from panocomp.app.pipeline.light_stage import light_result
-        from panocomp.app.pipeline.scene_edit import scene_world
 
-        if self._keep_stale and self.world is not None and self.document is not None:
-            try:
-                missing = light_result(self.document.project) is None
-            except (PanocompError, OSError, ValueError):
-                missing = True
-            if missing:
-                self.hint = STALE_HINT
-                return
+        if bundle.after_settings and bundle.entry is None and self.world is not None:
+            self.hint = STALE_HINT           # the last shot stays until Process runs again
+            return
         self._drop_compositor()
         self.world, self.overlay, self.hint = None, OverlayData(), ""
         doc = self.document
-        if doc is None:
+        if doc is None or bundle.project is not doc.project:
             return
-        try:
-            self.world = scene_world(doc.project)
-        except (PanocompError, OSError, ValueError) as exc:
-            self.world = None
-            self.hint = f"Cannot read the processing results: {exc}"
-        self.overlay = load_overlay_data(doc.project)
+        self.world, self.overlay = bundle.world, bundle.overlay
         if self.world is None:
-            self.hint = self.hint or HINT_UNPROCESSED
+            self.hint = bundle.error or HINT_UNPROCESSED
             return
         if self.world.floor_y is None:
             self.hint = "No ground plane was found: objects cannot be dropped onto the floor yet."
         if self.renderer is None:
             return
+        if bundle.shot is None:
+            self.hint = bundle.error or "Objects cannot be drawn: the shot could not be read."
+            return
         try:
-            self.compositor = Compositor(doc.project, self.renderer)
+            self.compositor = Compositor(doc.project, self.renderer, shot=bundle.shot, models=bundle.models)
             self.compositor.set_objects([])
         except (PanocompError, OSError, ValueError) as exc:
             self.compositor = None
@@ -197,9 +221,16 @@ class ViewportScene:
         return img
 
     def plain_image(self, frame: int, video: np.ndarray, view) -> np.ndarray:
-        """The video frame alone through ``view`` (levelled when stabilised and the pose is known)."""
+        """The video frame alone through ``view`` (levelled when stabilised and the pose is known):
+        resampled by the renderer when GL is up (a 0.5 Mpx view costs ≈ 0.4 s in numpy on a CPU
+        here, a few ms in the GL pass), else by engine.geometry."""
         pose = self.pose(frame)
         to_camera = pose[0].T if (pose is not None and view.stabilised) else np.eye(3)
+        if self.renderer is not None:
+            try:
+                return self._plain_gl(video, view, to_camera)
+            except Exception:   # noqa: BLE001 - the numpy resample below still shows the frame
+                pass
         if view.projection == "perspective":
             w, h = view.size
             bearings = perspective_grid_bearings(view.yaw, view.pitch, view.fov, w, h)
@@ -208,6 +239,19 @@ class ViewportScene:
         if size == video.shape[1::-1] and np.array_equal(to_camera, np.eye(3)):
             return video
         return rotate_equirect(video, to_camera, out_size=size)
+
+    def _plain_gl(self, video: np.ndarray, view, to_camera: np.ndarray) -> np.ndarray:
+        from panocomp.engine.render import FrameScene
+
+        nothing = FrameScene([], np.eye(3), np.zeros(3))
+        if view.projection == "perspective":
+            w, h = view.size
+            return self.renderer.composite_perspective(nothing, video, view.yaw, view.pitch, view.fov, w, h, to_camera,
+                                                       samples=view.samples)
+        w, h = view.size if view.size is not None else video.shape[1::-1]
+        if (w, h) == video.shape[1::-1] and np.array_equal(to_camera, np.eye(3)):
+            return video
+        return self.renderer.composite_equirect(nothing, video, w, h, to_camera, samples=view.samples)
 
     # -- objects under the cursor, and their size -----------------------------------------------------
     def bounds_sphere(self, object_id: str, time: float):

@@ -111,23 +111,68 @@ def object_style(obj, asset) -> ObjectStyle:
                        metallic=m.metallic, cast_shadows=bool(obj.cast_shadows))
 
 
+@dataclass
+class Shot:
+    """What a Compositor reads from a light entry (no GL): read on any thread (the editor's
+    background loader), then handed to ``Compositor(project, renderer, shot=...)``."""
+
+    entry: Path
+    trajectory: object                 # engine.geometry Trajectory (levelled)
+    probes: ProbeSet
+    lights: list
+    ground_y: float | None
+
+
+def load_shot(project, entry: Path | None = None) -> Shot:
+    """The shot of ``entry`` (default: the project's current light entry)."""
+    entry = light_result(project) if entry is None else entry
+    if entry is None:
+        raise InputError("no light stage result for the current settings: run `panocomp process "
+                         "PROJECT` first", project.json_path)
+    probes, lights = shot_lighting(entry)
+    floor = read_entry_json(entry / "ground.json").get("floor_y_levelled")
+    return Shot(entry, read_tum(entry / "trajectory_levelled.tum"), probes, lights,
+                None if floor is None else float(floor))
+
+
+def read_models(project, objects) -> dict[str, tuple[int, object]]:
+    """The visible objects' glTF files parsed (no GL), by resolved path: (mtime_ns, GltfAsset);
+    a file that cannot be read is left out (``Compositor.set_objects`` says why)."""
+    from panocomp.engine.errors import PanocompError
+    from panocomp.engine.gltf import load_gltf
+    from panocomp.engine.scene import asset_path
+
+    out = {}
+    for obj in objects:
+        if not obj.visible:
+            continue
+        path = asset_path(project, obj)
+        try:
+            key, mtime = str(path.resolve()), path.stat().st_mtime_ns
+            if key not in out:
+                out[key] = (mtime, load_gltf(path))
+        except (PanocompError, OSError, ValueError):
+            continue
+    return out
+
+
 class Compositor:
     """A project's shot ready to composite frame after frame: its poses, probes, lights and the
-    objects' models uploaded once. ``renderer``: one to share (default: its own)."""
+    objects' models uploaded once. ``renderer``: one to share (default: its own). ``shot`` and
+    ``models`` (:func:`load_shot`, :func:`read_models`): read already, on another thread; then
+    only the GL upload is left to do here."""
 
-    def __init__(self, project, renderer: Renderer | None = None):
-        entry = light_result(project)
-        if entry is None:
-            raise InputError("no light stage result for the current settings: run `panocomp process "
-                             "PROJECT` first", project.json_path)
+    def __init__(self, project, renderer: Renderer | None = None, shot: Shot | None = None,
+                 models: dict[str, tuple[int, object]] | None = None):
+        shot = load_shot(project) if shot is None else shot
         self.project = project
-        self.trajectory = read_tum(entry / "trajectory_levelled.tum")
-        self.probes, self.lights = shot_lighting(entry)
-        floor = read_entry_json(entry / "ground.json").get("floor_y_levelled")
-        self.ground_y = None if floor is None else float(floor)
+        self.trajectory = shot.trajectory
+        self.probes, self.lights = shot.probes, shot.lights
+        self.ground_y = shot.ground_y
         self._own_renderer = renderer is None
         self.renderer = Renderer() if renderer is None else renderer
         self._assets: dict[str, tuple[int, object]] = {}     # resolved path → (mtime_ns, handle)
+        self._parsed = dict(models or {})                     # resolved path → (mtime_ns, GltfAsset)
         self.objects: list[tuple] = []                         # (SceneObject, handle) drawn
         self.set_objects(project.objects)
 
@@ -150,7 +195,9 @@ class Compositor:
                 raise InputError(f"object {obj.id!r}: cannot read its model ({exc.strerror or exc})", path) from None
             hit = self._assets.get(key)
             if hit is None or hit[0] != mtime:
-                handle = self.renderer.load_asset(load_gltf(path))
+                parsed = self._parsed.pop(key, None)
+                asset = parsed[1] if parsed is not None and parsed[0] == mtime else load_gltf(path)
+                handle = self.renderer.load_asset(asset)
                 if hit is not None:
                     self.renderer.unload_asset(hit[1])
                 hit = self._assets[key] = (mtime, handle)
@@ -221,5 +268,5 @@ def render_still(project, frame: int, out: str | Path, view: View = View()) -> P
     return write_png(out, img)
 
 
-__all__ = ["View", "Compositor", "render_still", "shot_lighting", "object_style",
+__all__ = ["View", "Compositor", "Shot", "load_shot", "read_models", "render_still", "shot_lighting", "object_style",
            "PROBE_BLEND_M"]
