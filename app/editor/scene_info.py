@@ -4,12 +4,15 @@ a missing or broken entry reads as "not processed yet", never as an error dialog
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from panocomp.engine.errors import PanocompError
 from panocomp.app.pipeline.light_stage import light_result, read_entry_json
-from panocomp.app.pipeline.scene_edit import SceneWorld, units_text
+
+if TYPE_CHECKING:
+    from panocomp.app.pipeline.scene_edit import SceneWorld
 
 
 @dataclass
@@ -57,6 +60,8 @@ def scene_info(project, entry=_LOOK_UP) -> SceneInfo:
         world = None if entry is None else world_of(entry)
     except (PanocompError, OSError, ValueError):
         world = None
+    from panocomp.app.pipeline.scene_edit import units_text   # (it brings scipy: not at start-up)
+
     info = SceneInfo(world=world, units=units_text(world), ground_y=None if world is None else world.floor_y)
     if entry is not None:
         try:
@@ -82,8 +87,9 @@ def info_of(bundle, doc) -> SceneInfo:
     return bundle.info
 
 
-def world_of(entry) -> SceneWorld:
+def world_of(entry):
     """``scene_edit.scene_world`` of a light entry already looked up (the lookup costs the most)."""
+    from panocomp.app.pipeline.scene_edit import SceneWorld
     from panocomp.engine.geometry import read_tum
 
     ground = read_entry_json(entry / "ground.json")
