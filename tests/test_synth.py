@@ -461,3 +461,30 @@ def test_lamp_light():
     u, v = bearing_to_pixel(d, 128, 64)
     j, i = np.unravel_index(np.argmax(lum), lum.shape)
     assert abs((i + 0.5 - u + 64) % 128 - 64) < 2 and abs(j + 0.5 - v) < 2
+
+
+@gl
+def test_the_floor_is_lit_by_what_it_sees():
+    """A floor point's irradiance (its radiance over albedo, × π) equals the cosine integral of the
+    room it sees from there, the lamp included: the indirect light is consistent with the radiance
+    the room shows (it was 2.3× off), so a white card lit by a probe of the room can match the
+    floor. One indirect map serves the whole room: within 15 % here; in a sunlit room the sky seen
+    through the window changes more from place to place (up to 40 % in blue)."""
+    from panocomp.engine.synth.indirect import cosine_integral
+
+    scene = make_scene(4, light="lamp")
+    with SynthRenderer(scene, 256, samples=2) as r:
+        lo, hi = scene.room_min, scene.room_max
+        centre = 0.5 * (lo + hi)
+        cand = centre + np.array([[dx, 0.0, dz] for dx in (-0.6, 0.0, 0.6) for dz in (-0.6, 0.0, 0.6)])
+        cand[:, 1] = 0.3
+        spot = cand[np.argmax(scene.distance_to_obstacles(cand))] * [1, 0, 1]
+        seen = cosine_integral(r.render(np.eye(3), spot + [0.0, 0.02, 0.0])[..., :3], np.array([0.0, 1.0, 0.0]))
+        eye = spot + [0.0, 0.8, 0.0]
+        img = r.render(np.eye(3), eye)[..., :3]
+        rays = pixel_grid_bearings(256, 128)[-6:]                         # around the nadir
+        points = eye + rays * (-0.8 / rays[..., 1:2])
+        albedo = r.albedo(points.reshape(-1, 3), np.zeros(rays[..., 0].size), np.ones(rays[..., 0].size),
+                          footprint=0.0)
+    floor = np.median(np.pi * img[-6:].reshape(-1, 3) / albedo, axis=0)
+    np.testing.assert_allclose(floor, seen, rtol=0.15)

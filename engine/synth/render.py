@@ -158,7 +158,7 @@ def render_synthetic(out_dir, path: str = "circle", frames: int = 60, width: int
         (tmp / "env").mkdir()
         renderer = SynthRenderer(scene, width, samples)
         if env_width > width:
-            env_renderer = SynthRenderer(scene, env_width, samples, ctx=renderer.ctx)
+            env_renderer = SynthRenderer(scene, env_width, samples, ctx=renderer.ctx, ambient=renderer.ambient)
         tone = None
         with VideoWriter(tmp / "video.mp4", width, height, fps, crf=crf, preset="medium",
                          spherical=True, stereo="mono") as vw:
@@ -187,7 +187,7 @@ def render_synthetic(out_dir, path: str = "circle", frames: int = 60, width: int
                   header=f"panocomp synthetic ground truth: seed {seed}, path {path}, {fps:g} fps")
         doc = _scene_json(scene, seed=seed, path=path, path_info=path_info, frames=frames, fps=fps,
                           width=width, height=height, samples=samples, env_width=env_width,
-                          crf=crf, tone=tone, n_points=len(pts))
+                          crf=crf, tone=tone, n_points=len(pts), indirect=renderer.ambient)
         if variation is not None:
             doc["variation"] = variation.to_dict()
         atomic_write_text(tmp / "scene.json", json.dumps(doc, indent=2, ensure_ascii=False) + "\n")
@@ -208,13 +208,15 @@ def render_synthetic(out_dir, path: str = "circle", frames: int = 60, width: int
 
 
 def _scene_json(scene, *, seed, path, path_info, frames, fps, width, height, samples, env_width,
-                crf, tone: ToneCurve, n_points) -> dict:
+                crf, tone: ToneCurve, n_points, indirect: np.ndarray) -> dict:
     sd = scene.to_dict()
     lt = sd["light"]
     spacing = math.pi / (height * samples)
     render = {"samples_per_pixel_side": samples, "rays_per_pixel": samples * samples,
               "ray_spacing_rad": spacing, "shading": "Lambertian; direct light with hard shadows; "
-              "ambient and window-sky terms as in light.ambient_model"}
+              "indirect light as in light.ambient_model",
+              "indirect_irradiance_up": [float(v) for v in np.asarray(indirect)[0].mean(axis=0)],
+              "indirect_irradiance_down": [float(v) for v in np.asarray(indirect)[-1].mean(axis=0)]}
     if lt["type"] == "sun":
         r, peak, smooth = sun_prefilter(scene.light, spacing)
         render["sun_as_rendered"] = {

@@ -3,7 +3,8 @@
 The fragment shader (``resources/shaders/synth_render.frag`` + ``synth_common.glsl``) casts
 ``samples × samples`` stratified rays per pixel through the conventions' pixel mapping, intersects
 the room and the oriented boxes analytically and returns linear HDR radiance (RGB) plus the
-nearest hit distance (A). Frames are read back as float32 numpy arrays.
+nearest hit distance (A). Frames are read back as float32 numpy arrays. Surfaces are Lambertian:
+direct light with hard shadows plus the room's indirect light (``indirect``), solved once.
 """
 from __future__ import annotations
 
@@ -15,7 +16,10 @@ import numpy as np
 from panocomp.engine.errors import UsageError
 from panocomp.engine.gl_context import create_context
 
-from .scene import MAX_BOXES, N_ROOM_SURFACES, Scene, sky_radiance_np
+from .indirect import solve_indirect
+from .scene import MAX_BOXES, N_ROOM_SURFACES, Scene
+
+AMBIENT_UNIT = 2             # the indirect-irradiance map (the albedo pass uses units 0 and 1)
 
 _GLSL_VERSION = "#version 330 core\n"
 
@@ -62,26 +66,11 @@ def sun_prefilter(light: dict, ray_spacing: float) -> tuple[float, np.ndarray, i
     return math.sin(r) if not smooth else r, e_sun / omega, int(smooth)
 
 
-def window_mean_radiance(light: dict, normal_in: np.ndarray, n: int = 48) -> np.ndarray:
-    """Cosine-weighted mean sky radiance seen through a window with inward normal ``normal_in``."""
-    n_out = -np.asarray(normal_in, np.float64)
-    a = (np.arange(n) + 0.5) / n
-    mu = np.sqrt(a)                          # cosine-weighted sampling of the polar angle
-    ang = 2 * np.pi * (np.arange(n) + 0.5) / n
-    mu, ang = np.meshgrid(mu, ang, indexing="ij")
-    st = np.sqrt(1 - mu**2)
-    t1 = np.cross(n_out, [0.0, 1.0, 0.0])
-    t1 /= np.linalg.norm(t1)
-    t2 = np.cross(n_out, t1)
-    d = (mu[..., None] * n_out + (st * np.cos(ang))[..., None] * t1
-         + (st * np.sin(ang))[..., None] * t2)
-    return sky_radiance_np(light, d).reshape(-1, 3).mean(axis=0)
-
-
 class SynthRenderer:
     """Renders one :class:`Scene` at a fixed size; reuse it for every frame of a video."""
 
-    def __init__(self, scene: Scene, width: int, samples: int = 2, ctx=None):
+    def __init__(self, scene: Scene, width: int, samples: int = 2, ctx=None, ambient: np.ndarray | None = None,
+                 hide_emitters: bool = False):
         width = int(width)
         if width < 8 or width % 2:
             raise UsageError(f"width must be even and ≥ 8, got {width}")
@@ -100,7 +89,10 @@ class SynthRenderer:
         self._albedo_vao = None
         self.tex = self.ctx.texture((self.width, self.height), 4, dtype="f4")
         self.fbo = self.ctx.framebuffer(color_attachments=[self.tex])
+        self.hide_emitters = bool(hide_emitters)
+        self.ambient_tex = None
         self._build_program()
+        self.set_ambient(solve_indirect(scene, self.ctx) if ambient is None else ambient)
 
     def _defines(self) -> str:
         return (f"#define LIGHT_TYPE {0 if self.scene.light['type'] == 'sun' else 1}\n"
@@ -158,14 +150,11 @@ class SynthRenderer:
         _set(prog, "win_side", float(w["side"]))
         _set(prog, "win_plane", float(w["plane"]))
         _set(prog, "win_rect", (*map(float, w["h_range"]), *map(float, w["y_range"])))
-        _set(prog, "win_centre", _tuple(w["centre"]))
-        _set(prog, "win_normal_in", _tuple(w["normal_inward"]))
-        _set(prog, "win_area", float(w["area"]))
-        _set(prog, "win_radiance", _tuple(window_mean_radiance(lt, w["normal_inward"])))
         _set(prog, "sky_zenith", _tuple(lt["sky_zenith"]))
         _set(prog, "sky_horizon", _tuple(lt["sky_horizon"]))
         _set(prog, "sky_ground", _tuple(lt["ground"]))
-        _set(prog, "amb_irr", _tuple(lt["ambient_irradiance"]))
+        _set(prog, "amb_map", AMBIENT_UNIT)
+        _set(prog, "hide_emitters", int(self.hide_emitters))
         if lt["type"] == "sun":
             r, peak, smooth = sun_prefilter(lt, spacing)
             _set(prog, "sun_dir", _tuple(lt["sun_direction"]))
@@ -181,6 +170,18 @@ class SynthRenderer:
         if sc.markers:
             _set(prog, "markers", np.array([[*m.position, m.radius] for m in sc.markers]))
             _set(prog, "marker_L", np.array([m.radiance for m in sc.markers]))
+
+    def set_ambient(self, irradiance: np.ndarray) -> None:
+        """The indirect irradiance by surface normal (``indirect.solve_indirect``: the default)."""
+        self.ambient = np.asarray(irradiance, np.float32)
+        h, w = self.ambient.shape[:2]
+        if self.ambient_tex is None or self.ambient_tex.size != (w, h):
+            if self.ambient_tex is not None:
+                self.ambient_tex.release()
+            self.ambient_tex = self.ctx.texture((w, h), 3, dtype="f4")
+            self.ambient_tex.filter = (self.ctx.LINEAR, self.ctx.LINEAR)
+            self.ambient_tex.repeat_y = False
+        self.ambient_tex.write(np.ascontiguousarray(self.ambient).tobytes())
 
     def set_markers(self, markers) -> None:
         """Replace the test markers (see :meth:`Scene.with_markers`); recompiles the shader."""
@@ -202,6 +203,7 @@ class SynthRenderer:
         for i, b in enumerate(self.scene.boxes):
             ol[i] = b.to_local(c)
         _set(self.prog, "box_ol", ol)
+        self.ambient_tex.use(AMBIENT_UNIT)
         self.fbo.use()
         self.vao.render(vertices=3)
         raw = self.fbo.read(components=4, dtype="f4")
@@ -249,7 +251,7 @@ class SynthRenderer:
         return res[:n, :3].copy()
 
     def release(self) -> None:
-        for obj in (self.fbo, self.tex, self.vao, self.prog, self._albedo_vao, self._albedo_prog):
+        for obj in (self.fbo, self.tex, self.ambient_tex, self.vao, self.prog, self._albedo_vao, self._albedo_prog):
             if obj is not None:
                 obj.release()
         if self._own_ctx:

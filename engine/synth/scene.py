@@ -424,8 +424,6 @@ def make_light(seed: int, kind: str, room: np.ndarray, window: dict, boxes: list
             "sky_irradiance_horizontal": e_sky, "sun_to_sky_irradiance_ratio": ratio,
             "sun_patch_unblocked_fraction": frac,
         })
-        flux = float(np.mean(e_sun)) * window["area"] * max(float(np.dot(s, n_out)), 0.0)
-        flux += float(np.mean(e_sky)) * 0.5 * window["area"]
     elif kind == "lamp":
         light = {"type": "lamp", "sky_zenith": sky["zenith"] * 0.01,
                  "sky_horizon": sky["horizon"] * 0.01, "ground": sky["ground"] * 0.005}
@@ -438,18 +436,11 @@ def make_light(seed: int, kind: str, room: np.ndarray, window: dict, boxes: list
         light.update({"lamp_position": pos, "lamp_radius": radius, "lamp_power": power,
                       "lamp_intensity": intensity,
                       "lamp_radiance": intensity / (math.pi * radius**2)})
-        flux = float(np.mean(power))
     else:
         raise ValueError(kind)
-    area = 2 * (X * Y + Y * Z + X * Z)
-    rho = 0.5
-    # one-bounce-ish ambient: the light's flux spread over the room's surfaces, times ρ/(1−ρ)
-    amb = flux * rho / (1 - rho) / area
-    tint = np.array([1.0, 0.97, 0.92])
-    light["ambient_irradiance"] = amb * tint
-    light["ambient_model"] = ("E_amb = flux·ρ/(1−ρ)/room_area with ρ = 0.5, scaled by "
-                              "(1 + 0.3·(−n_y)) toward the ceiling; plus a window-sky term "
-                              "L_win·A·cosθ_p·cosθ_w/(d² + A) without visibility")
+    light["ambient_model"] = ("indirect irradiance by surface normal: the fixed point of the room's own "
+                              "radiance (its surfaces and the sky through the window, seen from a grid of "
+                              "points) cosine-integrated, without visibility (engine.synth.indirect)")
     return light
 
 

@@ -17,10 +17,6 @@ uniform vec3 win_hmask;      // unit vector of the wall's horizontal axis (2 −
 uniform float win_side;      // ±1: the wall at room_hi (+1) or room_lo (−1)
 uniform float win_plane;     // wall coordinate
 uniform vec4 win_rect;       // h0, h1 (along the other horizontal axis), y0, y1
-uniform vec3 win_centre;
-uniform vec3 win_normal_in;
-uniform float win_area;
-uniform vec3 win_radiance;   // mean sky radiance through the window (for the sky-light term)
 
 // light
 const int light_type = LIGHT_TYPE;   // 0 sun, 1 lamp (a compile-time constant: llvmpipe runs both
@@ -37,7 +33,8 @@ uniform vec3 lamp_pos;
 uniform float lamp_r;
 uniform vec3 lamp_I;         // radiant intensity (W/sr)
 uniform vec3 lamp_L;         // radiance of the lamp surface
-uniform vec3 amb_irr;
+uniform sampler2D amb_map;   // the room's indirect irradiance by surface normal (equirect, world frame)
+uniform int hide_emitters;   // 1 while gathering it: the sun disc, the lamp and markers are direct light
 
 #if N_MARKERS > 0
 uniform vec4 markers[N_MARKERS];     // xyz, radius (test-only emissive spheres)
@@ -129,7 +126,7 @@ float sphere_t(vec3 o, vec3 d, vec3 c, float r) {
 
 vec3 sky(vec3 d) {
     vec3 c = d.y >= 0.0 ? mix(sky_horizon, sky_zenith, sqrt(d.y)) : sky_ground;
-    if (light_type == 0) {
+    if (light_type == 0 && hide_emitters == 0) {
         float ct = dot(d, sun_dir);
         if (ct > 0.0) {
             float st = length(cross(d, sun_dir));   // sin θ ≈ θ, accurate near the sun
@@ -151,12 +148,12 @@ vec3 shade(vec3 o, vec3 d, out float depth) {
     float tm = 1e30;
     float mL = 0.0;
 #if N_MARKERS > 0
-    for (int i = 0; i < N_MARKERS; i++) {
+    for (int i = 0; i < N_MARKERS * (1 - hide_emitters); i++) {
         float t = sphere_t(o, d, markers[i].xyz, markers[i].w);
         if (t < tm) { tm = t; mL = marker_L[i]; }
     }
 #endif
-    if (light_type == 1) {
+    if (light_type == 1 && hide_emitters == 0) {
         float t = sphere_t(o, d, lamp_pos, lamp_r);
         if (t < tm && t < h.t) { depth = t; return lamp_L; }
     }
@@ -169,12 +166,9 @@ vec3 shade(vec3 o, vec3 d, out float depth) {
     float fp = h.t * pix_angle / max(cosi, 0.25);
     vec3 alb = synth_albedo(p, face_q_local(h.l, h.axis), h.sid, fp);
 
-    vec3 E = amb_irr * (1.0 - 0.3 * h.n.y);
-    // sky light through the window (small-source form factor, no visibility)
-    vec3 w = win_centre - p;
-    float d2 = dot(w, w);
-    w *= inversesqrt(d2);
-    E += win_radiance * (win_area * max(dot(h.n, w), 0.0) * max(-dot(win_normal_in, w), 0.0) / (d2 + win_area));
+    // indirect light (the room's surfaces and the sky through the window), without visibility
+    vec3 E = textureLod(amb_map, vec2(atan(h.n.x, -h.n.z) / (2.0 * PI) + 0.5,
+                                      acos(clamp(h.n.y, -1.0, 1.0)) / PI), 0.0).rgb;
     vec3 ps = p + h.n * 1e-3;
     if (light_type == 0) {
         float ndl = dot(h.n, sun_dir);
