@@ -22,6 +22,12 @@ with a sphere standing on its floor (it casts a shadow), and a small unprocessed
 - stall: a 10 ms QTimer's gaps while the tasks panel's Process job runs on the small project (wall
   time, and the UI thread's own CPU time in each gap, which tells our work from the OS's delay).
 
+Besides ``frame_presented`` (the end of the viewport's paint), launch, scrub and playback also
+record the viewport's next ``frameSwapped`` (its GL work finished and the window composed: on
+screen), and launch the first swap with the shot's objects drawn (the results are read off the UI
+thread, so the first frame may show the video before the objects). ``BENCH_PLAYBACK_SCALE``
+(playback child): the viewport's INTERACTIVE_SCALE for that run, an experiment.
+
 Every row records os.getloadavg() before and after: the machine is shared.
 """
 from __future__ import annotations
@@ -141,11 +147,22 @@ def child_launch(project: str) -> None:
             self.actions.project_opened.connect(lambda _d: stamps.setdefault("project_opened", time.monotonic()))
 
         def _first(self, frame):
+            if "first_frame" in stamps:
+                return
             stamps["first_frame"] = time.monotonic()
             vp = self.viewport
-            _emit({"stamps": stamps, "cpu_s": time.process_time(), "ui_thread_cpu_s": time.thread_time(),
-                   "frame": frame, "viewport": list(vp.device_size()),
-                   "objects_drawn": len(vp.scene.drawn_ids()), "proxy": bool(vp._video[2])})
+            self._first_info = {"cpu_s": time.process_time(), "ui_thread_cpu_s": time.thread_time(),
+                                "frame": frame, "viewport": list(vp.device_size()),
+                                "objects_drawn": len(vp.scene.drawn_ids()), "proxy": bool(vp._video[2])}
+            vp.frameSwapped.connect(self._swapped)
+
+        def _swapped(self):
+            now, vp = time.monotonic(), self.viewport
+            stamps.setdefault("first_swap", now)          # the frame's GL work done and on screen
+            if vp.document.objects and not vp.scene.drawn_ids():
+                return                                    # the shot's objects are not drawn yet
+            stamps["shot_swap"] = now                     # the frame with the shot's objects on screen
+            _emit({"stamps": stamps, **self._first_info, "objects_drawn": len(vp.scene.drawn_ids())})
             os._exit(0)
 
     main_window.MainWindow = Timed
@@ -219,40 +236,48 @@ def child_scrub(project: str, moves: int) -> None:
     app, w = _open_window(project)
     vp, bar = w.viewport, w.panels["timeline"].bar
     presented: dict[int, float] = {}
+    swapped: dict[int, float] = {}           # the first buffer swap after a frame's paint: on screen
     vp.frame_presented.connect(lambda f: presented.setdefault(f, time.perf_counter()))
+    vp.frameSwapped.connect(lambda: vp._presented is not None and swapped.setdefault(vp._presented,
+                                                                                      time.perf_counter()))
     y = bar.height() / 2
 
     def send(kind, frame, button, buttons):
         pos = QPointF(bar.x_of(frame), y)
         QApplication.sendEvent(bar, QMouseEvent(kind, pos, bar.mapToGlobal(pos), button, buttons, Qt.NoModifier))
 
-    def move_to(frame) -> float | None:
+    def move_to(frame) -> tuple[float | None, float | None]:
+        """(ms to the frame's paint, ms to the swap that put it on screen)."""
         presented.pop(frame, None)
+        swapped.pop(frame, None)
         loop = QEventLoop()
-        done = vp.frame_presented.connect(lambda f: f == frame and loop.quit())
+        done = vp.frameSwapped.connect(lambda: frame in swapped and loop.quit())
         QTimer.singleShot(5000, loop.quit)
         t = time.perf_counter()
         send(QEvent.MouseMove, frame, Qt.NoButton, Qt.LeftButton)
-        if frame not in presented:
+        if frame not in swapped:
             loop.exec()
-        vp.frame_presented.disconnect(done)
-        return None if frame not in presented else (presented[frame] - t) * 1000.0
+        vp.frameSwapped.disconnect(done)
+        return tuple(None if frame not in d else (d[frame] - t) * 1000.0 for d in (presented, swapped))
 
     n = w.context.document.frame_count
     send(QEvent.MouseButtonPress, 0, Qt.LeftButton, Qt.LeftButton)
     wait_ms(300)
-    steps = [move_to(f) for f in range(1, min(n, moves + 1))]
+    steps, steps_swap = zip(*[move_to(f) for f in range(1, min(n, moves + 1))])
     rng = random.Random(0)
-    jumps, last = [], min(n, moves + 1) - 1
+    jumps, jumps_swap, last = [], [], min(n, moves + 1) - 1
     for _ in range(moves):
         f = rng.randrange(n)
         while abs(f - last) < 5:
             f = rng.randrange(n)
-        jumps.append(move_to(f))
+        a, b = move_to(f)
+        jumps.append(a)
+        jumps_swap.append(b)
         last = f
         wait_ms(30)
     send(QEvent.MouseButtonRelease, last, Qt.LeftButton, Qt.NoButton)
-    _emit({"steps_ms": steps, "jumps_ms": jumps, "viewport": list(vp.device_size()),
+    _emit({"steps_ms": list(steps), "jumps_ms": jumps, "steps_swap_ms": list(steps_swap), "jumps_swap_ms": jumps_swap,
+           "viewport": list(vp.device_size()),
            "video": [w.context.document.project.video_info["width"], w.context.document.project.video_info["height"]],
            "objects_drawn": len(vp.scene.drawn_ids()), "has_proxy": bool(w.context.playback.has_proxy)})
     os._exit(0)
@@ -261,6 +286,10 @@ def child_scrub(project: str, moves: int) -> None:
 def child_playback(project: str, plays: int) -> None:
     from PySide6.QtWidgets import QApplication
 
+    if os.environ.get("BENCH_PLAYBACK_SCALE"):      # the experiment: a lower resolution while playing
+        from panocomp.app.editor import viewport
+
+        viewport.INTERACTIVE_SCALE = float(os.environ["BENCH_PLAYBACK_SCALE"])
     app, w = _open_window(project, (1700, 1100))
     vp = w.viewport
     for _ in range(3):                       # the window so that the viewport is VIEWPORT
@@ -275,15 +304,19 @@ def child_playback(project: str, plays: int) -> None:
         pb.seek(0)
         wait(lambda: vp._video[0] == 0 and not vp._video[2], 20)
         wait_ms(500)
-        shown = []
+        shown, swaps = [], []
         vp.frame_presented.connect(shown.append)
+        vp.frameSwapped.connect(lambda: swaps.append(vp._presented))
         pb.frames_dropped = pb.frames_shown = 0
         t = time.perf_counter()
         pb.play()
         wait(lambda: not pb.is_playing(), 120)
         dt = time.perf_counter() - t
         vp.frame_presented.disconnect()
-        rows.append({"seconds": dt, "presented": len(shown), "fps": len(shown) / dt, "dropped": pb.frames_dropped,
+        vp.frameSwapped.disconnect()
+        swapped = len(set(swaps) & set(shown))     # new frames that reached the screen
+        rows.append({"seconds": dt, "presented": len(shown), "fps": len(shown) / dt, "swapped_fps": swapped / dt,
+                     "dropped": pb.frames_dropped,
                      "shown": pb.frames_shown, "frames": pb.frame_count, "clip_fps": pb.fps})
         QApplication.processEvents()
     _emit({"plays": rows, "viewport": list(vp.device_size()), "objects_drawn": len(vp.scene.drawn_ids()),
@@ -404,7 +437,10 @@ def bench_launch(repeats: int) -> dict:
         t0 = r.pop("spawned")
         st = r.pop("stamps")
         r["seconds"] = st["first_frame"] - t0
-        order = ["interpreter", "imports", "qapplication", "window_built", "project_opened", "first_frame"]
+        r["to_first_swap_s"] = st["first_swap"] - t0
+        r["to_shot_swap_s"] = st["shot_swap"] - t0      # the first frame on screen with the objects drawn
+        order = ["interpreter", "imports", "qapplication", "window_built", "project_opened", "first_frame",
+                 "first_swap", "shot_swap"]
         prev, split = t0, {}
         for name in order:                # each step's share: spawn → interpreter up → … → first frame
             if name in st:
@@ -412,9 +448,12 @@ def bench_launch(repeats: int) -> dict:
                 prev = st[name]
         r["steps_s"] = split
         runs.append(r)
-        print(f"launch {r['seconds']:.2f} s {split} load {r['load_before']}", flush=True)
+        print(f"launch {r['seconds']:.2f} s (swapped {r['to_first_swap_s']:.2f} s, with the objects "
+              f"{r['to_shot_swap_s']:.2f} s) {split} load {r['load_before']}", flush=True)
     steps = {k: med([r["steps_s"].get(k) for r in runs]) for k in runs[0]["steps_s"]}
     return {"median_s": med(r["seconds"] for r in runs), "max_s": round(max(r["seconds"] for r in runs), 2),
+            "median_to_first_swap_s": med(r["to_first_swap_s"] for r in runs),
+            "median_to_shot_swap_s": med(r["to_shot_swap_s"] for r in runs),
             "median_steps_s": steps, "runs": runs}
 
 
@@ -424,13 +463,18 @@ def bench_scrub(repeats: int, moves: int) -> dict:
         r = run_child("scrub", DATA / "hd", moves)
         r.pop("spawned")
         runs.append(r)
-        print(f"scrub steps median {med(r['steps_ms'])} ms, jumps median {med(r['jumps_ms'])} ms, "
+        print(f"scrub steps median {med(r['steps_ms'])} ms (swapped {med(r['steps_swap_ms'])} ms), jumps median "
+              f"{med(r['jumps_ms'])} ms (swapped {med(r['jumps_swap_ms'])} ms), "
               f"max {max(x for x in r['jumps_ms'] + r['steps_ms'] if x is not None):.0f} ms, load {r['load_before']}",
               flush=True)
     steps = [x for r in runs for x in r["steps_ms"] if x is not None]
     jumps = [x for r in runs for x in r["jumps_ms"] if x is not None]
     q = lambda v, p: round(sorted(v)[int(p * (len(v) - 1))], 1)  # noqa: E731
+    steps_swap = [x for r in runs for x in r["steps_swap_ms"] if x is not None]
+    jumps_swap = [x for r in runs for x in r["jumps_swap_ms"] if x is not None]
     return {"steps_median_ms": med(steps), "steps_p90_ms": q(steps, 0.9), "jumps_median_ms": med(jumps),
+            "steps_swap_median_ms": med(steps_swap), "steps_swap_p90_ms": q(steps_swap, 0.9),
+            "jumps_swap_median_ms": med(jumps_swap), "jumps_swap_p90_ms": q(jumps_swap, 0.9),
             "jumps_p90_ms": q(jumps, 0.9), "max_ms": round(max(steps + jumps), 1),
             "missed": sum(x is None for r in runs for x in r["steps_ms"] + r["jumps_ms"]), "runs": runs}
 
@@ -443,11 +487,13 @@ def bench_playback(repeats: int) -> dict:
             r = run_child("playback", DATA / name, 2)
             r.pop("spawned")
             runs.append(r)
-            print(f"playback {name}: {[round(p['fps'], 1) for p in r['plays']]} fps, dropped "
+            print(f"playback {name}: {[round(p['fps'], 1) for p in r['plays']]} fps (swapped "
+                  f"{[round(p['swapped_fps'], 1) for p in r['plays']]}), dropped "
                   f"{[p['dropped'] for p in r['plays']]}, viewport {r['viewport']}, load {r['load_before']}",
                   flush=True)
         plays = [p for r in runs for p in r["plays"]]
         out[name] = {"median_fps": med(p["fps"] for p in plays), "median_dropped": med(p["dropped"] for p in plays),
+                     "median_swapped_fps": med(p["swapped_fps"] for p in plays),
                      "frames_per_play": plays[0]["frames"], "clip_fps": plays[0]["clip_fps"], "runs": runs}
     return out
 
