@@ -54,7 +54,8 @@ class Light:
     patch_centroid: np.ndarray | None = None   # sun through a window: the sunlit floor patch …
     window_position: np.ndarray | None = None  # … the window it comes through (levelled world) …
     patch_ratio: float | None = None           # … the patch's radiance over the floor's …
-    patch_edge_level: float | None = None      # … and how sharp its edges are
+    patch_edge_level: float | None = None      # … and how sharp its edges are; the sun reaches only
+    sunlit_outline: np.ndarray | None = None   # … what this convex (x, z) outline of the floor casts from
     radiant_intensity: np.ndarray | None = None  # lamp, from its floor falloff: irradiance I / d² at d
     intensity_source: str | None = None  # where the intensity comes from; None: not measured yet
     intensity_measured: bool | None = None  # the intensity is measured, not the clipped blob's lower bound
@@ -115,6 +116,10 @@ class Light:
         for key in ("patch_ratio", "patch_edge_level"):
             if (value := getattr(self, key)) is not None:
                 d[key] = float(value)
+        if self.sunlit_outline is not None:
+            d["sunlit_outline"] = [[float(x), float(z)] for x, z in np.asarray(self.sunlit_outline).reshape(-1, 2)]
+            d["sunlit_outline_note"] = ("the sunlit floor patch (x, z, levelled world, on the floor plane): the sun "
+                                        "lights a point only where its ray towards the sun comes from this patch")
         if self.radiant_intensity is not None:
             d["radiant_intensity"] = [float(v) for v in self.radiant_intensity]
             d["radiant_intensity_note"] = RADIANT_INTENSITY_NOTE
@@ -211,6 +216,8 @@ class LightEntry(BaseModel):
     window_position: Numbers = None
     patch_ratio: float | None = None
     patch_edge_level: float | None = None
+    sunlit_outline: list[tuple[float, float]] | None = None
+    """A sun through a window: the convex outline (x, z) of the floor patch it lights."""
     radiant_intensity: Numbers = None
     intensity_source: str | None = None
     intensity_measured: bool | None = None
@@ -218,7 +225,7 @@ class LightEntry(BaseModel):
     RECOMPUTED: ClassVar[frozenset[str]] = frozenset({
         "elevation_deg", "azimuth_deg", "pixel", "image_size", "intensity_note", "solid_angle_sr", "peak",
         "background", "saturated", "resolved", "rim_level", "frames", "spread_deg", "camera_direction",
-        "direction_note", "radiant_intensity_note"})
+        "direction_note", "radiant_intensity_note", "sunlit_outline_note"})
     """Keys ``Light.to_dict`` derives from the others or from detection: not read from a user's light."""
 
     def to_light(self, image_size: tuple[int, int] = (0, 0)) -> Light:
@@ -238,7 +245,8 @@ class LightEntry(BaseModel):
                      source=self.source, frames=0, image_size=(w, h), frame_indices=self.frame_indices,
                      lit_spot=self.lit_spot, found_by=self.found_by, patch_centroid=arr(self.patch_centroid),
                      window_position=arr(self.window_position), patch_ratio=self.patch_ratio,
-                     patch_edge_level=self.patch_edge_level, radiant_intensity=arr(self.radiant_intensity),
+                     patch_edge_level=self.patch_edge_level, sunlit_outline=arr(self.sunlit_outline),
+                     radiant_intensity=arr(self.radiant_intensity),
                      intensity_source=self.intensity_source, intensity_measured=self.intensity_measured,
                      extra={k: v for k, v in (self.model_extra or {}).items() if k not in self.RECOMPUTED})
 

@@ -58,6 +58,7 @@ WINDOW_GROW = 0.5           # the window: the bright region grown to half its me
 WINDOW_CANDIDATES = 3       # bright wall regions per probe that may be the window
 MIN_WINDOW_VIEWS = 0.5      # share of the probes whose rays must meet at the window
 MAX_RAY_RESIDUAL_DEG = 8.0  # a window's pixels' mean direction is off its centroid by a few degrees
+MAX_OUTLINE_VERTICES = 12   # the sunlit patch's outline as lights.json keeps it (the renderer's limit)
 MAX_WINDOW_RUN = 6.0        # the window's horizontal distance from the patch, in camera heights
 MAX_WINDOW_HEIGHT = 3.0     # its height above the floor, in camera heights
 MIN_SUN_ELEV_DEG = 3.0
@@ -436,6 +437,21 @@ def _sun_from_window(win: np.ndarray, views, patch: Patch, fm: FloorMap, ceiling
     return np.array([np.cos(elev) * side[0], np.sin(elev), np.cos(elev) * side[1]])
 
 
+def simple_outline(hull: np.ndarray, most: int = MAX_OUTLINE_VERTICES) -> np.ndarray:
+    """A convex hull (n, 2) with at most ``most`` vertices, simplified outwards only a little
+    (Douglas–Peucker at a growing tolerance, then its convex hull again)."""
+    import cv2
+
+    pts = np.asarray(hull, np.float32).reshape(-1, 1, 2)
+    span = float(np.ptp(pts.reshape(-1, 2), axis=0).max()) or 1.0
+    eps = 0.0
+    out = cv2.convexHull(pts)
+    while len(out) > most:
+        eps += 0.01 * span
+        out = cv2.convexHull(cv2.approxPolyDP(pts, eps, True))
+    return out.reshape(-1, 2).astype(np.float64)
+
+
 def sun_through_window(maps, positions, floor_y: float | None, nadir_mask_deg: float = 20.0,
                        image_size: tuple[int, int] = (0, 0), ceiling_y: float | None = None) -> Light | None:
     """The sun (levelled world) from the sunlit patch on the floor and the window it comes
@@ -466,10 +482,12 @@ def sun_through_window(maps, positions, floor_y: float | None, nadir_mask_deg: f
                  found_by="the patch of floor it lights through a window",
                  patch_centroid=np.asarray(patch.centroid, np.float64), window_position=np.asarray(win, np.float64),
                  patch_ratio=float(patch.ratio), patch_edge_level=float(patch.edge_level),
+                 sunlit_outline=simple_outline(patch.hull),
                  intensity_source="the sunlit patch's contrast with the floor"
                                   + (" (the patch is in the highlights, compressed or clipped: a lower bound)"
                                      if patch.in_highlights else ""),
                  intensity_measured=not patch.in_highlights)
 
 
-__all__ = ["FloorMap", "Patch", "floor_map", "find_patch", "window_regions", "vertical_edges", "sun_through_window"]
+__all__ = ["FloorMap", "Patch", "floor_map", "find_patch", "window_regions", "vertical_edges", "sun_through_window",
+           "simple_outline"]

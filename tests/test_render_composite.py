@@ -87,15 +87,19 @@ def test_shot_lighting_reads_probes_and_lights(tmp_path):
     from panocomp.engine.geometry import pixel_grid_bearings, row_solid_angles
 
     project = make_project(tmp_path)
-    side = np.array([1.0, 0.0, 0.0])
+    side = np.array([1.0, 0.3, 0.0]) / np.hypot(1.0, 0.3)
     blob = pixel_grid_bearings(64, 32) @ side > np.cos(np.deg2rad(8.0))      # the sun's clipped disc
     entry = write_shot(project, blob=(blob, 3.0), lights=[
-        {"kind": "sun", "direction": side.tolist(), "intensity": [40.0, 40.0, 40.0]},   # from the floor
+        {"kind": "sun", "direction": side.tolist(), "intensity": [40.0, 40.0, 40.0],    # from the floor
+         "sunlit_outline": [[1.0, -1.0], [2.0, -1.0], [2.0, 1.0]]},
         {"kind": "lamp", "direction": [0.0, 1.0, 0.0], "position": [0.0, 3.5, 0.0], "intensity": [0.5, 0.5, 0.5]}])
     probes, lights = shot_lighting(entry)
     assert len(probes.probes) == 1 and probes.blend_distance == pytest.approx(0.5)
     sun, lamp = lights
     assert isinstance(sun, DirectionalLight) and np.allclose(sun.direction, side) and not sun.specular
+    # the sun lights only what its floor patch casts, the patch on the floor plane, edges a floor cell wide
+    assert np.allclose(sun.sunlit_outline, [[1.0, -1.0], [2.0, -1.0], [2.0, 1.0]]) and sun.sunlit_floor_y == 0.0
+    assert sun.sunlit_soft == pytest.approx(0.05 * CAMERA_HEIGHT) and lamp.__class__.__name__ == "PointLight"
     # the lamp's irradiance at the probe (2 m below it) times d²
     assert isinstance(lamp, PointLight) and np.allclose(lamp.intensity, 0.5 * 4.0)
     doc = json.loads((entry / "probes" / "probes.json").read_text())

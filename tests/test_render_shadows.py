@@ -234,3 +234,41 @@ def test_passes_the_scene_does_not_need_are_skipped(renderer, ball, probes):
     ys, xs = np.nonzero(darkened(out, frame) & ~(flat.objects[..., 3] > 0))
     u, v, _ = bearing_to_perspective(expected - EYE, yaw, pitch, fov, 64, 48)
     assert len(xs) > 5 and abs(xs.mean() + 0.5 - u) < 2.0 and abs(ys.mean() + 0.5 - v) < 2.0
+
+
+@gl
+def test_a_sun_through_a_window_lights_only_what_its_floor_patch_casts(renderer, ball, probes):
+    """The sun found by the patch of floor it lights (frame_scene.DirectionalLight.sunlit_outline):
+    a ball whose ray towards the sun comes from the patch is sunlit, one beside it is lit by the
+    probe alone, and the plane darkens only inside the patch, where the sun falls in the video."""
+    from dataclasses import replace
+
+    patch = np.array([[-2.5, -1.2], [-1.7, -1.2], [-1.7, -2.8], [-2.5, -2.8]])    # x, z on the floor
+    window_sun = replace(sun(), sunlit_outline=patch, sunlit_floor_y=0.0, sunlit_soft=0.05)
+    lit_at = np.array([0.3, 1.0, -2.0])        # its ray towards the sun meets the floor at x = -0.7: outside
+    frame = background(3)
+
+    def ball_value(centre, lights):
+        sc = scene([(ball, translation(*centre))], probes, lights)
+        layers = renderer.equirect_layers(sc, W, H)
+        cover = layers.objects[..., 3] > 0.999
+        return layers.objects[cover][:, :3].mean(axis=0), sc, layers
+
+    in_shade, _, _ = ball_value(lit_at, [window_sun])
+    no_sun, _, _ = ball_value(lit_at, [])
+    np.testing.assert_allclose(in_shade, no_sun, rtol=1e-3)               # outside the sun's shaft: no sun
+    sunlit_at = np.array([-1.2, 1.0, -2.0])       # its ray meets the floor at x = -2.2, its shadow -2.5 ± 0.3
+    in_sun, sc, layers = ball_value(sunlit_at, [window_sun])
+    everywhere, _, _ = ball_value(sunlit_at, [sun()])
+    np.testing.assert_allclose(in_sun, everywhere, rtol=0.02)
+    assert np.all(in_sun > 1.3 * ball_value(sunlit_at, [])[0])
+    # its shadow falls towards -x, partly outside the patch: darkened only inside it
+    out, layers = composite(renderer, sc, frame)
+    dark = darkened(out, frame) & ~(layers.objects[..., 3] > 0)
+    pts = floor_points()[dark]
+    assert len(pts) > 20
+    inside = (pts[:, 0] > -2.5 - 0.05) & (pts[:, 0] < -1.7 + 0.05) & (pts[:, 2] < -1.2 + 0.05) & (pts[:, 2] > -2.8 - 0.05)
+    assert inside.all()
+    everywhere_out, everywhere_layers = composite(renderer, scene([(ball, translation(*sunlit_at))], probes, [sun()]),
+                                                  frame)
+    assert (darkened(everywhere_out, frame) & ~(everywhere_layers.objects[..., 3] > 0)).sum() > len(pts)

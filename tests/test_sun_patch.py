@@ -80,6 +80,23 @@ def test_sun_from_the_patch_and_the_window(elev_deg, az_deg):
     assert np.degrees(angular_distance(lt.direction, sun)) < 5.0     # the window: its pixels' mean direction
     assert lt.saturated and "lower bound" in lt.intensity_source
     assert np.all(np.isfinite(lt.intensity)) and np.all(lt.intensity > 0)
+    # the floor it lights: the window cast along the sun, kept (convex, ≤ 12 vertices) in lights.json
+    import cv2
+
+    from panocomp.lighting.light import Light
+
+    def raster(poly, cell=0.025):     # the polygon's cells on a grid over x −2…6, z −4…4
+        img = np.zeros((320, 320), np.uint8)
+        cv2.fillPoly(img, [np.round((np.asarray(poly) - [-2.0, -4.0]) / cell).astype(np.int32)], 1)
+        return img.astype(bool)
+
+    corners = np.array([[WALL_X, y, z] for y, z in ((WINDOW["y"][0], WINDOW["z"][0]), (WINDOW["y"][0], WINDOW["z"][1]),
+                                                     (WINDOW["y"][1], WINDOW["z"][1]), (WINDOW["y"][1], WINDOW["z"][0]))])
+    cast = (corners - ((corners[:, 1] - FLOOR_Y) / sun[1])[:, None] * sun)[:, [0, 2]]
+    outline = Light.from_dict(lt.to_dict()).sunlit_outline
+    assert 3 <= len(outline) <= 12
+    a, b = raster(outline), raster(cast)
+    assert (a & b).sum() / (a | b).sum() > 0.7
 
 
 def test_a_lamps_pool_of_light_is_not_a_sun():

@@ -55,6 +55,20 @@ def _lamp_intensity(entry: dict, probe_positions: np.ndarray) -> np.ndarray:
     return np.asarray(entry["intensity"], np.float64) * float(np.median(d2))
 
 
+def sunlit_patch(light: dict, ground: dict) -> dict:
+    """A sun's ``DirectionalLight`` patch fields from its lights.json entry: a sun seen lighting a
+    patch of floor through a window lights only what that patch casts (its edge as soft as the
+    floor map's cell that found it); none for any other light, or without a floor plane."""
+    from panocomp.lighting.sun_patch import CELL
+
+    outline, floor_y = light.get("sunlit_outline"), ground.get("floor_y_levelled")
+    if outline is None or floor_y is None or float(np.asarray(light["direction"], np.float64)[1]) <= 0:
+        return {}
+    height = float(ground.get("camera_height") or 1.0)
+    return {"sunlit_outline": np.asarray(outline, np.float64).reshape(-1, 2), "sunlit_floor_y": float(floor_y),
+            "sunlit_soft": CELL * height}
+
+
 def shot_lighting(entry: Path) -> tuple[ProbeSet, list]:
     """The probes and key lights of a light entry, as the renderer takes them."""
     from panocomp.lighting.prefilter import GGXChain
@@ -79,7 +93,8 @@ def shot_lighting(entry: Path) -> tuple[ProbeSet, list]:
         else:
             d = np.asarray(lt["direction"], np.float64)
             e = np.asarray(lt["intensity"], np.float64)
-            lights.append(DirectionalLight(direction=d / np.linalg.norm(d), irradiance=e, specular=False))
+            lights.append(DirectionalLight(direction=d / np.linalg.norm(d), irradiance=e, specular=False,
+                                           **sunlit_patch(lt, ground)))
             taken.append((np.tile(d, (len(positions), 1)), np.tile(e, (len(positions), 1)), radius))
     probes = []
     for k, pr in enumerate(doc["probes"]):

@@ -46,6 +46,7 @@ class CompositePass:
         self._occluders = 0                 # this frame's occluders (0: no probe lights the plane)
         self.plane_on = False
         self.lights = (0, False)            # this frame's key lights: (count, whether any has a shadow map)
+        self.sun_patch = False              # whether a sun lights only what its sunlit patch casts
         self.objects = None                 # "FACES" | "FLAT" | None
         self.projection = "equirect"
 
@@ -137,6 +138,8 @@ class CompositePass:
             d |= {"PLANE", f"N_LIGHTS {self.lights[0]}"}
             if not self.lights[1]:
                 d.add("NO_SHADOWS")
+            if self.sun_patch:
+                d.add("SUN_PATCH")
             if self._occluders:
                 d |= {"PLANE_SKY", f"N_OCCLUDERS {self._occluders}"}
         return frozenset(d)

@@ -68,11 +68,17 @@ class ProbeSet:
 @dataclass(frozen=True)
 class DirectionalLight:
     """A sun: ``direction`` towards the light (unit), ``irradiance`` RGB at normal incidence.
-    ``specular=False``: the probes already hold its highlight (it is drawn diffuse only)."""
+    ``specular=False``: the probes already hold its highlight (it is drawn diffuse only).
+    ``sunlit_outline``: a sun through a window lights only the points whose ray towards it comes
+    from this convex (K, 2) outline (x, z) on the plane y = ``sunlit_floor_y`` (the patch of floor
+    the footage shows it lighting), its edge ``sunlit_soft`` wide; None: it lights everything."""
 
     direction: np.ndarray
     irradiance: np.ndarray
     specular: bool = True
+    sunlit_outline: np.ndarray | None = None
+    sunlit_floor_y: float = 0.0
+    sunlit_soft: float = 0.0
 
 
 @dataclass(frozen=True)

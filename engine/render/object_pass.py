@@ -59,9 +59,11 @@ class ObjectPass:
         """A variant to make the primitives' first vertex arrays for (every variant takes the same inputs)."""
         return self.pbr.get(self.frame_defines)
 
-    def set_lights(self, count: int, shadows: bool) -> None:
-        """The frame's number of key lights and whether any has a shadow map (compiled in)."""
-        self.frame_defines = frozenset({f"N_LIGHTS {int(count)}"} | (set() if shadows else {"NO_SHADOWS"}))
+    def set_lights(self, count: int, shadows: bool, sun_patch: bool = False) -> None:
+        """The frame's number of key lights, whether any has a shadow map and whether a sun lights
+        only what its sunlit patch casts (compiled in)."""
+        self.frame_defines = frozenset({f"N_LIGHTS {int(count)}"} | (set() if shadows else {"NO_SHADOWS"})
+                                       | ({"SUN_PATCH"} if sun_patch else set()))
 
     def _defines(self, d: Draw) -> frozenset:
         out = set(self.frame_defines | material_defines(d.prim))

@@ -35,6 +35,7 @@ from .views import (CUBE_FACES, FACE_GUARD_PX, depth_range, face_size_for, polyg
                     sphere_in_view, view_matrix)
 
 MAX_LIGHTS = 4
+MAX_PATCH_EDGES = 12          # render_lights.glsl: a sunlit patch's outline vertices
 SHADOW_TILE = 1024
 SOFTWARE_RASTERISERS = ("llvmpipe", "softpipe", "swrast", "lavapipe")
 
@@ -73,6 +74,30 @@ class _Prepared:
     casters: list[Caster]
     casters_key: tuple
     temps: list
+
+
+def patch_uniforms(lights) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The sunlit patches of the frame's suns (``DirectionalLight.sunlit_outline``) as the shaders
+    take them: per light MAX_PATCH_EDGES half-planes (a, b, c), a·x + b·z + c ≥ 0 inside with
+    (a, b) unit, their count (0: no patch), the patch's floor height and edge width."""
+    edges = np.zeros((MAX_LIGHTS, MAX_PATCH_EDGES, 3), np.float32)
+    counts = np.zeros(MAX_LIGHTS, np.int32)
+    floor_y, soft = np.zeros(MAX_LIGHTS, np.float32), np.zeros(MAX_LIGHTS, np.float32)
+    for i, lt in enumerate(lights[:MAX_LIGHTS]):
+        outline = getattr(lt, "sunlit_outline", None)
+        if outline is None:
+            continue
+        pts = np.asarray(outline, np.float64).reshape(-1, 2)
+        if len(pts) < 3 or len(pts) > MAX_PATCH_EDGES:
+            raise ValueError(f"a sunlit outline needs 3 to {MAX_PATCH_EDGES} vertices, got {len(pts)}")
+        side = np.roll(pts, -1, axis=0) - pts
+        normal = np.c_[-side[:, 1], side[:, 0]] / np.maximum(np.linalg.norm(side, axis=1), 1e-12)[:, None]
+        c = -np.sum(normal * pts, axis=1)
+        if np.sum(normal @ pts.mean(axis=0) + c < 0) > len(pts) // 2:   # clockwise: flip inwards
+            normal, c = -normal, -c
+        edges[i, :len(pts)] = np.c_[normal, c]
+        counts[i], floor_y[i], soft[i] = len(pts), float(lt.sunlit_floor_y), float(lt.sunlit_soft)
+    return edges.reshape(-1, 3), counts, floor_y, soft
 
 
 class Renderer:
@@ -219,6 +244,11 @@ class Renderer:
             spec[i] = int(lt.specular)
             if fr is not None:
                 on[i], mats[i], tiles[i], spans[i] = 1, fr.matrix, self._atlas.tile_rect(i), fr.span
+        edges, counts, floor_y, soft = patch_uniforms(lights)
+        for name, value in (("patch_edges", edges.tobytes()), ("patch_edge_count", counts.tobytes()),
+                            ("patch_floor_y", floor_y.tobytes()), ("patch_soft", soft.tobytes())):
+            self.object_pass.pbr.set(name, value)
+            self.compose.set(name, value)
         for name, value in (("n_lights", len(lights)), ("light_where", where.tobytes()),
                             ("light_power", power.tobytes()), ("light_specular", spec.tobytes()),
                             ("shadow_on", on.tobytes()), ("shadow_matrix", _mat(mats)), ("shadow_tile", tiles.tobytes()),
@@ -226,7 +256,8 @@ class Renderer:
             self.object_pass.pbr.set(name, value)
             self.compose.set(name, value)
         self.compose.lights = (len(lights), bool(on.any()))
-        self.object_pass.set_lights(len(lights), bool(on.any()))
+        self.compose.sun_patch = bool(counts.any())
+        self.object_pass.set_lights(len(lights), bool(on.any()), bool(counts.any()))
         self.object_pass.pbr.set("cam_pos", tuple(float(v) for v in np.asarray(scene.centre, np.float64).reshape(3)))
         self.lut.use(UNITS["brdf_lut"])
         (self._atlas.texture if self._atlas is not None else self.no_shadow).use(UNITS["shadow_atlas"])
