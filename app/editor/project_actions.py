@@ -209,6 +209,9 @@ class ProjectActions(QObject):
             return False
         self.context.undo_stack.setClean()
         self.add_recent(self.document.project.root)
+        from .shot_loader import ShotLoader
+
+        ShotLoader.shared(self.context).reload()     # the results again, from the new folder's cache
         self.project_opened.emit(self.document)      # the title names the new folder
         self.context.status_message.emit(f"saved as {path}")
         return True

@@ -1,8 +1,9 @@
 """What the viewport shows of the open document, Qt-free: the compositor of its shot (rebuilt when
-the stage results change; the objects handed to it when they change), the levelled world of the
-light entry (the camera pose of each frame, the floor), the overlays' data, and the composited
-image of a frame through a view — kept until something it depends on changes, so a repaint for
-a hover or a gizmo costs no compositing.
+the stage results change — in the editor from a ShotLoader's bundle, read off the UI thread, so
+only the GL upload happens here; the objects handed to it when they change), the levelled world
+of the light entry (the camera pose of each frame, the floor), the overlays' data, and the
+composited image of a frame through a view — kept until something it depends on changes, so a
+repaint for a hover or a gizmo costs no compositing.
 
 Before the light stage has run there is no world: the plain video frame is shown in the footage's
 own orientation and :attr:`ViewportScene.hint` says what to run.
@@ -61,7 +62,8 @@ class ViewportScene:
         (only the GL upload is left to do there)."""
         self._bundle = bundle
         self._stale_results = True
-        self.version += 1
+        if bundle.world is not None or self.world is not None or self.compositor is not None:
+            self.version += 1                # else the plain frame stays as it is: no composite again
 
     def rebuild(self) -> None:
         """Build the shot again from what was read (GL just came up)."""
