@@ -86,7 +86,8 @@ def _floor(video: Path, size=None) -> float:
 
 def run_ours(seq: Path, out: Path, working_width=None, features=None, parallax=None, dense=None,
              reuse: bool = False, loop: bool | None = None, keyframe_points: bool | None = None,
-             full_res: bool | None = None, split_rounds: int | None = None, bundle: dict | None = None) -> dict:
+             full_res: bool | None = None, split_rounds: int | None = None, bundle: dict | None = None,
+             tracking: dict | None = None) -> dict:
     """Track ``seq``'s video into ``out`` and score it; ``reuse``: score a finished earlier run
     in ``out`` (its report's own wall time) instead of running again."""
     from panocomp.sfm.pipeline import TrackOptions, track_video, working_size
@@ -112,6 +113,8 @@ def run_ours(seq: Path, out: Path, working_width=None, features=None, parallax=N
         opts.sfm.bundle.split_rounds = split_rounds
     for key, value in (bundle or {}).items():   # any other sfm.bundle parameter
         setattr(opts.sfm.bundle, key, value)
+    for key, value in (tracking or {}).items():  # any other tracking parameter
+        setattr(opts.tracking, key, value)
     video = seq / "video.mp4"
     info = probe_video(video)
     if reuse and (out / "report.json").is_file():

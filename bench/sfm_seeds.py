@@ -39,9 +39,13 @@ CONFIGS = {  # name: (working width, features at 1024 px, keyframe parallax °, 
     "w640_f800_split1": (640, 800, 2.5, True, 1),
     "w640_f800_split2": (640, 800, 2.5, True, 2),
     "w640_f800_split1_rob1": (640, 800, 2.5, True, 1, {"robust_min_dropped": 0.01}),
+    "w640_f800_split1_warp1": (640, 800, 2.5, True, 1, {}, {"affine_every": 1, "template_max_deform": 2.0}),
 }
-"""The last entry stops the robust BA rounds once one leaves out < 1 % of the observations
-(``sfm.bundle.robust_min_dropped``; the defaults run rounds until nothing changes)."""
+"""``…_rob1`` stops the robust BA rounds once one leaves out < 1 % of the observations
+(``sfm.bundle.robust_min_dropped``; the defaults run rounds until nothing changes). ``…_warp1``
+re-estimates every template's affine warp every frame and re-anchors past a deformation of 2.0
+(tracking ``affine_every``, ``template_max_deform``; the earlier rows ran every 3rd frame with the
+warp frozen at 0.3, and were measured on the code before that change)."""
 TIME_BUDGET_FACTOR = 2.0
 """Configurations slower than this many times the fastest (median wall time over the training
 seeds) are not chosen: on 640-px clips the ×decode ratio measures the SfM's fixed cost, not the
@@ -102,7 +106,8 @@ def cmd_sweep(args):
                 continue
             ww, feat, par, loop, *rest = CONFIGS[name]
             r = run_ours(seq, args.data / "seeds_runs" / f"{seq.name}_{name}", ww, feat, par, None, loop=loop,
-                         split_rounds=rest[0] if rest else None, bundle=rest[1] if len(rest) > 1 else None)
+                         split_rounds=rest[0] if rest else None, bundle=rest[1] if len(rest) > 1 else None,
+                         tracking=rest[2] if len(rest) > 2 else None)
             r.update({"seed": seed, "config": name, "path": PATH_CYCLE[seed % len(PATH_CYCLE)],
                       "variation": json.loads((seq / "scene.json").read_text()).get("variation")})
             payload["rows"] = [x for x in payload["rows"] if (x["seed"], x["config"]) != (seed, name)] + [r]
@@ -192,7 +197,7 @@ def plot_spread(rows, loso, path: Path):
 def cmd_choose(args):
     path = _results_path(args)
     payload = _load(path)
-    loso = leave_one_seed_out(payload["rows"])
+    loso = leave_one_seed_out(payload["rows"], args.budget)
     payload["leave_one_seed_out"] = loso
     path.write_text(json.dumps(payload, indent=1))
     plot_spread(payload["rows"], loso, RESULTS / f"sfm_seeds_spread_{args.width}x{args.frames}.png")
@@ -237,7 +242,8 @@ def markdown(results: Path = RESULTS) -> list[str]:
                   "`engine.synth` with `Variation.draw(seed)`; errors after Sim(3) alignment; \"ends\" = first "
                   "and last 10 % of the frames, \"middle\" = the central 10 %. ×decode on such small clips is "
                   "dominated by the SfM's fixed cost (not comparable to the 1920×960 target); the LOSO choice "
-                  f"only admits configurations within {TIME_BUDGET_FACTOR}× the fastest one's time.", ""]
+                  f"only admits configurations within {loso['budget_x_fastest']:g}× the fastest one's median wall "
+                  "time.", ""]
     return lines
 
 
@@ -250,6 +256,9 @@ def main():
     ap.add_argument("--step", type=int, default=3)
     ap.add_argument("--configs", nargs="+", default=list(CONFIGS))
     ap.add_argument("--again", action="store_true", help="sweep: rerun rows already in the JSON")
+    ap.add_argument("--budget", type=float, default=TIME_BUDGET_FACTOR,
+                    help="choose: admit configurations within this many times the fastest median wall "
+                         "(a large value when the rows' walls were measured at different loads)")
     ap.add_argument("--data", type=Path, default=ROOT / "bench" / "data")
     args = ap.parse_args()
     {"render": cmd_render, "sweep": cmd_sweep, "colmap": cmd_colmap, "choose": cmd_choose}[args.command](args)

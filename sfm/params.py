@@ -156,12 +156,16 @@ class TrackingParams(Parameters):
     Gauss–Newton step per update, the estimate carried over between frames). On the engine.synth
     room with the camera walking 0.9 m/s it halves the tracks' triangulation residuals (median
     0.43 → 0.20 px, p90 1.6 → 1.0 px at 1024×512); off saves ~10 % time."""
-    affine_every: int = Field(3, ge=1)
+    affine_every: int = Field(1, ge=1)
     """With ``template_affine``: update the deformation of each point every this many frames
-    (round robin over the points), to spread the cost (every frame: +25 % time, hardly better)."""
-    template_max_deform: float = Field(0.3, gt=0.0)
+    (round robin over the points). Every frame by default: under fast translation the
+    deformation changes from frame to frame, and a template matched through a warp a few frames
+    old slides along the image structure (circle 1920×60, a full turn in 2 s: tracks'
+    triangulation residual from the true poses 0.66 → 0.20 px median; 3 frames: 0.43 px)."""
+    template_max_deform: float = Field(2.0, gt=0.0)
     """With ``template_affine``: re-anchor when the estimated deformation exceeds this (entries
-    of A − I)."""
+    of A − I). A bound on what an affine model of the patch can mean, not a limit on motion: a
+    template re-anchored at 0.3 gave 0.31 px residual on the fast circle, at 2.0 0.20 px."""
     template_max_shift_px: float = Field(1.5, gt=0.0)
     """When template refinement and frame-to-frame prediction disagree by more than this, the
     appearance changed too much: keep the prediction and re-anchor the template."""

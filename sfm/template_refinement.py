@@ -142,8 +142,12 @@ class TemplateRefiner:
                 na11 = da[:, 1, 0] * a01[sub] + da[:, 1, 1] * a11[sub]
                 nd = np.stack([na00 - 1.0, na01, na10, na11 - 1.0], axis=1)
                 sh2 = p2 - x1[gi[sub]]
-                ok2 &= ((np.abs(nd).max(axis=1) <= prm.template_max_deform)
-                        & (np.hypot(sh2[:, 0], sh2[:, 1]) <= prm.template_max_shift_px))
+                ok2 &= np.hypot(sh2[:, 0], sh2[:, 1]) <= prm.template_max_shift_px
+                # a warp beyond the bound no longer describes the patch: a new template (kept
+                # frozen instead, the stale warp biases every later match, ~0.1 px per frame)
+                beyond = np.abs(nd).max(axis=1) > prm.template_max_deform
+                live.needs_anchor[gi[sub[ok2 & beyond]]] = True
+                ok2 &= ~beyond
                 upd = sub[ok2]
                 pos[upd] = p2[ok2]
                 live.deformation[gi[upd]] = nd[ok2]

@@ -339,6 +339,21 @@ def test_translating_camera_tracks_follow_the_parallax():
     assert np.percentile(e_affine, 90) < np.percentile(e_plain, 90)
 
 
+
+def test_template_warp_refined_every_frame_does_not_slide():
+    """A warp re-estimated only every 3rd frame and frozen at a small deformation lags the
+    perspective change of a fast walk: the template match slides along the texture (the drift
+    issue 18's fast circle showed). Refined every frame, bounded only where an affine model of
+    the patch stops making sense, the same tracks stay on their points."""
+    frames, rots, centres = _room_video()
+    lagging = track_frames(frames, TrackingParams(affine_every=3, template_max_deform=0.3))
+    current = track_frames(frames, TrackingParams())
+    check_invariants(current)
+    e_lag, e_cur = _room_errors(lagging, rots, centres), _room_errors(current, rots, centres)
+    assert np.median(e_cur) < 0.7 * np.median(e_lag)
+    assert np.percentile(e_cur, 90) < 0.7 * np.percentile(e_lag, 90)
+    assert current.stats()["mean_track_length"] >= 0.95 * lagging.stats()["mean_track_length"]
+
 # --- (6) mask -------------------------------------------------------------------------------------
 
 def test_mask_excludes_detections_and_ends_tracks():
