@@ -144,7 +144,7 @@ class TemplateRefiner:
                 sh2 = p2 - x1[gi[sub]]
                 ok2 &= np.hypot(sh2[:, 0], sh2[:, 1]) <= prm.template_max_shift_px
                 # a warp beyond the bound no longer describes the patch: a new template (kept
-                # frozen instead, the stale warp biases every later match, ~0.1 px per frame)
+                # frozen instead, the stale warp biases every later match and the track slides)
                 beyond = np.abs(nd).max(axis=1) > prm.template_max_deform
                 live.needs_anchor[gi[sub[ok2 & beyond]]] = True
                 ok2 &= ~beyond
