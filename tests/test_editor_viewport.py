@@ -109,6 +109,8 @@ def open_viewport(tmp_path, qtbot):
         vp.activateWindow()
         qtbot.waitActive(vp)                           # shortcuts (Ctrl+Z) go to the active window
         qtbot.waitUntil(lambda: vp._video[1] is not None and not vp._video[2], timeout=10000)
+        # the results are read off the UI thread (ShotLoader), then uploaded at a paint
+        qtbot.waitUntil(lambda: not vp.loader.busy and vp.loader.bundle is not None, timeout=20000)
         return vp
 
     yield open_
@@ -419,3 +421,30 @@ def test_ctrl_d_duplicates_and_grabs_f_frames_delete_deletes_right_click_cancels
     assert [o.id for o in doc.objects] == [box] and stack.index() == steps + 1
     qtbot.keyClick(vp, Qt.Key_Z, Qt.ControlModifier)
     assert {o.id for o in doc.objects} == {box, copy}
+
+
+def test_the_results_are_read_off_the_ui_thread_and_only_uploaded_at_paint(viewport, qtbot, monkeypatch):
+    import threading
+
+    from panocomp.app.editor import shot_loader
+
+    vp, doc = viewport, viewport.document
+    readers, uploads = [], []
+    read = shot_loader.read_bundle
+    monkeypatch.setattr(shot_loader, "read_bundle", lambda *a: (readers.append(threading.current_thread()), read(*a))[1])
+    grab(vp)
+    comp = vp.scene.compositor
+    assert comp is not None and vp.scene.world is not None
+    vp.scene.renderer.load_asset = (lambda load: lambda asset: (uploads.append(threading.current_thread()),
+                                                                  load(asset))[1])(vp.scene.renderer.load_asset)
+    add_box(vp, [0.0, 0.0, -2.0])
+    for _ in range(3):                                    # stages finished: read everything again …
+        doc.notify_results()                              # … once now and once more after it, not thrice
+    qtbot.waitUntil(lambda: not vp.loader.busy, timeout=20000)
+    grab(vp)
+    assert len(readers) == 2 and all(t is not threading.main_thread() for t in readers)
+    assert vp.scene.compositor is not comp and vp.scene.drawn_ids() == [o.id for o in doc.objects]
+    assert uploads and all(t is threading.main_thread() for t in uploads)          # GL: the UI thread only
+    bundle = vp.loader.bundle
+    assert bundle.project is doc.project and bundle.entry is not None and bundle.shot is not None
+    assert len(bundle.models) == 1 and bundle.info.world is not None
