@@ -21,7 +21,6 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from .geometry import quat_canonical, slerp, trs_matrix
 from .project import Keyframe, SceneObject
@@ -66,6 +65,8 @@ def asset_path(project, obj: SceneObject) -> Path:
 
 def quat_from_yaw_pitch_roll(yaw: float, pitch: float, roll: float) -> np.ndarray:
     """Quaternion x,y,z,w (w ≥ 0) of the user-facing angles (radians; see the module docstring)."""
+    from scipy.spatial.transform import Rotation      # scipy on first use: not at the editor's start-up
+
     return quat_canonical(Rotation.from_euler(_EULER_ORDER, [yaw, pitch, -roll]).as_quat())
 
 
@@ -73,6 +74,8 @@ def yaw_pitch_roll(rotation: Sequence[float]) -> tuple[float, float, float]:
     """The user-facing angles (radians) of a quaternion x,y,z,w; pitch in [−π/2, π/2]."""
     with warnings.catch_warnings():   # gimbal lock (pitch ±90°): scipy sets roll 0 and says so
         warnings.simplefilter("ignore", UserWarning)
+        from scipy.spatial.transform import Rotation
+
         yaw, pitch, neg_roll = Rotation.from_quat(np.asarray(rotation, np.float64)).as_euler(_EULER_ORDER)
     return float(yaw), float(pitch), float(-neg_roll)
 

@@ -56,11 +56,12 @@ def scene_info(project, entry=_LOOK_UP) -> SceneInfo:
             entry = light_result(project)
         except (PanocompError, OSError, ValueError):
             entry = None
+    from panocomp.app.pipeline.scene_edit import units_text, world_of   # (not at start-up)
+
     try:
         world = None if entry is None else world_of(entry)
     except (PanocompError, OSError, ValueError):
         world = None
-    from panocomp.app.pipeline.scene_edit import units_text   # (it brings scipy: not at start-up)
 
     info = SceneInfo(world=world, units=units_text(world), ground_y=None if world is None else world.floor_y)
     if entry is not None:
@@ -87,17 +88,6 @@ def info_of(bundle, doc) -> SceneInfo:
     return bundle.info
 
 
-def world_of(entry):
-    """``scene_edit.scene_world`` of a light entry already looked up (the lookup costs the most)."""
-    from panocomp.app.pipeline.scene_edit import SceneWorld
-    from panocomp.engine.geometry import read_tum
-
-    ground = read_entry_json(entry / "ground.json")
-    floor, mpu = ground.get("floor_y_levelled"), ground.get("metres_per_unit")
-    return SceneWorld(entry, None if floor is None else float(floor), None if not mpu else float(mpu),
-                      read_tum(entry / "trajectory_levelled.tum"))
-
-
 def light_label(light: dict) -> str:
     """"Sun · az 120°, el 35°" from a lights.json entry (or a user light)."""
     kind = str(light.get("kind", "light")).capitalize()
@@ -109,4 +99,4 @@ def light_label(light: dict) -> str:
     return f"{kind} · az {az:.0f}°, el {el:.0f}°"
 
 
-__all__ = ["SceneInfo", "scene_info", "world_of", "info_of", "light_label"]
+__all__ = ["SceneInfo", "scene_info", "info_of", "light_label"]

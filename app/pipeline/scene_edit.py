@@ -59,8 +59,11 @@ class Placement:
 def scene_world(project) -> SceneWorld | None:
     """The project's current light entry as a :class:`SceneWorld`; None before `panocomp process`."""
     entry = light_result(project)
-    if entry is None:
-        return None
+    return None if entry is None else world_of(entry)
+
+
+def world_of(entry) -> SceneWorld:
+    """The :class:`SceneWorld` of a light entry already looked up (the lookup costs the most)."""
     ground = read_entry_json(entry / "ground.json")
     floor, mpu = ground.get("floor_y_levelled"), ground.get("metres_per_unit")
     return SceneWorld(entry, None if floor is None else float(floor), None if not mpu else float(mpu),
