@@ -372,7 +372,7 @@ def cmd_real(args):
     rows = payload["rows"]
     for ww in args.real_widths:
         opts = TrackOptions(working_width=ww)
-        label = f"w{ww}"
+        label = f"w{ww}{args.tag}"
         if args.legacy:   # issue 18's additions off: the numbers "before"
             opts.sfm.loop.enabled = False
             opts.tracking.reacquire = False
@@ -380,9 +380,9 @@ def cmd_real(args):
             opts.sfm.bundle.split_rounds = 3
             label += "_before_issue18"
         out = args.data / "real" / label
-        t = time.perf_counter()
+        t, cpu = time.perf_counter(), time.process_time()
         rec = track_video(REAL_CLIP, out, opts)
-        wall = time.perf_counter() - t
+        wall, cpu = time.perf_counter() - t, time.process_time() - cpu
         c = rec.trajectory.centres
         step = np.linalg.norm(np.diff(c, axis=0), axis=1)
         accel = np.linalg.norm(np.diff(c, 2, axis=0), axis=1)
@@ -393,7 +393,7 @@ def cmd_real(args):
                                            if k != "loop_closures"},
                           "loop_closures": rec.report["loop_closure"]["loop_closures"][:20],
                           "breaks": rec.report["breaks"],
-                          "registered": int(rec.registered.sum()), "wall_s": wall,
+                          "registered": int(rec.registered.sum()), "wall_s": wall, "cpu_s": cpu,
                           "reproj_median_px": e["median"], "reproj_p90_px": e["p90"],
                           "max_step_over_median": float(step.max() / np.median(step)),
                           "median_accel_over_median_step": float(np.median(accel) / np.median(step)),
@@ -482,6 +482,9 @@ def cmd_report(args):
     import sfm_seeds
 
     lines += sfm_seeds.markdown(RESULTS)
+    import sfm_solve
+
+    lines += sfm_solve.markdown(RESULTS)
     for f in sorted(RESULTS.glob("sfm_break_*.json")):
         b = json.loads(f.read_text())
         m = b["machine"]
@@ -535,6 +538,8 @@ def main():
                     help="real: working widths to track the real clip at")
     ap.add_argument("--variants", nargs="+", default=[""], choices=list(VARIANTS),
                     help="run: '' (defaults), before_issue18, full_res")
+    ap.add_argument("--tag", default="",
+                    help="real: suffix of the row's name (keeps an earlier row of the same width)")
     ap.add_argument("--legacy", action="store_true",
                     help="real: with loop closure, re-acquisition and keyframe points off (before issue 18)")
     args = ap.parse_args()

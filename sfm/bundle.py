@@ -129,6 +129,7 @@ def bundle_adjust(rotations: np.ndarray, centres: np.ndarray, points: np.ndarray
     sum_cam = _SegmentSum(cs, n_free)
     sum_pt = _SegmentSum(pt, n_pt)
     sum_pt_sel = _SegmentSum(pt[sel], n_pt)
+    schur = _SchurLayout(cs, pt[sel], n_free, n_pt) if optimise_points else None
 
     def cost(rot_, cen_, pts_):
         r, p_cam = observation_residuals(rot_, cen_, pts_, cam, pt, b, bases)
@@ -205,7 +206,7 @@ def bundle_adjust(rotations: np.ndarray, centres: np.ndarray, points: np.ndarray
         if coupled and optimise_points:
             vinv_blocks = np.linalg.inv(v + POINT_DAMPING * np.maximum(v * eye3, 1e-12 * eye3))
             vinv = _block_diag(vinv_blocks)
-            s0, rhs = _reduced_camera_system(u, gc, gp, vinv_blocks, wblk, cs, pt[sel], n_free)
+            s0, rhs = schur.reduce(u, gc, gp, vinv_blocks, wblk)
         elif coupled:
             s0, rhs = u, -gc
         improved, rel = False, 0.0
@@ -281,38 +282,48 @@ def robust_bundle_adjust(rotations, centres, points, cam, pt, bearings,
 SCHUR_CHUNK_BYTES = 64 << 20
 
 
-def _reduced_camera_system(u, gc, gp, vinv, wblk, cam_slot, pt_obs, n_free):
-    """S = U − W V⁻¹ Wᵀ and its right-hand side, by dense BLAS products over chunks of points.
+class _SchurLayout:
+    """Where each observation's 6×3 block lands in the dense (camera, point-chunk) matrices of
+    S = U − W V⁻¹ Wᵀ: fixed for a solve, so worked out once, not every iteration.
 
-    Denser than a sparse product needs, but for camera counts of a keyframe BA (≤ a few hundred)
-    the BLAS matmul is an order of magnitude faster than scipy's sparse one.
+    Dense BLAS products over chunks of points: denser than a sparse product needs, but for the
+    camera counts of a keyframe BA (≤ a few hundred) an order of magnitude faster than scipy's.
     """
-    n_pt = len(vinv)
-    order = np.argsort(pt_obs, kind="stable")
-    pts_sorted = pt_obs[order]
-    nc = 6 * n_free
-    chunk = max(1, int(SCHUR_CHUNK_BYTES // (8 * nc * 3 * 2)))
-    s = u.copy()
-    rhs = -gc.copy()
-    gp = gp.reshape(-1, 3)
-    for p0 in range(0, n_pt, chunk):
-        p1 = min(n_pt, p0 + chunk)
-        a, b = np.searchsorted(pts_sorted, [p0, p1])
-        if a == b:
-            continue
-        o = order[a:b]
-        wd = np.zeros((nc, p1 - p0, 3))
-        y = np.zeros((nc, p1 - p0, 3))
-        rows = 6 * cam_slot[o][:, None] + np.arange(6)[None]           # (k,6)
-        cols = (pt_obs[o] - p0)[:, None]
-        # each (camera, point) pair occurs once, so plain assignment is a sum; W·V⁻¹ per
-        # observation (a batched 6×3 · 3×3 product) rather than over the dense (camera, point) grid
-        wd[rows, cols] = wblk[o]
-        y[rows, cols] = np.matmul(wblk[o], vinv[pt_obs[o]])
-        y2 = y.reshape(nc, -1)
-        s -= y2 @ wd.reshape(nc, -1).T
-        rhs += y2 @ gp[p0:p1].ravel()
-    return s, rhs
+
+    def __init__(self, cam_slot: np.ndarray, pt_obs: np.ndarray, n_free: int, n_pt: int):
+        order = np.argsort(pt_obs, kind="stable")
+        pts_sorted = pt_obs[order]
+        self.nc = nc = 6 * n_free
+        chunk = max(1, int(SCHUR_CHUNK_BYTES // (8 * max(nc, 1) * 3 * 2)))
+        self.chunks = []
+        for p0 in range(0, n_pt, chunk):
+            p1 = min(n_pt, p0 + chunk)
+            a, b = np.searchsorted(pts_sorted, [p0, p1])
+            if a == b:
+                continue
+            o = order[a:b]
+            # flat index of entry (6·slot + i, 3·(point − p0) + j) in an (nc, 3·(p1 − p0)) array;
+            # each (camera, point) pair occurs once, so plain assignment is a sum
+            rows = 6 * cam_slot[o][:, None, None] + np.arange(6)[None, :, None]
+            cols = 3 * (pt_obs[o] - p0)[:, None, None] + np.arange(3)[None, None, :]
+            self.chunks.append((p0, p1, o, pt_obs[o], (rows * (3 * (p1 - p0)) + cols).ravel()))
+
+    def reduce(self, u, gc, gp, vinv, wblk):
+        """S and its right-hand side −gc + W V⁻¹ gp."""
+        nc = self.nc
+        s = u.copy()
+        rhs = -gc.copy()
+        gp = gp.reshape(-1, 3)
+        for p0, p1, o, pts, flat in self.chunks:
+            wd = np.zeros(nc * 3 * (p1 - p0))
+            y = np.zeros(nc * 3 * (p1 - p0))
+            wd[flat] = wblk[o].ravel()
+            # W·V⁻¹ per observation (a batched 6×3 · 3×3 product), not over the dense grid
+            y[flat] = np.matmul(wblk[o], vinv[pts]).ravel()
+            y2 = y.reshape(nc, -1)
+            s -= y2 @ wd.reshape(nc, -1).T
+            rhs += y2 @ gp[p0:p1].ravel()
+        return s, rhs
 
 
 def _block_diag(blocks: np.ndarray):

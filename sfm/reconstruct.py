@@ -298,7 +298,7 @@ class _Builder:
         self.points[tracks[good]] = pts[good]
         self.has_point[tracks[good]] = True
 
-    def bundle(self, upto: int, final: bool = False):
+    def bundle(self, upto: int, final: bool = False, iterations: int | None = None):
         frames = self.kf[: upto + 1]
         sel = self.obs.select(frames, self.has_point)
         if len(sel) < 20 or self.scale_pair is None or self.scale_pair[1] > upto:
@@ -308,7 +308,7 @@ class _Builder:
         uniq, inv = np.unique(trk, return_inverse=True)
         bp = self.params.bundle
         if not final:
-            bp = bp.model_copy(update={"max_iterations": bp.incremental_iterations})
+            bp = bp.model_copy(update={"max_iterations": iterations or bp.incremental_iterations})
         res = robust_bundle_adjust(self.rot[: upto + 1], self.cen[: upto + 1], self.points[uniq], slot,
                                    inv, self.obs.bearing[sel], bp, scale_pair=self.scale_pair,
                                    rounds=3 if final else 2)
@@ -497,7 +497,9 @@ def reconstruct(frame: np.ndarray, track: np.ndarray, bearings: np.ndarray, n_fr
     timings["initial_poses_s"] = time.perf_counter() - t1
     t2 = time.perf_counter()
     builder.triangulate(len(keyframes) - 1)
-    ba1 = builder.bundle(len(keyframes) - 1, final=True)
+    # a split round follows: this solve only decides the split and warm-starts the full one
+    quick_first = params.bundle.split_rounds > 0 and params.bundle.presplit_iterations > 0
+    ba1 = builder.bundle(len(keyframes) - 1, final=not quick_first, iterations=params.bundle.presplit_iterations)
     timings["keyframe_ba_s"] = time.perf_counter() - t2
     rotation_only = builder.scale_pair is None
 
@@ -526,6 +528,8 @@ def reconstruct(frame: np.ndarray, track: np.ndarray, bearings: np.ndarray, n_fr
         ba1 = builder.bundle(len(keyframes) - 1, final=True) or ba1
         rot, cen, registered, errors, outlier_fraction = _all_frames(obs, builder, keyframes, n_frames, params,
                                                                      rotation_only, [], quick)
+    if quick_first and not splits and not rotation_only:   # nothing was cut: the full solve here
+        ba1 = builder.bundle(len(keyframes) - 1, final=True) or ba1
     if splitting:   # the final poses from the full observation budget
         rot, cen, registered, errors, outlier_fraction = _all_frames(obs, builder, keyframes, n_frames, params,
                                                                      rotation_only, [])

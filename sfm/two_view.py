@@ -134,8 +134,8 @@ def _ransac(fit, inliers_of, n: int, sample: int, params: TwoViewParams, rng, ba
 
 def _epipolar_inliers(e, b1, b2, thr):
     """Cheap inlier test equivalent to ``epipolar_angle < thr`` (sines, no arcsin)."""
-    n1 = np.einsum("...ij,nj->...ni", e, b2)
-    n2 = np.einsum("...ji,nj->...ni", e, b1)
+    n1 = np.swapaxes(e @ b2.T, -1, -2)                     # one matmul per model, not an einsum
+    n2 = np.swapaxes(np.swapaxes(e, -1, -2) @ b1.T, -1, -2)
     s = np.sin(thr)
     a = np.sum(n1 * b1, -1) ** 2 < s * s * np.sum(n1 * n1, -1)
     return a & (np.sum(n2 * b2, -1) ** 2 < s * s * np.sum(n2 * n2, -1))

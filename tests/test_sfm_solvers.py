@@ -220,3 +220,34 @@ def test_bundle_adjustment_without_observations_leaves_the_poses():
     none = np.zeros(0, np.int64)
     res = bundle_adjust(rot, cen, np.zeros((0, 3)), none, none, np.zeros((0, 3)), optimise_points=False)
     assert np.array_equal(res.rotations, rot) and np.array_equal(res.centres, cen)
+
+
+def test_schur_layout_matches_the_dense_reduced_system():
+    """The reduced camera system built from the precomputed layout (several point chunks) is
+    S = U − W V⁻¹ Wᵀ and −g_c + W V⁻¹ g_p of the dense matrices."""
+    import panocomp.sfm.bundle as bundle
+
+    rng = np.random.default_rng(4)
+    n_free, n_pt = 5, 40
+    pairs = np.array([(c, p) for c in range(n_free) for p in range(n_pt) if rng.random() < 0.6])
+    cam, pt = pairs[:, 0], pairs[:, 1]
+    wblk = rng.normal(size=(len(pairs), 6, 3))
+    vinv = rng.normal(size=(n_pt, 3, 3))
+    vinv = vinv @ np.swapaxes(vinv, 1, 2) + np.eye(3)
+    u, gc, gp = rng.normal(size=(30, 30)), rng.normal(size=30), rng.normal(size=3 * n_pt)
+    w = np.zeros((6 * n_free, 3 * n_pt))
+    for k, (c, p) in enumerate(pairs):
+        w[6 * c: 6 * c + 6, 3 * p: 3 * p + 3] = wblk[k]
+    v_inv = np.zeros((3 * n_pt, 3 * n_pt))
+    for p in range(n_pt):
+        v_inv[3 * p: 3 * p + 3, 3 * p: 3 * p + 3] = vinv[p]
+    old_chunk = bundle.SCHUR_CHUNK_BYTES
+    bundle.SCHUR_CHUNK_BYTES = 8 * 30 * 3 * 2 * 7      # 7 points a chunk: 6 chunks
+    try:
+        layout = bundle._SchurLayout(cam, pt, n_free, n_pt)
+    finally:
+        bundle.SCHUR_CHUNK_BYTES = old_chunk
+    assert len(layout.chunks) == 6
+    s, rhs = layout.reduce(u, gc, gp, vinv, wblk)
+    np.testing.assert_allclose(s, u - w @ v_inv @ w.T, atol=1e-10)
+    np.testing.assert_allclose(rhs, -gc + w @ v_inv @ gp, atol=1e-10)
