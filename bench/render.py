@@ -306,18 +306,39 @@ def speed_scene(project, data: Path) -> list[str]:
     return [o.name for o in project.objects]
 
 
+def ensure_sun(project):
+    """The project with a sun among its key lights: when the light stage found none, one is added
+    as a user adds it in the lighting panel (``light_edit.new_light``: 45° up, forward) and the
+    light stage rerun. Returns (project, light entry)."""
+    from panocomp.app.pipeline import light_result, run_light
+    from panocomp.app.pipeline.light_edit import new_light
+    from panocomp.engine.project import load_project, save_project
+
+    entry = light_result(project)
+    lights = json.loads((entry / "lights.json").read_text()).get("lights", [])
+    if any(lt.get("kind", "sun") == "sun" for lt in lights):
+        return project, entry
+    project.settings.lights = [dict(lt) for lt in lights] + [new_light(lights)]
+    save_project(project)
+    run_light(project)
+    project = load_project(project.root)
+    return project, light_result(project)
+
+
 def median_fps(fn, frames: int, repeats: int, counters=None) -> dict:
     """Frames per second of ``fn()`` (which handles ``frames`` frames): median of ``repeats``; with
     the renderer's ``counters``, the passes one run drew and skipped, per frame."""
     from dataclasses import asdict
 
-    times = []
+    times, cpu = [], []
     for _ in range(repeats):
         before = asdict(counters) if counters is not None else {}
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         fn()
         times.append(time.perf_counter() - t)
-    row = {"fps": frames / float(np.median(times)), "seconds": [round(x, 3) for x in times]}
+        cpu.append(time.process_time() - c)
+    row = {"fps": frames / float(np.median(times)), "seconds": [round(x, 3) for x in times],
+           "cpu_seconds": [round(x, 3) for x in cpu]}      # all threads (llvmpipe's, x264's): steadier under load
     if counters is not None:
         row["passes_per_frame"] = {k: round((v - before[k]) / frames, 3) for k, v in asdict(counters).items()}
     return row
@@ -342,6 +363,7 @@ def cmd_speed(args):
         return
     seq = ensure_sequence(args.data, "circle", args.frames, args.width, args.seed)
     project, entry, _ = processed_project(seq / "video.mp4", seq / "project")
+    project, entry = ensure_sun(project)                 # the issue's scene: a sun shadow too
     video, n, reps = seq / "video.mp4", args.frames, args.repeats
     names = speed_scene(project, args.data)
     crf = project.settings.export.crf
@@ -417,6 +439,8 @@ def cmd_speed(args):
                "shadow_pass": shadow_pass_present(), "crf": crf, "compositor_setup_s": setup_s, "rows": rows}
     for key in ("export_equirect", "export_equirect_no_objects"):
         rows[key]["time_over_floor"] = rows["decode_encode_floor"]["fps"] / rows[key]["fps"]
+        rows[key]["cpu_over_floor"] = (float(np.median(rows[key]["cpu_seconds"]))
+                                       / float(np.median(rows["decode_encode_floor"]["cpu_seconds"])))
     print(json.dumps(payload, indent=1), flush=True)
     write_json(f"render_speed_{args.width}x{args.frames}.json", payload)
 

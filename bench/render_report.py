@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import statistics
 from pathlib import Path
 
 
@@ -47,7 +48,7 @@ def _lock_lines(path: Path) -> list[str]:
 SPEED_ROWS = [
     ("decode", "decode only (VideoReader, every frame)"),
     ("decode_encode_floor", "decode + H.264 encode, the floor (VideoReader → VideoWriter)"),
-    ("export_equirect", "export, equirect (helmet + mirror sphere)"),
+    ("export_equirect", "export, equirect (helmet + mirror sphere, with the key lights of the header)"),
     ("export_equirect_no_objects", "export, equirect, no objects (copied through)"),
     ("composite_equirect", "composite only, equirect (frames in memory)"),
     ("composite_equirect_moving", "… the helmet sliding (its shadow map redrawn every frame)"),
@@ -71,10 +72,20 @@ def _speed_lines(path: Path) -> list[str]:
              f"{', '.join(doc['key_lights']) or 'none'}; shadow pass present: {'yes' if doc['shadow_pass'] else 'no'}; "
              f"medians of {doc['repeats']} repeats; CRF {doc['crf']}; compositor setup (models, probes) "
              f"{doc['compositor_setup_s']:.2f} s, not in the rows.", "",
-             "| what | fps | time ÷ decode+encode floor |", "|---|---|---|"]
+             "| what | fps | time ÷ decode+encode floor | CPU time ÷ the floor's (all threads) |", "|---|---|---|---|"]
+    floor_cpu = rows["decode_encode_floor"].get("cpu_seconds")
+
+    def cpu_ratio(row) -> str:
+        if not floor_cpu or "cpu_seconds" not in row:
+            return "–"
+        return f"{statistics.median(row['cpu_seconds']) / statistics.median(floor_cpu) * doc['frames'] / row_frames(row):.2f}"
+
+    def row_frames(row) -> float:
+        return float(row["fps"] * statistics.median(row["seconds"]))
+
     for key, text in SPEED_ROWS:
         if key in rows:
-            lines.append(f"| {text} | {rows[key]['fps']:.2f} | {floor / rows[key]['fps']:.2f} |")
+            lines.append(f"| {text} | {rows[key]['fps']:.2f} | {floor / rows[key]['fps']:.2f} | {cpu_ratio(rows[key])} |")
     return lines + ["", "Targets: equirect export ≤ 2× the floor; perspective 1280×720 ≥ 30 fps on llvmpipe "
                     "(≥ 200 fps on a GPU: no GPU was lent to this run).", ""]
 
