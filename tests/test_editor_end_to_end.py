@@ -205,7 +205,8 @@ def test_a_user_session_from_a_new_video_to_an_export(qtbot, tmp_path, dialogs):
     qtbot.waitUntil(lambda: tasks.stale is not None, timeout=15000)
     assert {"track", "light"} <= set(tasks.stale)
     qtbot.waitUntil(lambda: vp._video[1] is not None, timeout=15000)
-    assert "Process" in vp.message.text()                     # the view says what to run
+    # the view says what to run, once the results' background read has told it there are none
+    qtbot.waitUntil(lambda: "Process" in vp.message.text(), timeout=15000)
     shoot(w, "01_new_project")
 
     # Process from the tasks panel
