@@ -8,7 +8,8 @@ would (tracking, SfM, light stage); cards 0.5 m square are placed at free floor 
 the first frame's camera, each with the median true albedo of the floor under it (the generator's
 own albedo function), and frame 0 is composited. The ratio is the card's mean linear value (the
 codes decoded by the footage's curve, as the compositor encodes them) over the median of the floor
-ring 0.35–0.6 m around its centre: 1 is the target (issue 15: within 10 %). Floor points come
+ring 0.35–0.6 m around its centre (a ring that straddles light and shade, 90th over 10th
+percentile of radiance over albedo above 3, is skipped): 1 is the target (issue 15: within 10 %). Floor points come
 from the levelled world through the Sim(3) fitted between ``trajectory_levelled.tum`` and the
 ground truth. In a sunlit room a card in the shade of the walls is still lit by the estimated sun
 (the local scene knows only the floor plane): those cards are reported apart ("shade") from the
@@ -31,6 +32,7 @@ from render import sim3_from_poses  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results"
 CARD_M, RING_M = 0.5, (0.35, 0.6)
+MAX_RING_SPREAD = 3.0       # the ring's 90th over 10th percentile of radiance over albedo: one lighting
 
 
 def write_card(path: Path, size: float) -> Path:
@@ -107,6 +109,9 @@ def one_room(seed: int, light: str, cards: int, tmp: Path) -> list[dict]:
         ring &= cover <= 0
         if inside.sum() < 10:
             continue
+        lit = DECODE[frame[ring]].mean(axis=1) / np.maximum(albedo[ring].mean(axis=1), 1e-3)
+        if np.percentile(lit, 90) > MAX_RING_SPREAD * np.percentile(lit, 10):
+            continue            # the ring straddles light and shade (a patch's edge): no one floor colour
         card_lin, floor_lin = DECODE[out[inside]].mean(axis=0), np.median(DECODE[frame[ring]], axis=0)
         where = "lamp room"
         if light == "sun":
