@@ -102,22 +102,27 @@ def markdown(results: Path) -> list[str]:
         d = json.loads(f.read_text())
         names = [c.partition(":")[0] for c in d["configs"]]
         m = d["machine"]
-        a, b = names[0], names[-1]
+        a, rest = names[0], names[1:]
         lines += [f"## {f.stem}: the SfM solve alone on saved tracks, {' vs '.join(d['configs'])}", "",
                   f"Machine: {m['cpu']}, {m['cores']} cores; date {m['date']}; command `{m['command']}`; "
                   "CPU s = least time.process_time of the repetitions, configurations alternated.", "",
-                  "| clip | " + " | ".join(f"{n} CPU s | {n} mm" for n in names) + f" | CPU {b}/{a} | mm {b}/{a} |",
-                  "|---|" + "---|---|" * len(names) + "---|---|"]
-        cpu_r, mm_r = [], []
+                  "| clip | " + " | ".join(f"{n} CPU s | {n} mm" for n in names)
+                  + "".join(f" | CPU {n}/{a} | mm {n}/{a}" for n in rest) + " |",
+                  "|---|" + "---|---|" * len(names) + "---|---|" * len(rest)]
+        ratios = {n: ([], []) for n in rest}
         for clip, row in d["rows"].items():
             cells = " | ".join(f"{min(row[n]['cpu_s']):.2f} | {row[n]['pos_mean_mm']:.3f}" for n in names)
-            cr = min(row[b]["cpu_s"]) / min(row[a]["cpu_s"])
-            mr = row[b]["pos_mean_mm"] / row[a]["pos_mean_mm"]
-            cpu_r.append(cr)
-            mm_r.append(mr)
-            lines.append(f"| {clip} | {cells} | {cr:.2f} | {mr:.3f} |")
-        lines += ["", f"CPU ratio median {np.median(cpu_r):.2f} (range {min(cpu_r):.2f}–{max(cpu_r):.2f}); "
-                  f"error ratio median {np.median(mm_r):.3f}, worst {max(mm_r):.3f}, best {min(mm_r):.3f}.", ""]
+            for n in rest:
+                ratios[n][0].append(min(row[n]["cpu_s"]) / min(row[a]["cpu_s"]))
+                ratios[n][1].append(row[n]["pos_mean_mm"] / row[a]["pos_mean_mm"])
+                cells += f" | {ratios[n][0][-1]:.2f} | {ratios[n][1][-1]:.3f}"
+            lines.append(f"| {clip} | {cells} |")
+        lines.append("")
+        for n, (cpu_r, mm_r) in ratios.items():
+            lines.append(f"- {n}/{a}: CPU median {np.median(cpu_r):.2f} (range {min(cpu_r):.2f}–{max(cpu_r):.2f}); "
+                         f"error median {np.median(mm_r):.3f}, worst {max(mm_r):.3f}, best {min(mm_r):.3f}; "
+                         f"{sum(r > 1.05 for r in mm_r)} of {len(mm_r)} clips more than 5 % worse.")
+        lines.append("")
     return lines
 
 
