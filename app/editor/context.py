@@ -23,6 +23,14 @@ class EditorContext(QObject):
         super().__init__(parent)
         self.document = document
         self.undo_stack = QUndoStack(self)
+        self._shared: dict[type, object] = {}
+
+    def shared(self, kind):
+        """The one ``kind(self)`` of this context (made on first use): the playback, the results
+        reader — services every panel uses, never two."""
+        if kind not in self._shared:
+            self._shared[kind] = kind(self)
+        return self._shared[kind]
 
     def set_document(self, document) -> None:
         self.document = document

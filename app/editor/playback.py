@@ -64,11 +64,7 @@ class Playback(QObject):
     @classmethod
     def shared(cls, context) -> "Playback":
         """The context's playback (made on first use)."""
-        pb = getattr(context, "_panocomp_playback", None)
-        if pb is None:
-            pb = cls(context)
-            context._panocomp_playback = pb
-        return pb
+        return context.shared(cls)
 
     # -- state ----------------------------------------------------------------------------------
 

@@ -35,11 +35,8 @@ class ShotLoader(QObject):
 
     @classmethod
     def shared(cls, context) -> "ShotLoader":
-        loader = getattr(context, "_panocomp_shot_loader", None)
-        if loader is None:
-            loader = cls(context)
-            context._panocomp_shot_loader = loader
-        return loader
+        """The context's results reader (made on first use)."""
+        return context.shared(cls)
 
     @property
     def busy(self) -> bool:
