@@ -90,7 +90,8 @@ def run_ours(seq: Path, out: Path, working_width=None, features=None, parallax=N
              tracking: dict | None = None) -> dict:
     """Track ``seq``'s video into ``out`` and score it; ``reuse``: score a finished earlier run
     in ``out`` (its report's own wall time) instead of running again."""
-    from panocomp.sfm.pipeline import TrackOptions, track_video, working_size
+    from panocomp.sfm.params import TrackOptions
+    from panocomp.sfm.pipeline import track_video, working_size
     from panocomp.engine.video import probe_video
 
     opts = TrackOptions()
@@ -363,7 +364,8 @@ def cmd_real(args):
     """The real handheld clip (no ground truth): frames registered, reprojection error in the
     video's pixels, and how smooth the path is (largest step and median change of step, each
     over the median step), at the default settings and at ``--working-width`` values given."""
-    from panocomp.sfm.pipeline import TrackOptions, track_video
+    from panocomp.sfm.params import TrackOptions
+    from panocomp.sfm.pipeline import track_video
 
     if not REAL_CLIP.is_file():
         raise SystemExit(f"{REAL_CLIP} is missing")

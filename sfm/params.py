@@ -6,6 +6,7 @@ its field. ``to_dict()`` is the plain dict the track stage's cache key and repor
 """
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from typing import Annotated, Any, ClassVar, Literal
 
 import numpy as np
@@ -343,3 +344,23 @@ class SfmParams(Parameters):
     """Also triangulate many structure-only corners between consecutive keyframes from the final
     poses (sfm.densify.keyframe_pair_points): points for the editor's overlay, the ground plane
     and the probes, at no per-frame cost; the poses do not use them."""
+
+
+@dataclass
+class TrackOptions:
+    """What `panocomp track` runs with (kept here, with the parameters, so that reading a
+    project's stage keys does not import the tracker and its solvers)."""
+
+    working_width: int | None = DEFAULT_WORKING_WIDTH
+    """Decode at this width (height follows the video's aspect); None = full size."""
+    camera_height: float | None = None
+    """Metres from the camera to the ground plane; scales the result to metres."""
+    nadir_mask_deg: float = 0.0
+    """Ignore features within this angle of the nadir (the operator, a tripod)."""
+    mask_path: str | None = None
+    """Image of the frame's size or aspect: white = usable, black = ignored."""
+    start: int = 0
+    stop: int | None = None
+    force: bool = False
+    tracking: TrackingParams = field(default_factory=TrackingParams)
+    sfm: SfmParams = field(default_factory=SfmParams)

@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 import os
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -26,27 +25,10 @@ from .densify import keyframe_pair_points
 from .full_resolution import full_every, refine_full_resolution
 from .loop_closure import relink_tracks
 from .ground_plane import MIN_FLOOR_POINTS, fit_ground_plane
-from .params import DEFAULT_WORKING_WIDTH, SfmParams, TrackingParams
+from .params import TrackOptions
 from .reconstruct import Reconstruction, reconstruct
 from .tracking import track_frames
 from .tracks import Tracks
-
-
-@dataclass
-class TrackOptions:
-    working_width: int | None = DEFAULT_WORKING_WIDTH
-    """Decode at this width (height follows the video's aspect); None = full size."""
-    camera_height: float | None = None
-    """Metres from the camera to the ground plane; scales the result to metres."""
-    nadir_mask_deg: float = 0.0
-    """Ignore features within this angle of the nadir (the operator, a tripod)."""
-    mask_path: str | None = None
-    """Image of the frame's size or aspect: white = usable, black = ignored."""
-    start: int = 0
-    stop: int | None = None
-    force: bool = False
-    tracking: TrackingParams = field(default_factory=TrackingParams)
-    sfm: SfmParams = field(default_factory=SfmParams)
 
 
 def working_size(width: int, height: int, working_width: int | None) -> tuple[int, int]:
@@ -231,4 +213,4 @@ def track_video(video: str | os.PathLike, out_dir: str | os.PathLike, options: T
     return rec
 
 
-__all__ = ["TrackOptions", "track_video", "working_size"]
+__all__ = ["track_video", "working_size"]

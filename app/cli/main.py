@@ -67,7 +67,8 @@ def cmd_synth(args) -> int:
 
 
 def cmd_track(args) -> int:
-    from panocomp.sfm.pipeline import TrackOptions, track_video
+    from panocomp.sfm.params import TrackOptions
+    from panocomp.sfm.pipeline import track_video
 
     opts = TrackOptions(working_width=None if args.working_width == 0 else args.working_width,
                         camera_height=args.camera_height, nadir_mask_deg=args.nadir_mask,

@@ -86,8 +86,8 @@ def probe_nadir_deg(project) -> float:
 
 
 def track_options(project):
-    """The sfm.pipeline.TrackOptions ``panocomp process`` tracks the project's video with."""
-    from panocomp.sfm.pipeline import DEFAULT_WORKING_WIDTH, TrackOptions
+    """The sfm.params.TrackOptions ``panocomp process`` tracks the project's video with."""
+    from panocomp.sfm.params import DEFAULT_WORKING_WIDTH, TrackOptions
 
     s = project.settings
     mask = mask_path(project)
