@@ -7,7 +7,8 @@ seeds' ``w640_f800_split1_warp1`` runs) is reconstructed once per configuration 
 the configurations alternated in one process, so both see the same tracks and the same load. CPU
 time is ``time.process_time`` (the least of the repetitions; the machine is shared, wall time
 is not comparable); the error is the mean camera-centre error after Sim(3) alignment (mm).
-A configuration is ``name:key=value,…`` over ``sfm.bundle`` parameters (empty: the defaults).
+A configuration is ``name:key=value,…`` over ``sfm.bundle`` parameters, or ``section.key=value`` of
+another ``SfmParams`` section (``keyframes.min_parallax_deg=4``); empty: the defaults.
 """
 from __future__ import annotations
 
@@ -44,15 +45,18 @@ def clips(seeds) -> dict:
 
 
 def parse_config(text: str):
-    """``name:key=value,…`` → (name, {key: value typed as the sfm.bundle default})."""
-    from panocomp.sfm.params import BundleParams
+    """``name:key=value,…`` → (name, {(section, key): value typed as its default}); a key is an
+    ``sfm.bundle`` parameter or ``section.key`` of another ``SfmParams`` section."""
+    from panocomp.sfm.params import SfmParams
 
     name, _, rest = text.partition(":")
-    defaults = BundleParams()
+    defaults = SfmParams()
     upd = {}
     for item in filter(None, rest.split(",")):
         k, _, v = item.partition("=")
-        upd[k] = type(getattr(defaults, k))(v)
+        section, _, key = k.rpartition(".")
+        section = section or "bundle"
+        upd[(section, key)] = type(getattr(getattr(defaults, section), key))(v)
     return name, upd
 
 
@@ -78,8 +82,8 @@ def main():
         for _ in range(args.reps):
             for cname, upd in configs:
                 p = SfmParams()
-                for k, v in upd.items():
-                    setattr(p.bundle, k, v)
+                for (section, key), v in upd.items():
+                    setattr(getattr(p, section), key, v)
                 c = time.process_time()
                 rec = reconstruct(t.frame, t.track, b, t.n_frames, 30.0, p)
                 cpu = time.process_time() - c
