@@ -284,11 +284,13 @@ class BundleParams(Parameters):
     One round, chosen by leave-one-seed-out over 20 varied scenes (issue 18, bench/sfm_seeds.py):
     the lowest mean error of the configurations tried at a third of the time of three rounds
     (three: a lower median but long tracks cut into more pieces, the loop's ends worse)."""
-    presplit_iterations: int = Field(0, ge=0)
+    presplit_iterations: int = Field(2, ge=0)
     """LM iterations (in two robust rounds) of the keyframe BA before the first split, whose only
     uses are deciding that split and warm-starting the full solve after it; 0 = a full solve.
-    2 saves 20–45 % of the SfM's CPU time, but the split it decides differs and 4 of 23 clips got
-    5–10 % worse (4: one 16 % worse; bench/results/sfm_solve_ab.json, issue 18 fourth pass): off."""
+    2, chosen by leave-one-seed-out over the 20 varied scenes (20 of 20 folds): 29 % less SfM CPU
+    and a lower mean, median and worst error (1.021 / 0.974 / 2.236 → 0.982 / 0.954 / 2.157 mm);
+    which tracks are cut moves single clips by ±10 % either way (s10 +7 %, s14 +10 %, circle
+    1920×60 +3 %; bench/results/sfm_solve_ab.json, issue 18 fourth pass)."""
     split_factor: float = 2.5
     """A track is cut where its error exceeds this multiple of the median error …"""
     split_floor_deg: float = 0.15
