@@ -1,8 +1,9 @@
-"""Synthetic inputs shared by several test files: video frames that carry their index, and
-bearings of known room points seen by two views or along a camera path (ground truth known)."""
+"""Synthetic inputs shared by several test files: video frames that carry their index, bearings of
+known room points seen by two views or along a camera path (ground truth known), and the textured
+equirect worlds of the lighting tests."""
 import numpy as np
 
-from panocomp.engine.geometry import rotation_from_rotvec
+from panocomp.engine.geometry import pixel_grid_bearings, rotation_from_rotvec
 
 
 def pattern(i: int, w: int = 128, h: int = 64) -> np.ndarray:
@@ -80,3 +81,16 @@ def synthetic_tracks(kind, n=60, n_pts=1500, noise_px=0.3, width=1920, seed=0, s
     b = pc / np.linalg.norm(pc, axis=1, keepdims=True)
     b = b + rng.normal(0, noise_px * np.pi / width, b.shape)
     return fr, tr, b / np.linalg.norm(b, axis=1, keepdims=True), rot, cen
+
+
+def wall_texture(w: int, h: int, seed) -> np.ndarray:
+    """(h, w, 3) smooth random texture of an equirect world (six plane waves a channel), about ±3;
+    ``seed``: a number or a numpy Generator (then drawn from, and left where the texture ends)."""
+    d = pixel_grid_bearings(w, h)
+    rng = np.random.default_rng(seed)
+    tex = np.zeros((h, w, 3))
+    for c in range(3):
+        for _ in range(6):
+            k = rng.normal(size=3) * 5.0
+            tex[..., c] += np.cos(d @ k + rng.uniform(0, 2 * np.pi))
+    return tex

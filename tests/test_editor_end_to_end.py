@@ -20,17 +20,17 @@ import pytest
 
 pytest.importorskip("pytestqt")
 
-from PySide6.QtCore import QEvent, QMimeData, QPoint, QPointF, QSettings, Qt, QUrl  # noqa: E402
+from PySide6.QtCore import QEvent, QMimeData, QPoint, QPointF, Qt, QUrl  # noqa: E402
 from PySide6.QtGui import QDragEnterEvent, QDropEvent, QImage, QMouseEvent  # noqa: E402
 from PySide6.QtWidgets import QApplication  # noqa: E402
 
-from panocomp.app.editor import main_window, project_actions  # noqa: E402
 from panocomp.app.editor.main_window import MainWindow  # noqa: E402
 from panocomp.app.pipeline.scene_edit import scene_world  # noqa: E402
 from panocomp.engine.geometry import (bearing_to_perspective, perspective_grid_bearings,  # noqa: E402
                                       perspective_to_bearing, sample_equirect)
 from panocomp.engine.scene import channel_at  # noqa: E402
 
+from editor_dialogs import install_dialogs  # noqa: E402
 from gl_skip import gl  # noqa: E402
 from scene_inputs import write_box_gltf  # noqa: E402
 
@@ -43,40 +43,9 @@ KEYS = (4, 12)         # the two keyframes' frames
 PROCESS_TIMEOUT_MS = 120_000
 
 
-class Dialogs:
-    """The answers to the window's questions (file dialogs, yes / no, save changes)."""
-
-    def __init__(self):
-        self.files: list[str] = []
-        self.folders: list[str] = []
-        self.save_changes = "discard"
-        self.asked: list[str] = []
-
-    def ask_open_file(self, parent, title, filter_, start=""):
-        self.asked.append(title)
-        return self.files.pop(0) if self.files else ""
-
-    def ask_folder(self, parent, title, start=""):
-        self.asked.append(title)
-        return self.folders.pop(0) if self.folders else ""
-
-    def ask_yes_no(self, parent, title, text):
-        self.asked.append(title)
-        return True
-
-    def ask_save_changes(self, parent, name):
-        self.asked.append(f"save {name}")
-        return self.save_changes
-
-
 @pytest.fixture
 def dialogs(monkeypatch, tmp_path):
-    QSettings.setPath(QSettings.IniFormat, QSettings.UserScope, str(tmp_path / "settings"))
-    d = Dialogs()
-    for name in ("ask_open_file", "ask_folder", "ask_yes_no", "ask_save_changes"):
-        monkeypatch.setattr(project_actions, name, getattr(d, name))
-    monkeypatch.setattr(main_window, "ask_yes_no", d.ask_yes_no)
-    return d
+    return install_dialogs(monkeypatch, tmp_path)
 
 
 # --- what is on screen ---------------------------------------------------------------------------

@@ -17,15 +17,16 @@ import pytest
 pytest.importorskip("pytestqt")
 
 
-from PySide6.QtCore import QSettings, Qt, QTimer
+from PySide6.QtCore import Qt, QTimer
 from PySide6.QtWidgets import QApplication, QDockWidget
 
-from panocomp.app.editor import export_dialog, main_window, project_actions
+from panocomp.app.editor import export_dialog
 from panocomp.app.editor.main_window import DOCKS, MainWindow
 from panocomp.app.pipeline import edits
 from panocomp.app.pipeline.document import autosave_path
 from panocomp.engine.project import load_project
 
+from editor_dialogs import install_dialogs
 from scene_inputs import make_project, write_entries
 from test_export import write_light_extras
 
@@ -34,42 +35,10 @@ UI_WORK_LIMIT_S = 0.1    # nor this much work on the UI thread in one gap (on 2 
                          # delays a tick by 100–300 ms while the worker runs: wall time cannot tell)
 
 
-class Dialogs:
-    """Answers to the window's questions, and what was asked."""
-
-    def __init__(self):
-        self.asked: list[tuple[str, str]] = []
-        self.yes = True
-        self.save_changes = "discard"
-        self.files: list[str] = []          # answers of ask_open_file, in order
-        self.folders: list[str] = []
-
-    def ask_yes_no(self, parent, title, text):
-        self.asked.append((title, text))
-        return self.yes
-
-    def ask_save_changes(self, parent, name):
-        self.asked.append(("save changes", name))
-        return self.save_changes
-
-    def ask_open_file(self, parent, title, filter_, start=""):
-        self.asked.append((title, start))
-        return self.files.pop(0) if self.files else ""
-
-    def ask_folder(self, parent, title, start=""):
-        self.asked.append((title, start))
-        return self.folders.pop(0) if self.folders else ""
-
-
 @pytest.fixture(autouse=True)
 def dialogs(monkeypatch, tmp_path):
     """No real dialog ever blocks a test; the editor's settings live in the test's folder."""
-    QSettings.setPath(QSettings.IniFormat, QSettings.UserScope, str(tmp_path / "settings"))
-    d = Dialogs()
-    for name in ("ask_yes_no", "ask_save_changes", "ask_open_file", "ask_folder"):
-        monkeypatch.setattr(project_actions, name, getattr(d, name))
-    monkeypatch.setattr(main_window, "ask_yes_no", d.ask_yes_no)
-    return d
+    return install_dialogs(monkeypatch, tmp_path)
 
 
 @pytest.fixture

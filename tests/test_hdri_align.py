@@ -12,6 +12,7 @@ from panocomp.engine.colour import srgb_oetf
 from panocomp.engine.errors import InputError
 from panocomp.engine.geometry import (Trajectory, angular_distance, lonlat_to_bearing, pixel_grid_bearings,
                                       rotate_equirect, rotation_angle, rotation_from_rotvec, write_tum)
+from synthetic_inputs import wall_texture  # noqa: E402
 from panocomp.lighting.hdri_align import align_hdri, tilt_yaw_rotation
 
 SUN = lonlat_to_bearing(0.8, 0.6)
@@ -21,12 +22,7 @@ def world_hdr(w=256, h=128, seed=2):
     """Linear HDR world: textured walls with edges, a brighter sky, a sun of radiance 400 at SUN."""
     d = pixel_grid_bearings(w, h)
     rng = np.random.default_rng(seed)
-    tex = np.zeros((h, w, 3))
-    for c in range(3):
-        for _ in range(6):
-            k = rng.normal(size=3) * 5.0
-            tex[..., c] += np.cos(d @ k + rng.uniform(0, 2 * np.pi))
-    img = 0.12 + 0.02 * tex + 0.25 * np.clip(d[..., 1:2], 0, 1)
+    img = 0.12 + 0.02 * wall_texture(w, h, rng) + 0.25 * np.clip(d[..., 1:2], 0, 1)
     for _ in range(5):                                   # "windows": bright step edges
         n = rng.normal(size=3)
         n /= np.linalg.norm(n)

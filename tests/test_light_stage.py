@@ -20,6 +20,7 @@ from panocomp.engine.geometry import (Trajectory, angular_distance, lonlat_to_be
 from panocomp.engine.io import load_npz, write_ply
 from panocomp.engine.project import StageCache, create_project, load_project, save_project
 from panocomp.app import pipeline
+from synthetic_inputs import wall_texture  # noqa: E402
 from panocomp.lighting.stabilise import levelling_rotation
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -34,13 +35,7 @@ TILT_UP = np.array([0.12, 1.0, -0.07])       # the SfM world's idea of "up" (≈
 def world_ldr(w=256, h=128):
     """Textured walls, a brighter sky half, a clipped sun disc of 3° at SUN (world frame)."""
     d = pixel_grid_bearings(w, h)
-    rng = np.random.default_rng(2)
-    tex = np.zeros((h, w, 3))
-    for c in range(3):
-        for _ in range(6):
-            k = rng.normal(size=3) * 5.0
-            tex[..., c] += np.cos(d @ k + rng.uniform(0, 2 * np.pi))
-    img = 0.35 + 0.05 * tex + 0.15 * np.clip(d[..., 1:2], 0, 1)
+    img = 0.35 + 0.05 * wall_texture(w, h, 2) + 0.15 * np.clip(d[..., 1:2], 0, 1)
     img = np.clip(img, 0, 0.9)
     img[d @ SUN > np.cos(np.deg2rad(3.0))] = 1.0
     return np.round(img * 255).astype(np.uint8)

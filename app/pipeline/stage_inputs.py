@@ -44,26 +44,25 @@ def check_video(project) -> Path:
     return video
 
 
-def mask_path(project) -> Path | None:
-    """The user's mask image (settings.mask, relative to the project folder), or None."""
-    m = project.settings.mask
-    if not m:
+def _setting_file(project, key: str, what: str) -> Path | None:
+    """The file a setting names (relative to the project folder), or None when it is unset."""
+    value = getattr(project.settings, key)
+    if not value:
         return None
-    p = project.resolve(str(m))
+    p = project.resolve(str(value))
     if not p.is_file():
-        raise InputError("mask image not found (settings.mask)", p)
+        raise InputError(f"{what} not found (settings.{key})", p)
     return p
+
+
+def mask_path(project) -> Path | None:
+    """The user's mask image (settings.mask), or None."""
+    return _setting_file(project, "mask", "mask image")
 
 
 def hdri_path(project) -> Path | None:
-    """The user's HDR panorama (settings.hdri, relative to the project folder), or None."""
-    h = project.settings.hdri
-    if not h:
-        return None
-    p = project.resolve(str(h))
-    if not p.is_file():
-        raise InputError("HDRI not found (settings.hdri)", p)
-    return p
+    """The user's HDR panorama (settings.hdri), or None."""
+    return _setting_file(project, "hdri", "HDRI")
 
 
 def light_inputs(project) -> list[Path]:
