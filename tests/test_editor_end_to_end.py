@@ -30,7 +30,7 @@ from panocomp.engine.geometry import (bearing_to_perspective, perspective_grid_b
                                       perspective_to_bearing, sample_equirect)
 from panocomp.engine.scene import channel_at  # noqa: E402
 
-from editor_dialogs import install_dialogs  # noqa: E402
+from editor_testing import install_dialogs  # noqa: E402
 from gl_skip import gl  # noqa: E402
 from scene_inputs import write_box_gltf  # noqa: E402
 

@@ -14,18 +14,12 @@ import pytest
 pytest.importorskip("pytestqt")
 
 from gl_skip import gl
+from editor_testing import results_read  # noqa: E402
 from scene_inputs import make_project, write_box_gltf, write_entries
 
 SUN = {"kind": "sun", "direction": [0.0, 0.5, -0.8660254], "intensity": [2.0, 1.8, 1.5]}
 LAMP = {"kind": "lamp", "direction": [0.6, 0.8, 0.0], "position": [1.2, 3.1, 0.0], "intensity": [0.5, 0.5, 0.5]}
 
-
-def results_read(qtbot, context) -> None:
-    """Wait for the stage results, read off the UI thread (ShotLoader), to reach the panels."""
-    from panocomp.app.editor.shot_loader import ShotLoader
-
-    loader = ShotLoader.shared(context)
-    qtbot.waitUntil(lambda: not loader.busy and loader.bundle is not None, timeout=20000)
 
 
 def screenshot(widget, tmp_path: Path, name: str) -> Path:

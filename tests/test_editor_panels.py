@@ -19,6 +19,7 @@ from panocomp.app.pipeline.document import SceneDocument  # noqa: E402
 from panocomp.app.pipeline.proxy import ensure_proxy  # noqa: E402
 from panocomp.engine.scene import channel_at, quat_from_yaw_pitch_roll, yaw_pitch_roll  # noqa: E402
 
+from editor_testing import results_read  # noqa: E402
 from scene_inputs import FPS, FRAMES, make_project, write_box_gltf, write_entries  # noqa: E402
 
 MPU = 2.0            # metres per scene unit: what the inspector shows is twice what is stored
@@ -61,13 +62,6 @@ def context(tmp_path, qtbot):
     for pb in ctx.findChildren(Playback):          # their decode threads
         pb.close()
 
-
-def results_read(qtbot, context) -> None:
-    """Wait for the stage results, read off the UI thread (ShotLoader), to reach the panels."""
-    from panocomp.app.editor.shot_loader import ShotLoader
-
-    loader = ShotLoader.shared(context)
-    qtbot.waitUntil(lambda: not loader.busy and loader.bundle is not None, timeout=20000)
 
 
 def screenshot(widget, tmp_path: Path, name: str) -> Path:

@@ -26,7 +26,7 @@ from panocomp.app.pipeline import edits
 from panocomp.app.pipeline.document import autosave_path
 from panocomp.engine.project import load_project
 
-from editor_dialogs import install_dialogs
+from editor_testing import install_dialogs, results_read
 from scene_inputs import make_project, write_entries
 from test_export import write_light_extras
 
@@ -253,6 +253,7 @@ def test_recent_projects(qtbot, project, tmp_path):
     assert w.actions.recent()[:2] == [str(other.resolve()), str(project.root.resolve())]
     names = [a.text() for a in w.recent_menu.actions() if a.text()]
     assert names[:2] == ["copy", "proj"]
+    results_read(qtbot, w.context)          # the reader is done with the copy's cache
     shutil.rmtree(other)
     assert not w.actions.open_path(other)               # gone: refused and forgotten
     assert str(other.resolve()) not in w.actions.recent()

@@ -1,6 +1,6 @@
-"""The editor's questions answered in tests: project_actions' and main_window's ``ask_*`` replaced
-by a :class:`Dialogs` that records what was asked, and the editor's settings kept in the test's
-folder, so no real dialog ever blocks a test."""
+"""What the editor's tests share: the editor's questions answered (project_actions' and main_window's
+``ask_*`` replaced by a :class:`Dialogs` that records what was asked, the settings kept in the
+test's folder, so no real dialog ever blocks a test), and a wait for the results reader."""
 from __future__ import annotations
 
 from PySide6.QtCore import QSettings
@@ -43,3 +43,14 @@ def install_dialogs(monkeypatch, tmp_path) -> Dialogs:
         monkeypatch.setattr(project_actions, name, getattr(d, name))
     monkeypatch.setattr(main_window, "ask_yes_no", d.ask_yes_no)
     return d
+
+
+def results_read(qtbot, context) -> None:
+    """Wait for the stage results, read off the UI thread (ShotLoader), to reach the panels.
+
+    Also before a test deletes a project folder: the reader may be inside its cache.
+    """
+    from panocomp.app.editor.shot_loader import ShotLoader
+
+    loader = ShotLoader.shared(context)
+    qtbot.waitUntil(lambda: not loader.busy and loader.bundle is not None, timeout=20000)
