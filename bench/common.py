@@ -42,9 +42,12 @@ def ensure_sequence(data: Path, name: str, frames: int, width: int, seed: int) -
 
 
 def processed_synthetic_room(root: Path, seed: int, light: str, frames: int, width: int,
-                             camera_height_known: bool = False, env_width: int = 64):
+                             camera_height_known: bool = False, env_width: int = 64,
+                             response_known: bool = False):
     """``panocomp synth`` a room into ``root/footage``, make it a project and process it (tracking
-    and SfM included). Returns (render result, light cache entry, process seconds)."""
+    and SfM included); ``response_known``: settings.camera_response set to the generator's tone
+    curve, as a user who knows the camera's curve sets it. Returns (render result, light cache
+    entry, process seconds)."""
     import time
 
     from panocomp.engine.project import create_project, load_project, save_project
@@ -57,10 +60,21 @@ def processed_synthetic_room(root: Path, seed: int, light: str, frames: int, wid
     project = create_project(root, res.video, video_info=probe_video(res.video).to_dict(), force=True)
     if camera_height_known:           # as a user who measured the rig
         project.settings.camera_height_m = float(res.scene["camera_height"])
+    if response_known:
+        project.settings.camera_response = true_response(res.scene).name
     save_project(project)
     t = time.perf_counter()
     run_process(load_project(root))
     return res, light_result(load_project(root)), time.perf_counter() - t
+
+
+def true_response(scene: dict):
+    """The engine.camera_response curve of a ``panocomp synth`` video (its scene.json's tone)."""
+    from panocomp.engine.camera_response import parse_response
+
+    tone = scene["tone"]
+    assert tone["curve"] == "reinhard_extended" and tone["oetf"] == "srgb", tone
+    return parse_response(f"shoulder:{tone['white']:g}")
 
 
 def run_rooms(description: str, one_room, default_seeds: list[int], argv=None) -> tuple[list[dict], Path]:

@@ -1,19 +1,21 @@
 """Does an object lit by the shot look like the shot? A Lambertian card with the floor's own albedo,
 laid on the floor of a ``panocomp synth`` room, composited, against the floor around it.
 
-    python bench/plane_match.py [--seeds 0 1 2 3] [--lights lamp sun] [--cards 6]
+    python bench/plane_match.py [--seeds 0 1 2 3] [--lights lamp sun] [--cards 6] [--response assumed known]
 
 Each room is rendered (512×256, 24 frames, circle_jitter), made a project and processed as a user
 would (tracking, SfM, light stage); cards 0.5 m square are placed at free floor points 1–2.2 m from
 the first frame's camera, each with the median true albedo of the floor under it (the generator's
 own albedo function), and frame 0 is composited. The ratio is the card's mean linear value (the
-codes decoded by the footage's curve, as the compositor encodes them) over the median of the floor
+codes decoded by the generator's true tone curve) over the median of the floor
 ring 0.35–0.6 m around its centre (a ring that straddles light and shade, 90th over 10th
 percentile of radiance over albedo above 3, is skipped): 1 is the target (issue 15: within 10 %). Floor points come
 from the levelled world through the Sim(3) fitted between ``trajectory_levelled.tum`` and the
 ground truth. In a sunlit room a card in the shade of the walls is still lit by the estimated sun
 (the local scene knows only the floor plane): those cards are reported apart ("shade") from the
-cards in the sun's patch ("sun patch") and in lamp rooms.
+cards in the sun's patch ("sun patch") and in lamp rooms. ``--response``: each room processed with
+the camera response assumed (settings.camera_response auto: sRGB) and/or known (set to the
+generator's curve, as a user who knows the camera sets it).
 """
 from __future__ import annotations
 
@@ -26,12 +28,13 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import machine, processed_synthetic_room  # noqa: E402
+from common import machine, processed_synthetic_room, true_response  # noqa: E402
 from render import sim3_from_poses  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "bench" / "results"
 CARD_M, RING_M = 0.5, (0.35, 0.6)
+SUNLIT_CODE = 188           # a ring whose median code is above this (sRGB 0.5) is in the sun's patch
 MAX_RING_SPREAD = 3.0       # the ring's 90th over 10th percentile of radiance over albedo: one lighting
 
 
@@ -49,18 +52,20 @@ def write_card(path: Path, size: float) -> Path:
     return path
 
 
-def one_room(seed: int, light: str, cards: int, tmp: Path) -> list[dict]:
+def one_room(seed: int, light: str, cards: int, tmp: Path, response: str = "assumed") -> list[dict]:
     from panocomp.app.pipeline.composite import Compositor
     from panocomp.engine.geometry import pixel_grid_bearings, read_tum
     from panocomp.engine.project import SceneObject, load_project
-    from panocomp.engine.render.camera_response import DECODE
     from panocomp.engine.synth import SynthRenderer, make_scene
     from panocomp.engine.video import VideoReader
 
-    room = tmp / f"{light}_{seed}"
-    res, entry, _ = processed_synthetic_room(room, seed, light, frames=24, width=512)
+    room = tmp / f"{light}_{seed}_{response}"
+    res, entry, _ = processed_synthetic_room(room, seed, light, frames=24, width=512,
+                                             response_known=response == "known")
     if entry is None:
-        return [{"seed": seed, "light": light, "error": "the light stage gave no result"}]
+        return [{"seed": seed, "light": light, "response": response, "error": "the light stage gave no result"}]
+    curve = true_response(res.scene)
+    DECODE = curve.table[:, 0].astype(np.float32)      # the generator's curve is the same for R, G, B
     project = load_project(room)
     ground = json.loads((entry / "ground.json").read_text())
     lev, gt = read_tum(entry / "trajectory_levelled.tum"), read_tum(res.out_dir / "groundtruth.tum")
@@ -115,14 +120,15 @@ def one_room(seed: int, light: str, cards: int, tmp: Path) -> list[dict]:
         card_lin, floor_lin = DECODE[out[inside]].mean(axis=0), np.median(DECODE[frame[ring]], axis=0)
         where = "lamp room"
         if light == "sun":
-            where = "sun patch" if float(np.median(DECODE[frame[ring]].mean(axis=1))) > 0.5 else "shade"
+            where = "sun patch" if float(np.median(frame[ring].mean(axis=1))) > SUNLIT_CODE else "shade"
         ratio = card_lin / np.maximum(floor_lin, 1e-6)
-        rows.append({"seed": seed, "light": light, "where": where, "spot_m": np.round(spot, 3).tolist(),
+        rows.append({"seed": seed, "light": light, "response": response, "where": where, "spot_m": np.round(spot, 3).tolist(),
                      "albedo": np.round(alb, 4).tolist(), "card_pixels": int(inside.sum()),
                      "card_linear": np.round(card_lin, 4).tolist(), "floor_linear": np.round(floor_lin, 4).tolist(),
                      "ratio_rgb": np.round(ratio, 4).tolist(), "ratio": round(float(np.mean(ratio)), 4),
                      "sun_intensity_true": sun.get("sun_irradiance")})
-        print(json.dumps({k: rows[-1][k] for k in ("seed", "light", "where", "ratio", "ratio_rgb")}), flush=True)
+        print(json.dumps({k: rows[-1][k] for k in ("seed", "light", "response", "where", "ratio", "ratio_rgb")}),
+              flush=True)
     return rows
 
 
@@ -132,16 +138,18 @@ def report(payload: dict) -> str:
              f"Machine: {payload['machine']['cpu']}, {payload['machine']['cores']} cores; "
              f"{payload['machine']['date']}; `{payload['machine']['command']}`.", "",
              "Ratio = the composited card's mean linear value over the floor ring's median (target 1 ± 0.10).", "",
-             "| where | cards | median ratio | worst (farthest from 1) | within ±10 % |", "|---|---|---|---|---|"]
-    for where in ("lamp room", "sun patch", "shade"):
-        rs = np.array([r["ratio"] for r in rows if r["where"] == where])
-        if len(rs):
-            worst = rs[np.argmax(np.abs(np.log(rs)))]
-            lines.append(f"| {where} | {len(rs)} | {np.median(rs):.3f} | {worst:.3f} | "
-                         f"{int(np.sum(np.abs(rs - 1) <= 0.1))} of {len(rs)} |")
-    lines += ["", "| seed | light | where | ratio (R, G, B) |", "|---|---|---|---|"]
-    lines += [f"| {r['seed']} | {r['light']} | {r['where']} | {r['ratio']:.3f} ({', '.join(f'{v:.2f}' for v in r['ratio_rgb'])}) |"
-              for r in rows]
+             "| camera response | where | cards | median ratio | worst (farthest from 1) | within ±10 % |",
+             "|---|---|---|---|---|---|"]
+    for response in ("assumed", "known"):
+        for where in ("lamp room", "sun patch", "shade"):
+            rs = np.array([r["ratio"] for r in rows if r["where"] == where and r.get("response", "assumed") == response])
+            if len(rs):
+                worst = rs[np.argmax(np.abs(np.log(rs)))]
+                lines.append(f"| {response} | {where} | {len(rs)} | {np.median(rs):.3f} | {worst:.3f} | "
+                             f"{int(np.sum(np.abs(rs - 1) <= 0.1))} of {len(rs)} |")
+    lines += ["", "| seed | light | response | where | ratio (R, G, B) |", "|---|---|---|---|---|"]
+    lines += [f"| {r['seed']} | {r['light']} | {r.get('response', 'assumed')} | {r['where']} | {r['ratio']:.3f} "
+              f"({', '.join(f'{v:.2f}' for v in r['ratio_rgb'])}) |" for r in rows]
     return "\n".join(lines) + "\n"
 
 
@@ -150,12 +158,14 @@ def main(argv=None):
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3])
     ap.add_argument("--lights", nargs="+", default=["lamp", "sun"], choices=["lamp", "sun"])
     ap.add_argument("--cards", type=int, default=6)
+    ap.add_argument("--response", nargs="+", default=["assumed", "known"], choices=["assumed", "known"])
     args = ap.parse_args(argv)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for seed in args.seeds:
             for light in args.lights:
-                rows += one_room(seed, light, args.cards, Path(tmp))
+                for response in args.response:
+                    rows += one_room(seed, light, args.cards, Path(tmp), response)
     payload = {"machine": machine(), "rows": rows}
     RESULTS.mkdir(parents=True, exist_ok=True)
     (RESULTS / "plane_match.json").write_text(json.dumps(payload, indent=1))

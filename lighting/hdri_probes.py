@@ -66,9 +66,12 @@ def probe_frames(video, doc: dict, nadir_mask_deg: float, user_mask: np.ndarray 
 
 def replace_probe_maps(video, probes_dir: str | os.PathLike, hdri_path: str | os.PathLike,
                        nadir_mask_deg: float, user_mask: np.ndarray | None = None,
-                       ggx_levels: int | None = None, ggx_base_width: int | None = None) -> dict:
+                       ggx_levels: int | None = None, ggx_base_width: int | None = None,
+                       response=None) -> dict:
     """Write the aligned HDRI as every probe's map; returns the alignment report (and updates
-    probes.json). InputError naming the HDRI when it cannot be read or aligned."""
+    probes.json). ``response``: the footage's camera response (None = sRGB), which decodes the
+    frames the HDRI's exposure is matched to. InputError naming the HDRI when it cannot be read or
+    aligned."""
     from panocomp.engine.atomic import atomic_write_text
     from panocomp.engine.io import write_exr
 
@@ -81,6 +84,8 @@ def replace_probe_maps(video, probes_dir: str | os.PathLike, hdri_path: str | os
     doc = load_probes(out)
     hdri = read_hdri(hdri_path)
     frames, usable = probe_frames(video, doc, nadir_mask_deg, user_mask)
+    if response is not None:
+        frames = [response.decode_codes(f) for f in frames]
     alignment = align_hdri(hdri, frames, usable, path=hdri_path)
     for k, pr in enumerate(doc["probes"]):
         size = tuple(int(v) for v in pr["size"])

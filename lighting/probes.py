@@ -58,7 +58,7 @@ NADIR_TO_CENTRE = rotation_from_rotvec([-np.pi / 2, 0.0, 0.0])
 # inverse tone mapping
 
 
-def probe_hdr(ldr: np.ndarray, method: str = "auto") -> tuple[np.ndarray, str]:
+def probe_hdr(ldr: np.ndarray, method: str = "auto", response=None) -> tuple[np.ndarray, str]:
     """Linear HDR float32 of a probe's LDR uint8 RGB frame, and the name of what produced it
     (``auto`` is recorded as what it resolved to). A blank frame (all black, all white, one flat
     colour) has no highlights to expand: it keeps its codes through the inverse sRGB curve."""
@@ -69,9 +69,11 @@ def probe_hdr(ldr: np.ndarray, method: str = "auto") -> tuple[np.ndarray, str]:
     try:
         validate_ldr(ldr)
     except InputError as exc:
-        x = np.asarray(ldr, np.float32) / 255.0
-        return np.power(x, 2.2, dtype=np.float32), f"inverse_srgb ({exc.message})"
-    hdr = recover_hdr(ldr, method=method)
+        from panocomp.engine.camera_response import SRGB
+
+        curve = response or SRGB
+        return curve.decode_codes(np.asarray(ldr, np.uint8)), f"inverse {curve.name} ({exc.message})"
+    hdr = recover_hdr(ldr, method=method, response=response)
     if hdr.shape != ldr.shape or not np.all(np.isfinite(hdr)):
         raise ValueError(f"recover_hdr returned {hdr.shape} with non-finite values for {ldr.shape}")
     return hdr, f"lighting.itm:{method}"
@@ -327,7 +329,7 @@ def build_probes(video: str | os.PathLike, trajectory: Trajectory, out_dir: str 
                  probe_width: int = DEFAULT_PROBE_WIDTH, user_mask: np.ndarray | None = None,
                  itm_method: str = "auto", ggx_levels: int = DEFAULT_LEVELS,
                  ggx_base_width: int = DEFAULT_BASE_WIDTH, quality: dict | None = None,
-                 metres_per_unit: tuple[float, str] | None = None) -> dict:
+                 metres_per_unit: tuple[float, str] | None = None, response=None) -> dict:
     """Build the probes into ``out_dir``; returns (and writes) the ``probes.json`` document.
 
     ``trajectory``: camera-to-world poses of the video's frames (SfM world). ``up``: the world up
@@ -335,6 +337,7 @@ def build_probes(video: str | os.PathLike, trajectory: Trajectory, out_dir: str 
     (``levelling`` in probes.json), positions included. ``user_mask``: camera-frame image,
     True/white = usable, False/black = fill. ``quality``: precomputed :func:`frame_quality`.
     ``metres_per_unit``: (scale, where it comes from), recorded with each probe's ``position_m``.
+    ``response``: the footage's camera response (engine.camera_response; None = sRGB).
     """
     from panocomp.engine.video import VideoReader
 
@@ -372,7 +375,7 @@ def build_probes(video: str | os.PathLike, trajectory: Trajectory, out_dir: str 
             hole = stabilise_frame(cam_hole.astype(np.float32), s_rot) > 0.5
             if hole.any():
                 ldr = fill_hole(ldr, hole)
-            hdr, method = probe_hdr(ldr, itm_method)
+            hdr, method = probe_hdr(ldr, itm_method, response)
             itm_used.add(method)
             name = f"probe_{k:02d}"
             _write_probe_exr(out / f"{name}.exr", hdr)

@@ -147,14 +147,15 @@ def test_settings_shows_sets_validates_and_resets(tmp_path):
     shown = panocomp("settings", tmp_path / "proj")
     assert shown.returncode == 0 and json.loads(shown.stdout)["level"] == "auto"
     r = panocomp("settings", tmp_path / "proj", "probe_segments=4", "level=vertical_lines",
-                 "ground_selection=[3, 17, 42]", "camera_height_m=1.6")
+                 "ground_selection=[3, 17, 42]", "camera_height_m=1.6", "camera_response=Shoulder:16")
     assert r.returncode == 0, r.stderr
     s = json.loads((tmp_path / "proj" / "project.json").read_text())["settings"]
-    assert (s["probe_segments"], s["level"], s["ground_selection"], s["camera_height_m"]) == \
-        (4, "vertical_lines", [3, 17, 42], 1.6)
+    assert (s["probe_segments"], s["level"], s["ground_selection"], s["camera_height_m"], s["camera_response"]) == \
+        (4, "vertical_lines", [3, 17, 42], 1.6, "shoulder:16")
     for bad, says in [("level=tilted", "settings.level: unknown value 'tilted'"),
                       ("probe_segments=0", "settings.probe_segments: must be at least 1"),
-                      ("colour=red", "unknown setting 'colour'"), ("probe_segments", "expected KEY=VALUE")]:
+                      ("colour=red", "unknown setting 'colour'"), ("probe_segments", "expected KEY=VALUE"),
+                      ("camera_response=sepia", "settings.camera_response: camera_response 'sepia': not a curve")]:
         r = panocomp("settings", tmp_path / "proj", bad)
         assert r.returncode == 2 and says in r.stderr and len(r.stderr.strip().splitlines()) == 1
     assert json.loads((tmp_path / "proj" / "project.json").read_text())["settings"] == s   # untouched

@@ -164,6 +164,37 @@ def test_lighting_panel_uses_the_users_hdri(qtbot, context, tmp_path, monkeypatc
     assert context.document.project.settings.hdri is None and "recovered" in panel.hdri_label.text()
 
 
+def test_lighting_panel_sets_the_camera_response(qtbot, context, tmp_path, monkeypatch):
+    from panocomp.app.editor import lighting_panel
+    from panocomp.app.editor.lighting_panel import LightingPanel
+
+    settings = lambda: context.document.project.settings      # noqa: E731
+    panel = LightingPanel(context)
+    qtbot.addWidget(panel)
+    results_read(qtbot, context)
+    assert panel.response.currentData() == "auto"
+    panel.response.setCurrentIndex(panel.response.findData("rec709"))
+    panel.response.activated.emit(panel.response.currentIndex())       # what picking it in the list does
+    assert settings().camera_response == "rec709"
+    panel.response.setEditText("shoulder:6")                            # another curve, typed in
+    panel.response.lineEdit().editingFinished.emit()
+    assert settings().camera_response == "shoulder:6"
+    panel.response.setEditText("sepia")
+    with qtbot.waitSignal(context.error, timeout=1000) as said:
+        panel.response.lineEdit().editingFinished.emit()
+    assert "camera_response" in said.args[0] and settings().camera_response == "shoulder:6"
+    assert panel.response.currentText() == "shoulder:6"                 # the box shows what holds
+    table = context.document.project.root / "camera.csv"
+    table.write_text("\n".join(str((k / 255) ** 2.2) for k in range(256)))
+    monkeypatch.setattr(lighting_panel, "ask_response_file", lambda parent, start="": str(table))
+    assert panel.choose_response_file()
+    assert settings().camera_response == "camera.csv"                  # stored relative to the project
+    for expected in ("shoulder:6", "rec709", "auto"):
+        context.undo_stack.undo()
+        assert settings().camera_response == expected
+    assert panel.response.currentData() == "auto"
+
+
 # --------------------------------------------------------------------------------------------
 # thumbnails
 

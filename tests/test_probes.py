@@ -9,6 +9,8 @@ import time
 import numpy as np
 import pytest
 
+from panocomp.engine.camera_response import parse_response
+from panocomp.engine.colour import srgb_eotf
 from panocomp.engine.errors import InputError
 from panocomp.engine.geometry import (Trajectory, pixel_grid_bearings, rotate_equirect, rotation_from_rotvec)
 from panocomp.lighting.prefilter import GGXChain, ggx_d, prefilter_ggx, prefilter_level
@@ -276,7 +278,11 @@ def test_occluded_frames_are_measured_and_avoided(tmp_path):
 def test_a_blank_probe_frame_keeps_its_codes_and_says_why():
     ldr = np.full((8, 16, 3), 128, np.uint8)                 # one flat colour: nothing to expand
     hdr, method = probe_hdr(ldr, "blend")
-    assert method.startswith("inverse_srgb (")
-    np.testing.assert_allclose(hdr[1, 1], (128 / 255) ** 2.2, rtol=1e-5)
+    assert method.startswith("inverse srgb (")
+    np.testing.assert_allclose(hdr[1, 1], srgb_eotf(128 / 255), rtol=1e-5)
+    curve = parse_response("shoulder:8")                     # the camera's own curve when it has one
+    hdr, method = probe_hdr(ldr, "blend", curve)
+    assert method.startswith("inverse shoulder:8 (")
+    np.testing.assert_allclose(hdr[1, 1], curve.decode(np.full(3, 128 / 255)), rtol=1e-5)
     with pytest.raises(InputError, match="ITM method"):
         probe_hdr(ldr, "sharpen")

@@ -1,6 +1,6 @@
 """The lighting panel: the shot's key lights (kind, direction, intensity, colour; add, remove, back to
-the estimated ones), the probe count, the user's own HDRI in place of the recovered HDR, and the ground plane (re-fitted from points picked in the
-viewport). Every change is an undoable settings edit through the context; what the light stage
+the estimated ones), the probe count, the footage's camera response, the user's own HDRI in place
+of the recovered HDR, and the ground plane (re-fitted from points picked in the viewport). Every change is an undoable settings edit through the context; what the light stage
 would have to rebuild is said in a banner with a Process button (``process_requested``). The
 viewport draws a handle per light (:meth:`LightingPanel.light_handles`) and drags it through
 :meth:`LightingPanel.set_light_direction`."""
@@ -22,8 +22,20 @@ from .shot_loader import ShotLoader
 KINDS = (("sun", "Sun (directional)"), ("lamp", "Lamp (point)"))
 STALE_TEXT = "Lighting out of date — Process to update"
 UNPROCESSED_TEXT = "No lighting yet — Process to estimate it"
-_RELEVANT = {"lights", "probe_segments", "ground_selection", "hdri"}
+_RELEVANT = {"lights", "probe_segments", "ground_selection", "hdri", "camera_response"}
 HDRI_FILTER = "HDR panoramas (*.exr *.hdr)"
+RESPONSE_FILTER = "Camera responses (*.csv *.txt *.cube)"
+# the curves offered (engine.camera_response; the box also takes gamma:G, shoulder:W typed in)
+RESPONSES = (("auto", "Auto (the video's tag, else sRGB)"), ("srgb", "sRGB"), ("rec709", "Rec. 709"),
+             ("gamma:2.2", "Gamma 2.2"), ("hlg", "HLG (BT.2100)"), ("pq", "PQ (ST 2084)"),
+             ("shoulder:4", "sRGB, soft highlight shoulder (4)"), ("shoulder:16", "sRGB, strong highlight shoulder (16)"))
+
+
+def ask_response_file(parent: QWidget, start: str = "") -> str:
+    """The measured camera response file the user picks ('' when cancelled); tests replace it."""
+    from PySide6.QtWidgets import QFileDialog
+
+    return QFileDialog.getOpenFileName(parent, "The camera's response", start, RESPONSE_FILTER)[0]
 
 
 def ask_hdri_file(parent: QWidget, start: str = "") -> str:
@@ -165,9 +177,27 @@ class LightingPanel(QWidget):
         hdri_buttons = QHBoxLayout()
         hdri_buttons.addWidget(self.hdri_button)
         hdri_buttons.addWidget(self.hdri_clear)
+        self.response = QComboBox(objectName="lighting_response")
+        self.response.setEditable(True)
+        self.response.setInsertPolicy(QComboBox.NoInsert)
+        for value, label in RESPONSES:
+            self.response.addItem(label, value)
+        self.response.setToolTip("how the video's codes map to light, as the camera recorded it: the HDR "
+                                 "recovery decodes by it and the objects are encoded by it (type gamma:G or "
+                                 "shoulder:W for another curve)")
+        self.response.activated.connect(lambda i: self.set_response(self.response.itemData(i)))
+        self.response.lineEdit().editingFinished.connect(self._response_typed)
+        self.response_file = QPushButton("Measured…", objectName="lighting_response_file")
+        self.response_file.setToolTip("a response measured from bracketed shots (256 rows of code → light, "
+                                      ".csv/.txt, or a 1D .cube LUT)")
+        self.response_file.clicked.connect(self.choose_response_file)
+        response_row = QHBoxLayout()
+        response_row.addWidget(self.response, 1)
+        response_row.addWidget(self.response_file)
         probes_form = QFormLayout(probes_box)
         probes_form.addRow("Along the path", self.probes)
         probes_form.addRow(self.probes_label)
+        probes_form.addRow("Camera response", response_row)
         probes_form.addRow("Light from", self.hdri_label)
         probes_form.addRow(hdri_buttons)
 
@@ -323,6 +353,44 @@ class LightingPanel(QWidget):
                                   f"in the {'current' if self.state.current else 'last'} lighting")
         self.probes_label.setVisible(built is not None)
         self._show_hdri()
+        self._show_response()
+
+    def _show_response(self) -> None:
+        doc = self.document
+        value = "auto" if doc is None else doc.project.settings.camera_response
+        was, self._updating = self._updating, True
+        try:
+            i = self.response.findData(value)
+            if i >= 0:
+                self.response.setCurrentIndex(i)
+            else:
+                self.response.setEditText(Path(value).name if Path(value).suffix else value)
+        finally:
+            self._updating = was
+
+    def _response_typed(self) -> None:
+        text = self.response.currentText().strip()
+        i = self.response.findText(text)
+        self.set_response(self.response.itemData(i) if i >= 0 else text)
+
+    def choose_response_file(self) -> bool:
+        doc = self.document
+        if doc is None:
+            return False
+        path = ask_response_file(self, str(doc.project.root))
+        return bool(path) and self.set_response(doc.project.store_path(path))
+
+    def set_response(self, value: str) -> bool:
+        """The footage's camera response (a curve's name, or a response file's stored path)."""
+        doc = self.document
+        if self._updating or doc is None or not value or value == doc.project.settings.camera_response:
+            return False
+        from panocomp.app.pipeline.edits import change_settings
+
+        ok = self.context.attempt(lambda: change_settings(doc, "Camera response", camera_response=value))
+        if not ok:
+            self._show_response()           # back to what the project holds
+        return ok
 
     def _show_hdri(self) -> None:
         doc = self.document

@@ -20,12 +20,14 @@ from pathlib import Path
 
 import numpy as np
 
+from panocomp.engine.camera_response import SRGB
 from panocomp.engine.errors import InputError, UsageError
 from panocomp.engine.geometry import read_tum
 from panocomp.engine.render import (DirectionalLight, FrameScene, ObjectDraw, ObjectStyle, PointLight, Probe,
                                     ProbeSet, Renderer)
 
 from .light_stage import light_result, read_entry_json
+from .stage_inputs import camera_response
 
 PERSPECTIVE_SIZE = (1280, 720)   # a perspective view's size when none is given
 PROBE_BLEND_M = 0.5          # metres over which two neighbouring probes cross-fade
@@ -136,6 +138,7 @@ class Shot:
     probes: ProbeSet
     lights: list
     ground_y: float | None
+    response: object = SRGB            # engine.camera_response: how the footage's codes are light
 
 
 def load_shot(project, entry: Path | None = None) -> Shot:
@@ -147,7 +150,7 @@ def load_shot(project, entry: Path | None = None) -> Shot:
     probes, lights = shot_lighting(entry)
     floor = read_entry_json(entry / "ground.json").get("floor_y_levelled")
     return Shot(entry, read_tum(entry / "trajectory_levelled.tum"), probes, lights,
-                None if floor is None else float(floor))
+                None if floor is None else float(floor), camera_response(project))
 
 
 def read_models(project, objects) -> dict[str, tuple[int, object]]:
@@ -186,6 +189,7 @@ class Compositor:
         self.ground_y = shot.ground_y
         self._own_renderer = renderer is None
         self.renderer = Renderer() if renderer is None else renderer
+        self.renderer.set_camera_response(shot.response)
         self._assets: dict[str, tuple[int, object]] = {}     # resolved path → (mtime_ns, handle)
         self._parsed = dict(models or {})                     # resolved path → (mtime_ns, GltfAsset)
         self.objects: list[tuple] = []                         # (SceneObject, handle) drawn

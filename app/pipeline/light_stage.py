@@ -32,8 +32,8 @@ from panocomp.engine.geometry import Trajectory, write_tum
 from panocomp.engine.io import read_mask, save_npz, write_json
 from panocomp.engine.progress import Progress, report
 
-from .stage_inputs import (LIGHT_STAGE, SCHEMA_VERSION, StageResult, check_video, hdri_path, light_key,
-                           mask_path, probe_nadir_deg, probes_key, project_cache)
+from .stage_inputs import (LIGHT_STAGE, SCHEMA_VERSION, StageResult, camera_response, check_video, hdri_path,
+                           light_key, mask_path, probe_nadir_deg, probes_key, project_cache)
 from .track_stage import find_track_result, load_track_result, video_trajectory
 
 NOMINAL_CAMERA_HEIGHT_M = 1.6    # a hand-held or tripod 360° camera: the scale without camera_height_m
@@ -155,6 +155,7 @@ def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress 
     warnings += [scale_warning] if scale_warning else []
     mask = mask_path(project)
     hdri = hdri_path(project)
+    response = camera_response(project)
     probes_dir = out / "probes"
     reused = None if probes_key is None else reuse_probes(project_cache(project), probes_key, probes_dir)
     if reused is not None:
@@ -167,12 +168,12 @@ def build_light_outputs(project, track_dir: Path, out: Path, progress: Progress 
                                   probe_width=settings.probe_width or DEFAULT_PROBE_WIDTH,
                                   user_mask=None if mask is None else read_mask(mask),
                                   itm_method="gamma" if hdri else settings.itm_method,
-                                  metres_per_unit=(mpu, scale) if mpu else None)
+                                  metres_per_unit=(mpu, scale) if mpu else None, response=response)
         if hdri is not None:          # the user's HDRI replaces the recovered HDR of every probe
             from panocomp.lighting.hdri_probes import replace_probe_maps
 
             replace_probe_maps(video, probes_dir, hdri, probe_nadir_deg(project),
-                               None if mask is None else read_mask(mask))
+                               None if mask is None else read_mask(mask), response=response)
             probes_doc = load_probes(probes_dir)
     hdri_report = probes_doc.get("hdri")
     if hdri_report and hdri_report["residual"] > HDRI_WEAK_RESIDUAL:

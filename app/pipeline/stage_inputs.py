@@ -65,10 +65,29 @@ def hdri_path(project) -> Path | None:
     return _setting_file(project, "hdri", "HDRI")
 
 
+def response_file(project) -> Path | None:
+    """The measured camera response file settings.camera_response names, or None (a curve)."""
+    from panocomp.engine.camera_response import RESPONSE_FILES
+
+    if Path(project.settings.camera_response).suffix.lower() not in RESPONSE_FILES:
+        return None
+    return _setting_file(project, "camera_response", "camera response file")
+
+
+def camera_response(project):
+    """The footage's camera response (engine.camera_response), as settings.camera_response says;
+    ``auto`` reads the transfer tag that ``new`` recorded in video_info."""
+    from panocomp.engine.camera_response import parse_response
+
+    path = response_file(project)
+    return parse_response(str(path) if path is not None else project.settings.camera_response,
+                          transfer=project.video_info.get("transfer"))
+
+
 def light_inputs(project) -> list[Path]:
-    """The files the light stage hashes: :func:`stage_inputs` and the HDRI when there is one."""
-    hdri = hdri_path(project)
-    return stage_inputs(project) + ([hdri] if hdri is not None else [])
+    """The files the light stage hashes: :func:`stage_inputs`, the HDRI and the response file."""
+    extra = [p for p in (hdri_path(project), response_file(project)) if p is not None]
+    return stage_inputs(project) + extra
 
 
 def stage_inputs(project) -> list[Path]:
@@ -112,7 +131,10 @@ def light_params(project) -> dict:
     from panocomp.lighting.probes import DEFAULT_PROBE_WIDTH
 
     s = project.settings
-    hdri = {"hdri": True} if hdri_path(project) is not None else {}    # absent: old keys stay valid
+    extra = {"hdri": True} if hdri_path(project) is not None else {}    # absent: old keys stay valid
+    response = camera_response(project).name
+    if response != "srgb":
+        extra["camera_response"] = response
     return {"version": LIGHT_VERSION, "probe_segments": s.probe_segments,
             "camera_height_m": s.camera_height_m,
             "nadir_mask_deg": probe_nadir_deg(project),
@@ -124,7 +146,7 @@ def light_params(project) -> dict:
             "itm_method": s.itm_method,
             "level": s.level,
             "itm_resolved": resolve_auto() if s.itm_method == "auto" else s.itm_method,
-            "ggx": [DEFAULT_LEVELS, DEFAULT_BASE_WIDTH], **hdri}
+            "ggx": [DEFAULT_LEVELS, DEFAULT_BASE_WIDTH], **extra}
 
 
 def track_key(project, progress=None) -> str:

@@ -54,6 +54,21 @@ def _hdr_file(s: str) -> str:
     return s
 
 
+def _camera_response(s: str) -> str:
+    from pathlib import Path
+
+    from panocomp.engine.camera_response import RESPONSE_FILES, parse_response
+    from panocomp.engine.errors import InputError
+
+    if Path(s).suffix.lower() in RESPONSE_FILES:
+        return s                       # a file: read (and checked) by the stages that use it
+    try:
+        parse_response(s)
+    except InputError as exc:
+        raise ValueError(exc.message) from None
+    return s.strip().lower()
+
+
 def _nonzero(x: float) -> float:
     if x == 0.0:
         raise ValueError("a scale of 0 makes the object vanish; use visible: false")
@@ -270,6 +285,9 @@ class Settings(Document):
     probe_width: Annotated[WholeNumber, Field(ge=64)] | None = None  # probe equirect width (1024)
     itm_method: ItmMethod = "auto"
     hdri: Annotated[Name, AfterValidator(_hdr_file)] | None = None  # the place's HDR panorama: probe light
+    # how the footage's codes map to light (engine.camera_response: srgb, rec709, gamma:G, hlg, pq,
+    # shoulder:W, a .csv/.cube file; auto = the video's transfer tag, else srgb)
+    camera_response: Annotated[Name, AfterValidator(_camera_response)] = "auto"
     level: LevelMode = "auto"
     export: ExportSettings = Field(default_factory=ExportSettings)
 

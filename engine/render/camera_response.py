@@ -1,8 +1,8 @@
 """The camera response the objects go through, and compositing them over a frame.
 
-The probes' HDR was recovered by inverting the sRGB curve for every unclipped pixel
-(lighting.itm: ``lin = srgb_eotf(code / 255)``), so the forward response that puts an object's
-linear radiance on the video's 8-bit scale is the sRGB curve: a white diffuse object lit by the
+The probes' HDR was recovered by inverting the footage's camera response for every unclipped pixel
+(engine.camera_response; sRGB unless the project says otherwise), so the forward of that response
+puts an object's linear radiance on the video's 8-bit scale: a white diffuse object lit by the
 probe then encodes like a white wall of the video. Compositing happens in that same linear light:
 ``C = O_premultiplied + (1 − α) · B'`` (α = coverage), so anti-aliased edges mix as light does, where
 B' is the background with the objects' shadows on the ground plane (differential rendering).
@@ -11,23 +11,21 @@ from __future__ import annotations
 
 import numpy as np
 
-from panocomp.engine.colour import srgb_eotf, srgb_oetf
-
-DECODE = srgb_eotf(np.arange(256) / 255.0).astype(np.float32)   # code → linear light (also the GPU's table)
+from panocomp.engine.camera_response import SRGB, CameraResponse
 
 
-def encode_like_footage(linear_rgb: np.ndarray) -> np.ndarray:
+def encode_like_footage(linear_rgb: np.ndarray, response: CameraResponse = SRGB) -> np.ndarray:
     """uint8 code values of linear radiance (map units), as the camera would have recorded them."""
-    y = np.clip(np.asarray(linear_rgb, np.float32), 0.0, 1.0)
-    return np.clip(np.round(255.0 * srgb_oetf(y)), 0, 255).astype(np.uint8)
+    return response.encode_codes(linear_rgb)
 
 
-def decode_footage(codes: np.ndarray) -> np.ndarray:
-    """float32 linear radiance of uint8 code values (what the ITM assumed for unclipped pixels)."""
-    return DECODE[np.asarray(codes, np.uint8)]
+def decode_footage(codes: np.ndarray, response: CameraResponse = SRGB) -> np.ndarray:
+    """float32 linear radiance of uint8 code values (what the ITM took for unclipped pixels)."""
+    return response.decode_codes(codes)
 
 
-def composite_over(objects: np.ndarray, frame: np.ndarray, plane_change: np.ndarray | None = None) -> np.ndarray:
+def composite_over(objects: np.ndarray, frame: np.ndarray, plane_change: np.ndarray | None = None,
+                   response: CameraResponse = SRGB) -> np.ndarray:
     """The frame (H, W, 3) uint8 with premultiplied linear RGBA ``objects`` (H, W, 4) over it, and
     the change they make to the ground plane (``Renderer``'s ``plane_change``, H, W, 3) applied
     under them: differential rendering, C = α·O + (1 − α)·(B + L_with − L_without), where the
@@ -48,11 +46,11 @@ def composite_over(objects: np.ndarray, frame: np.ndarray, plane_change: np.ndar
         touched |= np.any(change != 0.0, axis=2)
     out = frame[..., :3].copy()
     if np.any(touched):
-        background = decode_footage(frame[touched, :3])
+        background = decode_footage(frame[touched, :3], response)
         if plane_change is not None:
             background = background * np.maximum(1.0 + change[touched], 0.0)
-        out[touched] = encode_like_footage(obj[touched, :3] + (1.0 - alpha[touched]) * background)
+        out[touched] = encode_like_footage(obj[touched, :3] + (1.0 - alpha[touched]) * background, response)
     return out
 
 
-__all__ = ["encode_like_footage", "decode_footage", "composite_over", "DECODE"]
+__all__ = ["encode_like_footage", "decode_footage", "composite_over"]

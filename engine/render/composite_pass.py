@@ -15,7 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .camera_response import DECODE
+from panocomp.engine.camera_response import SRGB, CameraResponse
+
 from .gl_program import gl_matrix, set_uniform, shader_source
 from .local_scene import MAX_OCCLUDERS, PlanePatch
 from .regions import Region
@@ -23,7 +24,7 @@ from .views import CUBE_FACES
 
 SHADERS = ("render_brdf.glsl", "render_ibl.glsl", "render_lights.glsl", "render_shadow.glsl", "render_plane.glsl",
            "render_composite.frag")
-OBJECTS_UNIT, VIDEO_UNIT, LUT_UNIT = 10, 11, 12   # the renderer's own units end at 9
+OBJECTS_UNIT, VIDEO_UNIT, LUT_UNIT, ENCODE_UNIT = 10, 11, 12, 13   # the renderer's own units end at 9
 _EMPTY = (1.0, 1.0, 0.0, 0.0)                    # a window nothing is inside
 
 
@@ -37,9 +38,12 @@ class CompositePass:
         self.ctx = ctx
         self._programs: dict[frozenset, tuple] = {}
         self._state: dict[str, object] = {**units, "objects": OBJECTS_UNIT, "video": VIDEO_UNIT,
-                                          "decode_lut": LUT_UNIT, "face_rot": gl_matrix(CUBE_FACES)}
-        self.lut = ctx.texture((256, 1), 1, DECODE.astype(np.float32).tobytes(), dtype="f4")
+                                          "decode_lut": LUT_UNIT, "encode_lut": ENCODE_UNIT,
+                                          "face_rot": gl_matrix(CUBE_FACES)}
+        self.lut = ctx.texture((256, 1), 3, dtype="f4")
         self.lut.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        self.encode_lut = None              # a curve other than sRGB: encoded value at light u⁴
+        self.set_response(SRGB)
         self._video = None
         self._targets: dict[tuple, tuple] = {}
         self._patch = False
@@ -49,6 +53,21 @@ class CompositePass:
         self.sun_patch = False              # whether a sun lights only what its sunlit patch casts
         self.objects = None                 # "FACES" | "FLAT" | None
         self.projection = "equirect"
+
+    def set_response(self, response: CameraResponse) -> None:
+        """The footage's camera response: its decode table, and (other than sRGB, which the shader
+        computes) the table that encodes the composite's light back into codes."""
+        import moderngl
+
+        self.lut.write(np.ascontiguousarray(response.table, np.float32).tobytes())
+        if self.encode_lut is not None:
+            self.encode_lut.release()
+            self.encode_lut = None
+        if not response.is_srgb:
+            table = response.encode_lut()
+            self.encode_lut = self.ctx.texture((len(table), 1), 3, np.ascontiguousarray(table).tobytes(), dtype="f4")
+            self.encode_lut.filter = (moderngl.LINEAR, moderngl.LINEAR)
+            self.encode_lut.repeat_x = self.encode_lut.repeat_y = False
 
     def set(self, name: str, value) -> None:
         """A uniform of every variant (set when one draws)."""
@@ -130,6 +149,8 @@ class CompositePass:
 
     def _defines(self, layers: bool, resample: bool, objects: str | None, plane: bool) -> frozenset:
         d = {"LAYERS"} if layers else ({"RESAMPLE"} if resample else set())
+        if self.encode_lut is not None and not layers:
+            d.add("ENCODE_LUT")
         if self.projection == "perspective":
             d.add("PERSPECTIVE")
         if objects is not None:
@@ -188,6 +209,8 @@ class CompositePass:
             self.set("out_to_camera", gl_matrix(to_camera))
         self._video.use(VIDEO_UNIT)
         self.lut.use(LUT_UNIT)
+        if self.encode_lut is not None:
+            self.encode_lut.use(ENCODE_UNIT)
         fbo = self._passes(region, False, to_camera is not None, focus)
         data = fbo.read(viewport=(0, 0, region.count, region.rows), components=3, dtype="u1", alignment=1)
         # rows come back bottom first
@@ -216,6 +239,8 @@ class CompositePass:
             prog.release()
         self._programs = {}
         self.lut.release()
+        if self.encode_lut is not None:
+            self.encode_lut.release()
 
 
 __all__ = ["CompositePass", "OBJECTS_UNIT"]

@@ -132,6 +132,11 @@ class Renderer:
         self._probe_tex: dict[int, tuple[Probe, object, float]] = {}
         self._handles: list[AssetHandle] = []
 
+    def set_camera_response(self, response) -> None:
+        """The footage's camera response (engine.camera_response): how the composite decodes the
+        footage and encodes the objects' light (sRGB until set)."""
+        self.compose.set_response(response)
+
     def _samples(self, samples: int | None) -> int:
         if samples is None:
             return self.samples

@@ -58,10 +58,17 @@ class VideoInfo:
     spherical: dict = field(default_factory=dict)
     projection: ProjectionGuess = field(default_factory=lambda: ProjectionGuess("unknown", 0.0, ""))
     warnings: list[str] = field(default_factory=list)   # e.g. a truncated file: frames missing
+    transfer: str = ""        # the stream's transfer tag (FFmpeg's color_trc name; "" untagged)
 
     def to_dict(self) -> dict:
         """Plain JSON types only (project files and ``panocomp info --json`` store it)."""
         return asdict(self)
+
+
+# AVColorTransferCharacteristic → FFmpeg's names (2, "unspecified", and unknown codes give "")
+TRANSFER_NAMES = {1: "bt709", 4: "gamma22", 5: "gamma28", 6: "smpte170m", 7: "smpte240m", 8: "linear",
+                  9: "log100", 10: "log316", 11: "iec61966-2-4", 12: "bt1361e", 13: "iec61966-2-1",
+                  14: "bt2020-10", 15: "bt2020-12", 16: "smpte2084", 17: "smpte428", 18: "arib-std-b67"}
 
 
 @dataclass
@@ -375,7 +382,8 @@ def scan_video(path: str | os.PathLike) -> _Scan:
             bit_rate=int(round(total_bytes * 8 / duration)) if duration > 0 else None,
             container=_container_name(container.format.name, path),
             has_audio=bool(container.streams.audio), spherical=spherical,
-            projection=guess_projection(width, height, spherical), warnings=warnings)
+            projection=guess_projection(width, height, spherical), warnings=warnings,
+            transfer=TRANSFER_NAMES.get(int(cc.color_trc or 2), ""))
         return _Scan(info, stream.index, Fraction(tb), pts, key_index)
     except av.FFmpegError as exc:
         raise InputError(_ffmpeg_reason(exc), path) from None

@@ -37,6 +37,7 @@ BLEND_WEIGHT = 0.5
 # (a region's energy extrapolated from the unclipped ring around it, expansion.py item 4) was chosen
 # in 0 of 15 folds; forced on it scores 0.331 / 0.163 — not kept.
 AUTO_METHOD = "blend"
+UNCLIPPED_BELOW = 250          # codes under which no channel is near the clip (another camera's units)
 
 
 def _as_rgb8(img: np.ndarray, path=None) -> np.ndarray:
@@ -63,8 +64,14 @@ def validate_ldr(ldr: np.ndarray, path=None) -> np.ndarray:
     return a
 
 
-def recover_hdr(ldr_uint8_rgb: np.ndarray, method: str = "auto") -> np.ndarray:
-    """(H, W, 3) uint8 sRGB → (H, W, 3) float32 linear HDR (clip level 1), never NaN/inf."""
+def recover_hdr(ldr_uint8_rgb: np.ndarray, method: str = "auto", response=None) -> np.ndarray:
+    """(H, W, 3) uint8 → (H, W, 3) float32 linear HDR (clip level 1), never NaN/inf.
+
+    ``response`` (engine.camera_response; None = sRGB): the methods were made for sRGB footage;
+    for another camera each pixel's expansion over the inverse sRGB curve (1 where nothing clips)
+    multiplies the inverse of the camera's own response instead, so unclipped light is the
+    camera's and only clipped regions are expanded.
+    """
     if method not in METHODS:
         raise InputError(f"unknown ITM method {method!r}; valid: {', '.join(METHODS)}")
     ldr = validate_ldr(ldr_uint8_rgb)
@@ -89,7 +96,29 @@ def recover_hdr(ldr_uint8_rgb: np.ndarray, method: str = "auto") -> np.ndarray:
     else:
         out = blend_itm(ldr)
     out = np.nan_to_num(np.asarray(out, np.float32), nan=0.0, posinf=0.0, neginf=0.0)
+    if response is not None and not response.is_srgb:
+        out = _through_response(out, ldr, response)
     return np.ascontiguousarray(np.maximum(out, 0.0))
+
+
+def _through_response(srgb_hdr: np.ndarray, ldr: np.ndarray, response) -> np.ndarray:
+    """The sRGB-made recovery on another camera: unclipped pixels by the camera's own inverse curve,
+    and in clipped ones the energy the method found above the sRGB curve added onto the camera's
+    own clip value, converted to the camera's units by the ratio of the two decodings over the
+    unclipped pixels (the method judged that energy against the scene's own content)."""
+    from panocomp.engine.camera_response import SRGB
+    from panocomp.engine.colour import LUMA
+
+    base = SRGB.decode_codes(ldr).astype(np.float64)
+    own = response.decode_codes(ldr).astype(np.float64)
+    hdr = np.asarray(srgb_hdr, np.float64)
+    unclipped = ldr.max(axis=2) < UNCLIPPED_BELOW
+    den = float((base[unclipped] @ LUMA).sum()) if unclipped.any() else 0.0
+    k = float((own[unclipped] @ LUMA).sum()) / den if den > 0.0 else 1.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lowered = np.where(base > 0.0, own * hdr / np.maximum(base, 1e-12), own)
+    out = np.where(hdr >= base, own + k * (hdr - base), lowered)
+    return np.nan_to_num(out.astype(np.float32), nan=0.0, posinf=0.0, neginf=0.0)
 
 
 def geometric_blend(learned: np.ndarray, classical: np.ndarray, weight: float = BLEND_WEIGHT) -> np.ndarray:

@@ -1,6 +1,6 @@
 // The last pass: each output pixel of a region composited from the footage, the objects and the ground
 // plane's change, in linear light C = α·O + (1 − α)·B·(1 + Δ) (Tarko et al. 2019, eq. 5), encoded by the
-// footage's camera curve (sRGB, what lighting.itm inverted); a pixel neither the objects nor the plane
+// footage's camera response (engine.camera_response, what lighting.itm inverted); a pixel neither the objects nor the plane
 // change is the footage's own code. With LAYERS defined it writes the layers instead: the objects
 // (premultiplied linear RGBA) and Δ. Output pixels and bearings follow engine.geometry: equirect
 // λ = 2π(u + ½)/W − π, φ = π/2 − π(v + ½)/H; PERSPECTIVE through view_rotation(yaw, pitch).
@@ -28,7 +28,10 @@ layout(location = 0) out vec4 layer_objects;
 layout(location = 1) out vec4 layer_change;
 #else
 uniform sampler2D video;       // the footage (RGB8)
-uniform sampler2D decode_lut;  // 256 × 1: code → linear light (camera_response.decode_footage)
+uniform sampler2D decode_lut;  // 256 × 1 RGB: code → linear light (engine.camera_response's table)
+#ifdef ENCODE_LUT
+uniform sampler2D encode_lut;  // N × 1 RGB: encoded value at linear light u⁴ (CameraResponse.encode_lut)
+#endif
 uniform int video_row0;        // without RESAMPLE: the footage's row in the texture's row 0
 uniform mat3 out_to_camera;    // RESAMPLE: output bearing → the footage camera's bearing
 layout(location = 0) out uvec4 codes;
@@ -60,14 +63,21 @@ uvec3 sample_video(vec3 d) {
 }
 
 vec3 decode(uvec3 c) {
-    return vec3(texelFetch(decode_lut, ivec2(int(c.r), 0), 0).r, texelFetch(decode_lut, ivec2(int(c.g), 0), 0).r,
-                texelFetch(decode_lut, ivec2(int(c.b), 0), 0).r);
+    return vec3(texelFetch(decode_lut, ivec2(int(c.r), 0), 0).r, texelFetch(decode_lut, ivec2(int(c.g), 0), 0).g,
+                texelFetch(decode_lut, ivec2(int(c.b), 0), 0).b);
 }
 
 uvec3 encode(vec3 lin) {
     vec3 y = clamp(lin, 0.0, 1.0);
+#ifdef ENCODE_LUT
+    float n = float(textureSize(encode_lut, 0).x);
+    vec3 x = (pow(y, vec3(0.25)) * (n - 1.0) + 0.5) / n;      // texel centres at u = i / (n − 1)
+    vec3 e = vec3(texture(encode_lut, vec2(x.r, 0.5)).r, texture(encode_lut, vec2(x.g, 0.5)).g,
+                  texture(encode_lut, vec2(x.b, 0.5)).b);
+#else
     vec3 e = mix(12.92 * y, 1.055 * pow(max(y, vec3(0.0031308)), vec3(1.0 / 2.4)) - 0.055,
                  greaterThan(y, vec3(0.0031308)));
+#endif
     return uvec3(clamp(floor(255.0 * e + 0.5), 0.0, 255.0));
 }
 #endif
