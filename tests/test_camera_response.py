@@ -186,3 +186,29 @@ def test_the_gpu_composite_encodes_with_the_cameras_curve(renderer, tmp_path, sp
         assert np.array_equal(out[~changed], video[~changed])
         srgb = composite_over(layers.objects, video, change)
         assert np.abs(srgb.astype(int) - want)[changed].max() > 3          # the curve matters
+
+
+def test_an_hlg_tagged_video_is_decoded_as_hlg(tmp_path):
+    import av
+
+    from panocomp.app.pipeline.stage_inputs import camera_response
+    from panocomp.engine.project import create_project
+    from panocomp.engine.video import probe_video
+
+    path = tmp_path / "hlg.mp4"
+    with av.open(str(path), "w") as out:
+        stream = out.add_stream("libx264", rate=10)
+        stream.width, stream.height, stream.pix_fmt = 64, 32, "yuv420p"
+        stream.codec_context.color_trc = 18                 # ARIB STD-B67, as phones' HLG footage
+        for k in range(3):
+            img = np.full((32, 64, 3), 40 * k + 60, np.uint8)
+            for packet in stream.encode(av.VideoFrame.from_ndarray(img, format="rgb24")):
+                out.mux(packet)
+        for packet in stream.encode():
+            out.mux(packet)
+    info = probe_video(path)
+    assert info.transfer == "arib-std-b67"
+    project = create_project(tmp_path / "proj", path, video_info=info.to_dict())
+    assert camera_response(project).name == "hlg"
+    project.settings.camera_response = "srgb"               # the user's word beats the tag
+    assert camera_response(project).name == "srgb"

@@ -111,8 +111,10 @@ def test_writer_output_probe_and_json(mp4):
     assert d["projection"]["kind"] == "equirectangular"
     text = format_info(info)
     for needle in ("128×64", "30.000", "40", "h264", "yuv420p", "mp4", "equirectangular",
-                   "audio:       no", "spherical:   v1", "spherical:   v2"):
+                   "audio:       no", "spherical:   v1", "spherical:   v2",
+                   "transfer:    bt709 (camera_response auto: srgb)"):     # the writer tags BT.709
         assert needle in text, needle
+    assert info.transfer == "bt709"
 
 
 # ---------------------------------------------------------------- exact seeking
