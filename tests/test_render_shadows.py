@@ -130,6 +130,31 @@ def test_a_lamp_shadow_falls_away_from_the_lamp(renderer, ball, probes):
 
 
 @gl
+def test_a_lamp_among_its_casters_shadows_each_of_them_away_from_it(renderer, ball, probes):
+    """A lamp hanging between objects on three sides (inside their bounds: one frustum cannot see
+    them all) gets a cube shadow map: each ball's shadow lies at its central projection from the
+    lamp onto the floor, on the far side of the ball from the lamp."""
+    from panocomp.engine.render import PointLight
+    from panocomp.engine.render.shadows import enclosing_sphere, light_frusta
+
+    lamp = np.array([0.0, 1.2, -2.0])
+    centres = [np.array([1.0, 0.5, -2.0]), np.array([-1.0, 0.5, -2.1]), np.array([0.1, 0.5, -1.0])]
+    light = PointLight(position=lamp, intensity=np.full(3, 4.0), specular=False)
+    assert len(light_frusta(light, *enclosing_sphere([(c, BALL_R) for c in centres]), 1024)) == 6   # a cube
+    frame = background(4)
+    out, layers = composite(renderer, scene([(ball, translation(*c)) for c in centres], probes, [light]), frame)
+    dark = darkened(out, frame) & ~(layers.objects[..., 3] > 0)
+    pts = floor_points()
+    for c in centres:
+        expected = c + (c - lamp) * (c[1] / (lamp[1] - c[1]))                          # central projection
+        near = np.linalg.norm(pts - expected, axis=2) < 0.25
+        assert dark[near].mean() > 0.5, c
+        assert np.linalg.norm(np.nanmean(pts[dark & near], axis=0) - expected) < 0.08, c
+    between = np.linalg.norm(pts - lamp * [1, 0, 1], axis=2) < 0.3                    # under the lamp: lit
+    assert between.sum() > 3 and dark[between].mean() < 0.05
+
+
+@gl
 def test_an_object_on_the_floor_occludes_the_sky_around_its_foot_only(renderer, ball, probes):
     centre = np.array([-0.2, BALL_R, -2.0])
     frame = background(2)

@@ -236,8 +236,9 @@ class Renderer:
         where = np.zeros((MAX_LIGHTS, 4), np.float32)
         power = np.zeros((MAX_LIGHTS, 3), np.float32)
         spec, on = np.zeros(MAX_LIGHTS, np.int32), np.zeros(MAX_LIGHTS, np.int32)
-        mats = np.tile(np.eye(4, dtype=np.float32), (MAX_LIGHTS, 1, 1))
-        tiles, spans = np.zeros((MAX_LIGHTS, 4), np.float32), np.ones(MAX_LIGHTS, np.float32)
+        mats = np.tile(np.eye(4, dtype=np.float32), (MAX_LIGHTS * 6, 1, 1))     # six per light: a cube's faces
+        tiles = np.zeros((MAX_LIGHTS * 6, 4), np.float32)
+        spans, texels = np.ones(MAX_LIGHTS, np.float32), np.full(MAX_LIGHTS, 1.0 / self.shadow_size, np.float32)
         for i, (lt, fr) in enumerate(zip(lights, frusta)):
             if isinstance(lt, DirectionalLight):
                 d = np.asarray(lt.direction, np.float64)
@@ -248,7 +249,9 @@ class Renderer:
                 power[i] = lt.intensity
             spec[i] = int(lt.specular)
             if fr is not None:
-                on[i], mats[i], tiles[i], spans[i] = 1, fr.matrix, self._atlas.tile_rect(i), fr.span
+                on[i], spans[i], texels[i] = 2 if fr.cube else 1, fr.span, fr.texel
+                for f, (frustum, tile) in enumerate(zip(fr.frusta, fr.tiles)):
+                    mats[6 * i + f], tiles[6 * i + f] = frustum.matrix, tile
         edges, counts, floor_y, soft = patch_uniforms(lights)
         for name, value in (("patch_edges", edges.tobytes()), ("patch_edge_count", counts.tobytes()),
                             ("patch_floor_y", floor_y.tobytes()), ("patch_soft", soft.tobytes())):
@@ -257,7 +260,7 @@ class Renderer:
         for name, value in (("n_lights", len(lights)), ("light_where", where.tobytes()),
                             ("light_power", power.tobytes()), ("light_specular", spec.tobytes()),
                             ("shadow_on", on.tobytes()), ("shadow_matrix", _mat(mats)), ("shadow_tile", tiles.tobytes()),
-                            ("shadow_span", spans.tobytes()), ("shadow_texel", 1.0 / self.shadow_size)):
+                            ("shadow_span", spans.tobytes()), ("shadow_texel", texels.tobytes())):
             self.object_pass.pbr.set(name, value)
             self.compose.set(name, value)
         self.compose.lights = (len(lights), bool(on.any()))
