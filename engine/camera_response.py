@@ -14,7 +14,8 @@ compositor's input colourspace does:
     shoulder:W      sRGB over an extended-Reinhard highlight shoulder that reaches the clip at W
                     times the light a plain sRGB curve would clip at (cameras' "looks" roll off so)
     FILE.csv|.txt   a measured response: 256 rows of code → linear light, one column or one per
-                    channel (what ``cv2.createCalibrateDebevec`` gives from a bracketed set)
+                    channel (``panocomp response`` measures one from a bracketed set of photos:
+                    :func:`calibrate_from_brackets`)
     FILE.cube       a 1D LUT (``LUT_1D_SIZE``) from code to linear light
     auto            the video's transfer tag (HLG, PQ, linear), else sRGB
 
@@ -285,4 +286,48 @@ def _cube_rows(text: str, path: Path) -> np.ndarray:
     return np.asarray(rows, np.float64)
 
 
-__all__ = ["CameraResponse", "SRGB", "parse_response", "read_response_file", "RESPONSE_FILES", "TRANSFER_TAGS"]
+def calibrate_from_brackets(images: list[np.ndarray], times: list[float], names: list | None = None) -> CameraResponse:
+    """The camera's response measured from a bracketed set: the same view (tripod, same aperture
+    and ISO) shot at several exposure times, 8-bit RGB (Debevec & Malik 1997, OpenCV's
+    ``CalibrateDebevec``). Clear errors for sets it cannot measure from."""
+    import cv2
+
+    names = [str(n) for n in (names or [f"image {k + 1}" for k in range(len(images))])]
+    if len(images) < 2:
+        raise InputError("a bracketed set needs at least two images of the same view at different exposures")
+    if len(times) != len(images):
+        raise InputError(f"{len(images)} images but {len(times)} exposure times")
+    t = np.asarray(times, np.float64)
+    if not np.all(np.isfinite(t)) or np.any(t <= 0):
+        raise InputError("exposure times must be positive seconds (e.g. 1/60 = 0.0167)")
+    if len(np.unique(np.round(np.log2(t), 2))) < 2:
+        raise InputError("every image has the same exposure time: bracket the exposure (±1 EV or more)")
+    shape = np.asarray(images[0]).shape
+    for img, name in zip(images, names):
+        a = np.asarray(img)
+        if a.dtype != np.uint8 or a.ndim != 3 or a.shape[2] != 3:
+            raise InputError(f"{name}: expected an 8-bit RGB image, got {a.dtype} {a.shape}")
+        if a.shape != shape:
+            raise InputError(f"{name}: {a.shape[1]}×{a.shape[0]} differs from the first image's "
+                             f"{shape[1]}×{shape[0]}: the set must be one view")
+    bgr = [np.ascontiguousarray(np.asarray(img)[..., ::-1]) for img in images]
+    rows = cv2.createCalibrateDebevec(samples=200).process(bgr, t.astype(np.float32)).reshape(256, 3)[:, ::-1]
+    rows = np.maximum.accumulate(np.maximum(np.asarray(rows, np.float64), 0.0), axis=0)
+    rows = rows - rows[0]
+    if not np.all(np.isfinite(rows)) or np.any(rows[-1] <= 0):
+        raise InputError("the set did not give a rising response: check that the images show one still view")
+    table = rows / rows[-1] + np.arange(256)[:, None] * 1e-9
+    return CameraResponse("measured", table / table[-1])
+
+
+def write_response_file(path, response: CameraResponse) -> None:
+    """The response as 256 rows ``r,g,b`` of linear light (code 0 … 255), written atomically."""
+    from panocomp.engine.atomic import atomic_write_text
+
+    lines = ["# camera response: linear light of codes 0-255 (R, G, B), clip = 1 (panocomp)"]
+    lines += [",".join(f"{v:.9g}" for v in row) for row in response.table]
+    atomic_write_text(Path(path), "\n".join(lines) + "\n")
+
+
+__all__ = ["CameraResponse", "SRGB", "parse_response", "read_response_file", "calibrate_from_brackets",
+           "write_response_file", "RESPONSE_FILES", "TRANSFER_TAGS"]

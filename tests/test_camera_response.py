@@ -212,3 +212,66 @@ def test_an_hlg_tagged_video_is_decoded_as_hlg(tmp_path):
     assert camera_response(project).name == "hlg"
     project.settings.camera_response = "srgb"               # the user's word beats the tag
     assert camera_response(project).name == "srgb"
+
+
+def _brackets(tmp_path, curve, times, exif: bool):
+    """A still view (textured, high dynamic range) photographed at several exposure times."""
+    from PIL import Image
+
+    rng = np.random.default_rng(5)
+    light = np.exp(rng.normal(-2.5, 1.5, (60, 80, 1))) * np.array([1.0, 0.85, 0.7])
+    light = np.kron(light, np.ones((4, 4, 1)))                     # patches, as a scene has
+    paths = []
+    for k, t in enumerate(times):
+        img = Image.fromarray(curve.encode_codes(light * t))
+        path = tmp_path / f"shot_{k}.jpg"
+        if exif:
+            e = Image.Exif()
+            e.get_ifd(0x8769)[33434] = float(t)
+            img.save(path, quality=98, exif=e)
+        else:
+            img.save(path.with_suffix(".png"))
+            path = path.with_suffix(".png")
+        paths.append(path)
+    return paths
+
+
+def test_panocomp_response_measures_a_bracketed_set(tmp_path):
+    from test_cli import panocomp
+
+    curve = parse_response("shoulder:4")
+    times = [1 / 8, 1 / 4, 1 / 2, 1, 2, 4]
+    paths = _brackets(tmp_path, curve, times, exif=False)
+    out = tmp_path / "camera.csv"
+    r = panocomp("response", out, *paths, "--times", "1/8", "1/4", "0.5", "1", "2", "4")
+    assert r.returncode == 0, r.stderr
+    measured = parse_response("camera.csv", root=tmp_path)
+    codes = np.array([32, 64, 128, 192, 240])
+    np.testing.assert_allclose(measured.table[codes], curve.table[codes] / curve.table[250] * measured.table[250],
+                               rtol=0.06)            # the darkest codes are the least sampled
+    jpgs = _brackets(tmp_path, curve, times, exif=True)                    # the times from EXIF
+    assert panocomp("response", tmp_path / "exif.csv", *jpgs).returncode == 0
+    bad = panocomp("response", tmp_path / "x.csv", *paths)                 # PNGs carry no EXIF
+    assert bad.returncode == 2 and "--times" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1
+    same = panocomp("response", tmp_path / "x.csv", paths[0], paths[1], "--times", "1", "1")
+    assert same.returncode == 2 and "bracket the exposure" in same.stderr
+    assert not (tmp_path / "x.csv").exists()
+
+
+def test_panocomp_itm_takes_the_cameras_curve(tmp_path):
+    import cv2
+
+    from test_cli import panocomp
+
+    from panocomp.engine.io import read_hdr_image
+
+    ldr = np.random.default_rng(2).integers(10, 200, (32, 64, 3), dtype=np.uint8)
+    cv2.imwrite(str(tmp_path / "in.png"), ldr[..., ::-1])
+    for spec in ("srgb", "shoulder:16"):
+        r = panocomp("itm", tmp_path / "in.png", tmp_path / f"{spec[:5]}.exr", "--method", "gamma",
+                     "--camera-response", spec)
+        assert r.returncode == 0, r.stderr
+        np.testing.assert_allclose(read_hdr_image(tmp_path / f"{spec[:5]}.exr"),
+                                   parse_response(spec).decode_codes(ldr), rtol=2e-3, atol=1e-6)
+    r = panocomp("itm", tmp_path / "in.png", tmp_path / "x.exr", "--camera-response", "sepia")
+    assert r.returncode == 2 and "not a curve" in r.stderr

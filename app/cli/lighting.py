@@ -172,7 +172,7 @@ def cmd_itm(args) -> int:
     except ImportError as exc:
         raise InputError(f"inverse tone mapping is not available in this build "
                          f"(lighting.itm.api: {exc})") from None
-    result = itm_file(str(src), str(args.out), method=args.method)
+    result = itm_file(str(src), str(args.out), method=args.method, response=args.camera_response)
     extra = ""
     if isinstance(result, dict):
         parts = [f"method {result['method']}" if "method" in result else "",
@@ -182,6 +182,63 @@ def cmd_itm(args) -> int:
     print(f"wrote {args.out}{extra}")
     for w in result.get("warnings", []) if isinstance(result, dict) else []:
         print(f"warning: {args.input}: {w}")
+    return 0
+
+
+def _exposure_time(path: Path) -> float | None:
+    """ExposureTime (seconds) from a photo's EXIF, or None."""
+    try:
+        from PIL import Image
+
+        with Image.open(path) as im:
+            value = im.getexif().get_ifd(0x8769).get(33434)
+        return float(value) if value else None
+    except Exception:                     # any unreadable EXIF: the user gives --times
+        return None
+
+
+def _exposure_text(text: str) -> float:
+    import argparse
+
+    try:
+        num, _, den = text.partition("/")
+        value = float(num) / float(den) if den else float(num)
+    except (ValueError, ZeroDivisionError):
+        raise argparse.ArgumentTypeError(f"expected seconds such as 0.01 or 1/100, got {text!r}") from None
+    return value
+
+
+def cmd_response(args) -> int:
+    """Measure the camera's response from a bracketed set and write it for settings.camera_response."""
+    import numpy as np
+
+    from panocomp.engine.camera_response import calibrate_from_brackets, write_response_file
+    from panocomp.engine.errors import InputError
+    from panocomp.engine.io import read_image
+
+    if Path(args.out).suffix.lower() not in (".csv", ".txt"):
+        raise InputError("the response is written as .csv or .txt (256 rows of code → light)", args.out)
+    paths = [Path(p) for p in args.images]
+    images = []
+    for path in paths:
+        img = read_image(path)
+        if img.dtype != np.uint8:
+            raise InputError("an 8-bit photo (JPEG, PNG, 8-bit TIFF) is needed: the response maps 8-bit codes", path)
+        images.append(img)
+    if args.times is not None:
+        times = list(args.times)
+    else:
+        times = [_exposure_time(p) for p in paths]
+        missing = [str(p) for p, t in zip(paths, times) if t is None]
+        if missing:
+            raise InputError(f"no exposure time in the EXIF of {', '.join(missing)}: give them with "
+                             f"--times (seconds, in the images' order)")
+    response = calibrate_from_brackets(images, times, paths)
+    write_response_file(args.out, response)
+    mid = response.table[128].mean()
+    print(f"wrote {args.out} (from {len(images)} exposures {', '.join(f'{t:.4g} s' for t in times)}; "
+          f"code 128 is {mid:.3f} of the clip's light, sRGB's 0.216); "
+          f"use it with `panocomp settings PROJECT camera_response={Path(args.out).name}`")
     return 0
 
 
@@ -276,7 +333,19 @@ def register(sub) -> None:
                    help="auto (default: what the benchmark chose, now blend), blend (learned × classical), "
                         "regions (each clipped region's energy from its size and colour), learned, "
                         "classical or gamma (inverse display curve only)")
+    s.add_argument("--camera-response", default="srgb", metavar="CURVE",
+                   help="how the image's codes map to light: srgb (default), rec709, gamma:G, hlg, pq, "
+                        "shoulder:W or a response file (.csv/.txt/.cube, e.g. from `panocomp response`)")
     s.set_defaults(func=cmd_itm)
+
+    s = sub.add_parser("response", help="measure the camera's response from a bracketed set of photos "
+                       "(for settings.camera_response)")
+    s.add_argument("out", metavar="OUT.csv")
+    s.add_argument("images", nargs="+", metavar="IMAGE",
+                   help="one still view (tripod) at several exposure times, same aperture and ISO")
+    s.add_argument("--times", nargs="+", type=_exposure_text, default=None, metavar="SECONDS",
+                   help="the exposure times in the images' order (default: each photo's EXIF)")
+    s.set_defaults(func=cmd_response)
 
     s = sub.add_parser("settings", help="show or change a project's settings (probe segments, camera "
                        "height, ground selection, levelling, lights, ITM method …)")

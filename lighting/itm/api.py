@@ -162,20 +162,23 @@ def load_ldr(path: str | os.PathLike) -> np.ndarray:
     return validate_ldr(img, path)
 
 
-def itm_file(in_path, out_path, method: str = "auto") -> dict:
-    """Read an LDR image, recover HDR, write an EXR atomically; returns stats for the CLI."""
+def itm_file(in_path, out_path, method: str = "auto", response: str = "srgb") -> dict:
+    """Read an LDR image, recover HDR, write an EXR atomically; returns stats for the CLI.
+    ``response``: the camera's curve (engine.camera_response's names, or a response file)."""
+    from panocomp.engine.camera_response import parse_response
     from panocomp.engine.io import write_exr
 
     t0 = time.perf_counter()
+    curve = parse_response(response, root=Path.cwd())
     ldr = load_ldr(in_path)
     used = resolve_auto() if method == "auto" else method
-    hdr = recover_hdr(ldr, used)
+    hdr = recover_hdr(ldr, used, response=curve)
     peak = float(hdr.max())
     write_exr(out_path, hdr, half=peak < 60000.0)
     from panocomp.engine.io.image import equirect_aspect_warning
 
     aspect = equirect_aspect_warning(ldr.shape[1], ldr.shape[0])
-    return {"input": str(in_path), "output": str(out_path), "method": used,
+    return {"input": str(in_path), "output": str(out_path), "method": used, "camera_response": curve.name,
             "warnings": [aspect] if aspect else [],
             "width": int(ldr.shape[1]), "height": int(ldr.shape[0]),
             "saturated_fraction": float((ldr.max(axis=-1) >= 250).mean()),
