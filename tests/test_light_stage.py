@@ -273,7 +273,8 @@ def test_light_never_uses_the_tracking_of_a_video_that_has_changed(tmp_path):
 
 def light_stage_on_synthetic_room(tmp_path, seed: int, light: str = "sun", width: int = 256):
     """A 30-frame ``panocomp synth`` room with SfM results from its ground truth (so the levelled
-    world is the scene's, in metres), through the light stage: (scene.json, trajectory, result)."""
+    world is the scene's, in metres), through the light stage: (scene.json, trajectory, result);
+    the project is ``tmp_path / "proj"``."""
     from panocomp.engine.io import read_ply
     from panocomp.engine.synth import render_synthetic
 
@@ -340,20 +341,30 @@ def test_light_stage_measures_a_lamp_by_the_floor_it_lights(tmp_path):
     inverse tone mapped probes alone hold about 1 % of it: bench/results/lamp_intensity.md). The falloff
     gives I / E_amb; E_amb is the probes' upward irradiance, which under the generator's tone-curve
     shoulder holds about 0.4 of the room's true indirect light (bench/results/plane_match.md, issue 17),
-    so the intensity comes out at 0.41 of the renderer's: checked within 0.35–2."""
+    so the intensity comes out at 0.41 of the renderer's: checked within 0.35–2. Told the camera's
+    curve (settings.camera_response), it is within 0.6–1.6."""
     doc, traj, res = light_stage_on_synthetic_room(tmp_path, 11, "lamp")
-    lt = json.loads((res.path / "lights.json").read_text())["lights"][0]
-    probes = json.loads((res.path / "probes" / "probes.json").read_text())["probes"]
     lamp = np.array(doc["light"]["lamp_position"])
-    truth = doc["tone"]["exposure"] * np.array(doc["light"]["lamp_intensity"])
-    at_probes = np.median([truth / np.sum((lamp - traj.centres[p["frame"]]) ** 2) for p in probes], axis=0)
-    ratio = float(np.mean(lt["intensity"]) / np.mean(at_probes))
-    radiant = float(np.mean(lt["radiant_intensity"]) / np.mean(truth))
-    print(f"lamp room: {lt['intensity_source']}; estimated / true: irradiance at the probes "
-          f"{ratio:.2f}, radiant intensity {radiant:.2f}")
-    assert lt["kind"] == "lamp" and np.linalg.norm(np.array(lt["position"]) - lamp) < 0.1
-    assert lt["intensity_source"].startswith("the falloff of its light on the floor")
+
+    def measured(entry, scale):
+        lt = json.loads((entry / "lights.json").read_text())["lights"][0]
+        probes = json.loads((entry / "probes" / "probes.json").read_text())["probes"]
+        truth = scale * doc["tone"]["exposure"] * np.array(doc["light"]["lamp_intensity"])
+        at_probes = np.median([truth / np.sum((lamp - traj.centres[p["frame"]]) ** 2) for p in probes], axis=0)
+        assert lt["kind"] == "lamp" and np.linalg.norm(np.array(lt["position"]) - lamp) < 0.1
+        assert lt["intensity_source"].startswith("the falloff of its light on the floor")
+        return float(np.mean(lt["intensity"]) / np.mean(at_probes)), float(np.mean(lt["radiant_intensity"]) / np.mean(truth))
+
+    ratio, radiant = measured(res.path, 1.0)
+    # the camera's curve told (its clip is white = 16 times sRGB's, engine.camera_response shoulder:W)
+    project = load_project(tmp_path / "proj")
+    project.settings.camera_response = f"shoulder:{doc['tone']['white']:g}"
+    save_project(project)
+    known_ratio, known = measured(pipeline.run_light(load_project(tmp_path / "proj")).path, 1.0 / doc["tone"]["white"])
+    print(f"lamp room: estimated / true: irradiance at the probes {ratio:.2f}, radiant intensity {radiant:.2f}; "
+          f"with the camera's curve known {known_ratio:.2f}, {known:.2f}")
     assert 0.35 < ratio < 2.0 and 0.35 < radiant < 2.0
+    assert 0.6 < known_ratio < 1.6 and 0.6 < known < 1.6
 
 
 @gl
