@@ -83,12 +83,13 @@ def _huber_cost(norms: np.ndarray, k: float) -> float:
 class _SegmentSum:
     """Sums rows of (M, …) arrays into ``n`` bins by a fixed index: one sparse (n × M) product.
 
-    Built once per solve and reused every iteration (3–4× faster than a bincount per column)."""
+    Built once per solve and reused every iteration (3–4× faster than a bincount per column;
+    CSC, one column per observation, takes contiguous rows fastest)."""
 
     def __init__(self, index: np.ndarray, n: int):
         m = len(index)
         self.n = n
-        self.matrix = sp.csr_matrix((np.ones(m), (np.asarray(index, np.int64), np.arange(m))), shape=(n, m))
+        self.matrix = sp.csc_matrix((np.ones(m), (np.asarray(index, np.int64), np.arange(m))), shape=(n, m))
 
     def __call__(self, values: np.ndarray) -> np.ndarray:
         flat = values.reshape(len(values), int(np.prod(values.shape[1:], dtype=np.int64)))  # M may be 0
@@ -120,52 +121,81 @@ def bundle_adjust(rotations: np.ndarray, centres: np.ndarray, points: np.ndarray
     slot = np.full(n_cam, -1)
     slot[free] = np.arange(len(free))
     n_free = len(free)
-    bases = tangent_bases(b)
     k_huber = 2.0 * np.tan(0.5 * np.deg2rad(params.huber_deg))
     scale_w = 1e3
     d0 = float(np.linalg.norm(cen[scale_pair[0]] - cen[scale_pair[1]])) if scale_pair else 0.0
-    sel = slot[cam] >= 0           # observations whose camera moves
+    cam_all, pt_all, b_all = cam, pt, b
+    # observations whose camera moves first (in the Schur layout's order), then the others:
+    # the per-camera sums and the layout's blocks are then slices, not gathers
+    moving = np.flatnonzero(slot[cam] >= 0)
+    still = np.flatnonzero(slot[cam] < 0)
+    schur = _SchurLayout(slot[cam[moving]], pt[moving], n_free, n_pt) if optimise_points else None
+    if optimise_points:
+        perm = np.concatenate([moving[schur.order], still])
+        cam, pt, b = cam[perm], pt[perm], b[perm]
+        bases = tangent_bases(b)
+        still_cost = 0.0
+    else:
+        # fixed cameras looking at fixed points: a constant part of the cost, counted once
+        still_cost = _huber_cost(np.linalg.norm(observation_residuals(
+            rot, cen, pts, cam[still], pt[still], b[still], tangent_bases(b[still]))[0], axis=1),
+            2.0 * np.tan(0.5 * np.deg2rad(params.huber_deg)))
+        cam, pt, b = cam[moving], pt[moving], b[moving]
+        bases = tangent_bases(b)
+    m_sel = len(moving)
+    sel = slice(0, m_sel)
     cs = slot[cam[sel]]
     sum_cam = _SegmentSum(cs, n_free)
     sum_pt = _SegmentSum(pt, n_pt)
-    sum_pt_sel = _SegmentSum(pt[sel], n_pt)
-    schur = _SchurLayout(cs, pt[sel], n_free, n_pt) if optimise_points else None
 
     def cost(rot_, cen_, pts_):
         r, p_cam = observation_residuals(rot_, cen_, pts_, cam, pt, b, bases)
-        c = _huber_cost(np.linalg.norm(r, axis=1), k_huber)
+        c = _huber_cost(np.linalg.norm(r, axis=1), k_huber) + still_cost
         if scale_pair:
             c += 0.5 * (scale_w * (np.linalg.norm(cen_[scale_pair[0]] - cen_[scale_pair[1]]) - d0)) ** 2
         return c, (r, p_cam)
 
+    et = np.swapaxes(bases, 1, 2)                                       # (m,2,3)
+    flip = np.array([1.0, 1.0, 1.0, -1.0, -1.0, -1.0])            # [A | −B]: the centre part's sign
+
     def normal_equations(state):
-        """Blocks of JᵀWJ and JᵀWr at the current estimate (δ is a right perturbation, J_r(0) = I)."""
+        """Blocks of JᵀWJ and JᵀWr at the current estimate (δ is a right perturbation, J_r(0) = I).
+
+        An observation's camera Jacobian is [A | −B], A = ∂r/∂δ_rot and B = ∂r/∂X its point
+        Jacobian: every block of JᵀWJ and JᵀWr it adds is a block of one 7×7 product
+        [A B r]ᵀ w [A B r] (one batched matmul; numpy's cost is per matrix, not per entry)."""
         r, p_cam = state
         n = np.linalg.norm(p_cam, axis=1)
         ph = p_cam / n[:, None]
-        den = 1.0 + np.sum(b * ph, axis=1)
-        # ∂r/∂P in closed form (r = 2Eᵀp̂/(1 + bᵀp̂), p̂ = P/‖P‖): outer products, no batched matmul
-        et = np.swapaxes(bases, 1, 2)                                   # (m,2,3)
-        et_ph = np.einsum("mki,mi->mk", et, ph)                          # Eᵀp̂
         b_ph = np.sum(b * ph, axis=1)
+        den = 1.0 + b_ph
+        # ∂r/∂P in closed form (r = 2Eᵀp̂/(1 + bᵀp̂), p̂ = P/‖P‖): outer products, no batched matmul
+        et_ph = np.einsum("mki,mi->mk", et, ph)                          # Eᵀp̂
         tang_b = b - b_ph[:, None] * ph                                  # (I − p̂p̂ᵀ) b
         dr_dp = (et - et_ph[:, :, None] * ph[:, None, :]
                  - (et_ph / den[:, None])[:, :, None] * tang_b[:, None, :]) * (2.0 / (den * n))[:, None, None]
         w = _huber_weights(np.linalg.norm(r, axis=1), k_huber)
-        rt = np.swapaxes(rot[cam], 1, 2)
-        jp = dr_dp @ rt                                            # ∂r/∂X
-        # ∂r/∂δ = ∂r/∂P·[P]×, row by row a·[P]× = a × P
-        jc = np.concatenate([np.cross(dr_dp[sel], p_cam[sel][:, None, :]), -jp[sel]], axis=2)
-        wr = w[:, None] * r
-        jct = np.swapaxes(jc, 1, 2)
-        u = sum_cam(jct @ (w[sel, None, None] * jc))
-        gc = sum_cam((jct @ wr[sel][:, :, None])[..., 0])
+        jac = np.empty((len(r), 2, 7))
+        # A = ∂r/∂δ = ∂r/∂P·[P]×, row by row a·[P]× = a × P
+        q = p_cam[:, None, :]
+        jac[..., 0] = dr_dp[..., 1] * q[..., 2] - dr_dp[..., 2] * q[..., 1]
+        jac[..., 1] = dr_dp[..., 2] * q[..., 0] - dr_dp[..., 0] * q[..., 2]
+        jac[..., 2] = dr_dp[..., 0] * q[..., 1] - dr_dp[..., 1] * q[..., 0]
+        # B = ∂r/∂X = ∂r/∂P·Rᵀ, the three terms of each row broadcast (not a 2×3·3×3 matmul each)
+        rc = rot[cam]
+        jac[..., 3:6] = (dr_dp[:, :, None, 0] * rc[:, None, :, 0] + dr_dp[:, :, None, 1] * rc[:, None, :, 1]
+                         + dr_dp[:, :, None, 2] * rc[:, None, :, 2])
+        jac[..., 6] = r
+        h = np.swapaxes(jac, 1, 2) @ (w[:, None, None] * jac)          # (m,7,7)
+        per_cam = sum_cam(h[sel])                                        # (C,7,7)
+        u = per_cam[:, :6, :6] * (flip[:, None] * flip[None, :])
+        gc = per_cam[:, :6, 6] * flip
         if not optimise_points and not scale_pair:
             return u, gc, None, None, None   # cameras are independent: keep the 6×6 blocks
-        jpt = np.swapaxes(jp, 1, 2)
-        v = sum_pt(jpt @ (w[:, None, None] * jp))
-        gp = sum_pt((jpt @ wr[:, :, None])[..., 0])
-        wblk = jct @ (w[sel, None, None] * jp[sel])                    # (m_sel,6,3)
+        per_pt = sum_pt(h)                                               # (P,7,7)
+        v = per_pt[:, 3:6, 3:6]
+        gp = per_pt[:, 3:6, 6]
+        wblk = h[sel, :6, 3:6] * flip[None, :, None]                     # (m_sel,6,3): [A | −B]ᵀ w B
         u_full = _block_diag(u)
         gc = gc.ravel()
         if scale_pair:
@@ -204,9 +234,8 @@ def bundle_adjust(rotations: np.ndarray, centres: np.ndarray, points: np.ndarray
         # Points are eliminated once per iteration with a small fixed damping; the LM trials
         # below damp only the camera system, so a rejected step costs one solve, not a new Schur.
         if coupled and optimise_points:
-            vinv_blocks = np.linalg.inv(v + POINT_DAMPING * np.maximum(v * eye3, 1e-12 * eye3))
-            vinv = _block_diag(vinv_blocks)
-            s0, rhs = schur.reduce(u, gc, gp, vinv_blocks, wblk)
+            vinv = np.linalg.inv(v + POINT_DAMPING * np.maximum(v * eye3, 1e-12 * eye3))
+            s0, rhs, w_t = schur.reduce(u, gc, gp, vinv, wblk)
         elif coupled:
             s0, rhs = u, -gc
         improved, rel = False, 0.0
@@ -225,8 +254,7 @@ def bundle_adjust(rotations: np.ndarray, centres: np.ndarray, points: np.ndarray
                 continue
             dp = None
             if optimise_points and coupled:
-                wt_dc = sum_pt_sel((np.swapaxes(wblk, 1, 2) @ dc.reshape(-1, 6)[cs][:, :, None])[..., 0]).ravel()
-                dp = vinv @ (-gp - wt_dc)
+                dp = np.einsum("pij,pj->pi", vinv, -gp.reshape(-1, 3) - w_t(dc)).ravel()
             cand = apply(dc, dp)
             c_new, state_new = cost(*cand)
             if np.isfinite(c_new) and c_new < c_cur:
@@ -245,7 +273,7 @@ def bundle_adjust(rotations: np.ndarray, centres: np.ndarray, points: np.ndarray
             break
     if not (np.all(np.isfinite(rot)) and np.all(np.isfinite(cen)) and np.all(np.isfinite(pts))):
         raise FloatingPointError("bundle adjustment diverged (non-finite parameters)")
-    err = observation_errors(rot, cen, pts, cam, pt, b)
+    err = observation_errors(rot, cen, pts, cam_all, pt_all, b_all)
     return BundleResult(rot, cen, pts, err, initial, c_cur, it, message)
 
 
@@ -280,50 +308,88 @@ def robust_bundle_adjust(rotations, centres, points, cam, pt, bearings,
 
 
 SCHUR_CHUNK_BYTES = 64 << 20
+SCHUR_BANDS = 6
+"""Points are grouped by the (first, last) camera that sees them, each range cut in this many
+bands: a group's products only span the camera rows and columns its points are seen from."""
 
 
 class _SchurLayout:
-    """Where each observation's 6×3 block lands in the dense (camera, point-chunk) matrices of
-    S = U − W V⁻¹ Wᵀ: fixed for a solve, so worked out once, not every iteration.
+    """Where each observation's 6×3 block lands in the dense (camera range, point group)
+    matrices of S = U − W V⁻¹ Wᵀ: fixed for a solve, so worked out once, not every iteration.
 
-    Dense BLAS products over chunks of points: denser than a sparse product needs, but for the
-    camera counts of a keyframe BA (≤ a few hundred) an order of magnitude faster than scipy's.
+    Points are grouped by the first and last camera (free slot) that sees them, and a group's
+    block only spans those cameras' rows: a track seen by a few consecutive keyframes adds a
+    small product to a diagonal block of S instead of a full-width one (a keyframe BA's S is
+    banded, but for loops and long tracks). Dense BLAS products per group: denser than a sparse
+    product needs, but for the camera counts of a keyframe BA (≤ a few hundred) an order of
+    magnitude faster than scipy's. ``order``: the observations sorted by group, the order
+    :meth:`reduce` takes their blocks in (each group's a contiguous slice).
     """
 
     def __init__(self, cam_slot: np.ndarray, pt_obs: np.ndarray, n_free: int, n_pt: int):
-        order = np.argsort(pt_obs, kind="stable")
-        pts_sorted = pt_obs[order]
-        self.nc = nc = 6 * n_free
-        chunk = max(1, int(SCHUR_CHUNK_BYTES // (8 * max(nc, 1) * 3 * 2)))
+        self.nc = 6 * n_free
+        self.n_pt = n_pt
         self.chunks = []
-        for p0 in range(0, n_pt, chunk):
-            p1 = min(n_pt, p0 + chunk)
-            a, b = np.searchsorted(pts_sorted, [p0, p1])
-            if a == b:
-                continue
-            o = order[a:b]
-            # flat index of entry (6·slot + i, 3·(point − p0) + j) in an (nc, 3·(p1 − p0)) array;
-            # each (camera, point) pair occurs once, so plain assignment is a sum
-            rows = 6 * cam_slot[o][:, None, None] + np.arange(6)[None, :, None]
-            cols = 3 * (pt_obs[o] - p0)[:, None, None] + np.arange(3)[None, None, :]
-            self.chunks.append((p0, p1, o, pt_obs[o], (rows * (3 * (p1 - p0)) + cols).ravel()))
+        self.order = np.arange(len(pt_obs))
+        if len(pt_obs) == 0 or n_free == 0:
+            return
+        lo = np.full(n_pt, n_free, np.int64)
+        hi = np.full(n_pt, -1, np.int64)
+        np.minimum.at(lo, pt_obs, cam_slot)
+        np.maximum.at(hi, pt_obs, cam_slot)
+        band = max(1, -(-n_free // SCHUR_BANDS))
+        seen = np.flatnonzero(hi >= 0)
+        key = (lo[seen] // band) * (n_free // band + 1) + hi[seen] // band
+        key_order = np.argsort(key, kind="stable")
+        by_key = seen[key_order]
+        groups = np.split(by_key, np.flatnonzero(np.diff(key[key_order])) + 1)
+        pieces = []
+        for g in groups:
+            c0, c1 = int(lo[g].min()), int(hi[g].max()) + 1
+            per = max(1, int(SCHUR_CHUNK_BYTES // (8 * 6 * (c1 - c0) * 3 * 2)))
+            pieces += [(c0, c1, g[i:i + per]) for i in range(0, len(g), per)]
+        piece_of = np.full(n_pt, -1, np.int64)
+        rank = np.zeros(n_pt, np.int64)
+        for k, (_, _, pts) in enumerate(pieces):
+            piece_of[pts] = k
+            rank[pts] = np.arange(len(pts))
+        self.order = order = np.argsort(piece_of[pt_obs], kind="stable")
+        bounds = np.searchsorted(piece_of[pt_obs][order], np.arange(len(pieces) + 1))
+        for k, (c0, c1, pts) in enumerate(pieces):
+            o = order[bounds[k]:bounds[k + 1]]
+            # flat index of entry (6·(slot − c0) + i, 3·rank + j) of a (6(c1 − c0), 3·len(pts))
+            # array; each (camera, point) pair occurs once, so plain assignment is a sum
+            rows = 6 * (cam_slot[o] - c0)[:, None, None] + np.arange(6)[None, :, None]
+            cols = 3 * rank[pt_obs[o]][:, None, None] + np.arange(3)[None, None, :]
+            self.chunks.append((6 * c0, 6 * c1, pts, int(bounds[k]), int(bounds[k + 1]),
+                                (rows * (3 * len(pts)) + cols).ravel()))
 
     def reduce(self, u, gc, gp, vinv, wblk):
-        """S and its right-hand side −gc + W V⁻¹ gp."""
-        nc = self.nc
+        """S, its right-hand side −gc + W V⁻¹ gp, and ``w_t(dc)``: Wᵀ·dc per point (P, 3).
+
+        ``wblk``: the observations' 6×3 blocks in :attr:`order`; ``vinv``: (P, 3, 3) blocks."""
         s = u.copy()
         rhs = -gc.copy()
         gp = gp.reshape(-1, 3)
-        for p0, p1, o, pts, flat in self.chunks:
-            wd = np.zeros(nc * 3 * (p1 - p0))
-            y = np.zeros(nc * 3 * (p1 - p0))
-            wd[flat] = wblk[o].ravel()
-            # W·V⁻¹ per observation (a batched 6×3 · 3×3 product), not over the dense grid
-            y[flat] = np.matmul(wblk[o], vinv[pts]).ravel()
-            y2 = y.reshape(nc, -1)
-            s -= y2 @ wd.reshape(nc, -1).T
-            rhs += y2 @ gp[p0:p1].ravel()
-        return s, rhs
+        dense = []
+        for r0, r1, pts, o0, o1, flat in self.chunks:
+            nr, npc = r1 - r0, len(pts)
+            wd = np.zeros((nr, npc, 3))
+            wd.reshape(-1)[flat] = wblk[o0:o1].reshape(-1)
+            # W·V⁻¹ point by point (one 3×3 product per point of the group, for every row)
+            y = np.matmul(wd.transpose(1, 0, 2), vinv[pts]).transpose(1, 0, 2).reshape(nr, 3 * npc)
+            wd = wd.reshape(nr, 3 * npc)
+            s[r0:r1, r0:r1] -= y @ wd.T
+            rhs[r0:r1] += y @ gp[pts].reshape(-1)
+            dense.append(wd)
+
+        def w_t(dc):
+            out = np.zeros((self.n_pt, 3))
+            for (r0, r1, pts, *_), wd in zip(self.chunks, dense):
+                out[pts] = (dc[r0:r1] @ wd).reshape(-1, 3)
+            return out
+
+        return s, rhs, w_t
 
 
 def _block_diag(blocks: np.ndarray):

@@ -11,6 +11,8 @@ The poses are not changed: these points serve the point overlay, the ground plan
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from panocomp.engine.geometry import angular_distance, triangulate_rays
@@ -73,31 +75,60 @@ def keyframe_pair_points(grey, keyframes, rotations, centres, registered, small,
     Nothing here runs per frame.
 
     Returns points (K, 3) and their colours (K, 3) uint8 (``small``: the colour frames at
-    1/``downsample`` of the working size)."""
+    1/``downsample`` of the working size). The two halves, :func:`match_keyframe_pairs` (the
+    images) and :func:`triangulate_keyframe_pairs` (the poses), can run apart: the track stage
+    matches while the SfM solves, from the rotations the tracks give (sfm.pipeline)."""
+    pairs = keyframe_pairs(keyframes, registered, stride, pair_every)
+    priors = [rotations[b].T @ rotations[a] for a, b in pairs]
+    matches = match_keyframe_pairs(grey, pairs, priors, features, win, levels)
+    return triangulate_keyframe_pairs(matches, rotations, centres, small, downsample, min_angle_deg)
+
+
+def keyframe_pairs(keyframes, registered, stride: int = 1, pair_every: int = 2) -> list[tuple[int, int]]:
+    """The (a, b) keyframe pairs :func:`keyframe_pair_points` uses."""
+    kf = [int(k) for k in keyframes if registered[int(k)]]
+    pairs = list(zip(kf[:-stride], kf[stride:])) if len(kf) > stride else list(zip(kf[:-1], kf[1:]))
+    return pairs[::pair_every]          # every other pair: half the cost, most of the coverage
+
+
+@dataclass
+class PairMatch:
+    """Corners of keyframe ``a`` found again in keyframe ``b``."""
+
+    a: int
+    b: int
+    prior: np.ndarray
+    """The a-camera → b-camera rotation KLT started from."""
+    xa: np.ndarray
+    """(K, 2) OpenCV pixel positions in a of the corners that passed the checks."""
+    da: np.ndarray
+    """(K, 3) their bearings in camera a, and …"""
+    db: np.ndarray
+    """… in camera b."""
+
+
+def match_keyframe_pairs(grey, pairs, priors, features: int, win: int = 13, levels: int = 2) -> list[PairMatch]:
+    """Corners of each pair's first keyframe tracked into the second by KLT from where the
+    ``priors`` (a-camera bearing → b-camera bearing rotations) put them, forward–backward checked
+    (OpenCV only: it runs beside the SfM in a thread). Pairs with too few matches are left out."""
     import cv2
 
     from panocomp.engine.geometry import bearing_to_pixel, pixel_to_bearing
 
     h, w = grey[0].shape[0], grey[0].shape[1]
-    kf = [int(k) for k in keyframes if registered[int(k)]]
-    pts_all, col_all = [], []
     crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 30, 0.01)
     r0, r1 = int(h * (0.5 - POLE_LATITUDE_DEG / 180.0)), int(h * (0.5 + POLE_LATITUDE_DEG / 180.0))
-    pairs = list(zip(kf[:-stride], kf[stride:])) if len(kf) > stride else list(zip(kf[:-1], kf[1:]))
-    pairs = pairs[::pair_every]          # every other pair: half the cost, most of the coverage
-    for a, b in pairs:
-        if np.linalg.norm(centres[b] - centres[a]) <= 0:
-            continue
+    mask = np.zeros((h, w), np.uint8)
+    mask[r0:r1, win:w - win] = 1
+    out = []
+    for (a, b), r_ba in zip(pairs, priors):
         img_a, img_b = np.asarray(grey[a]), np.asarray(grey[b])
-        mask = np.zeros((h, w), np.uint8)
-        mask[r0:r1, win:w - win] = 1
         c = cv2.goodFeaturesToTrack(img_a, maxCorners=int(PAIR_CORNERS_FACTOR * features), qualityLevel=0.005,
                                     minDistance=3.0, mask=mask, blockSize=5)
         if c is None or len(c) < 8:
             continue
         xa = c.reshape(-1, 2).astype(np.float32)
         da = pixel_to_bearing(xa[:, 0] + 0.5, xa[:, 1] + 0.5, w, h)
-        r_ba = rotations[b].T @ rotations[a]            # a-camera bearing → b-camera bearing
         pu, pv = bearing_to_pixel(da @ r_ba.T, w, h)
         start = np.stack([pu - 0.5, pv - 0.5], axis=1).astype(np.float32)
         xb, st, _ = cv2.calcOpticalFlowPyrLK(img_a, img_b, xa, start.copy(), winSize=(win, win), maxLevel=levels,
@@ -112,8 +143,22 @@ def keyframe_pair_points(grey, keyframes, rotations, centres, registered, small,
         ok &= (xb[:, 1] > 1) & (xb[:, 1] < h - 2) & (xb[:, 0] > 1) & (xb[:, 0] < w - 2)
         if ok.sum() < 8:
             continue
-        ra = da[ok] @ rotations[a].T
-        rb = db_[ok] @ rotations[b].T
+        out.append(PairMatch(a, b, r_ba, xa[ok], da[ok], db_[ok]))
+    return out
+
+
+def triangulate_keyframe_pairs(matches, rotations, centres, small, downsample: int,
+                               min_angle_deg: float = PAIR_MIN_ANGLE_DEG):
+    """Points (K, 3) and colours (K, 3) uint8 of the matched pairs from the poses (midpoint of
+    the two rays; kept in front of both cameras, within ``PAIR_MAX_ERROR_DEG`` of both rays and
+    with rays ``min_angle_deg`` apart). Pairs without a baseline give none."""
+    pts_all, col_all = [], []
+    for m in matches:
+        a, b = m.a, m.b
+        if np.linalg.norm(centres[b] - centres[a]) <= 0:
+            continue
+        ra = m.da @ rotations[a].T
+        rb = m.db @ rotations[b].T
         ca, cb = centres[a], centres[b]
         # midpoint of the two rays
         t = cb - ca
@@ -128,8 +173,8 @@ def keyframe_pair_points(grey, keyframes, rotations, centres, registered, small,
         if not good.any():
             continue
         pts_all.append(p[good])
-        sx = np.clip((xa[ok][good, 0] / downsample).astype(int), 0, small.shape[2] - 1)
-        sy = np.clip((xa[ok][good, 1] / downsample).astype(int), 0, small.shape[1] - 1)
+        sx = np.clip((m.xa[good, 0] / downsample).astype(int), 0, small.shape[2] - 1)
+        sy = np.clip((m.xa[good, 1] / downsample).astype(int), 0, small.shape[1] - 1)
         col_all.append(small[a, sy, sx])
     if not pts_all:
         return np.zeros((0, 3)), np.zeros((0, 3), np.uint8)

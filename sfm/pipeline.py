@@ -3,12 +3,15 @@
 The CLI (`panocomp track`) and the editor's project pipeline both call :func:`track_video`.
 The video is decoded once at the working resolution, in a background thread that the tracker
 follows (:mod:`sfm.decoding`); grey frames are kept for the tracker and a quarter-size colour copy
-for point colours.
+for point colours. The keyframe-pair points' image matching (OpenCV) runs in a second thread
+beside the solve (numpy), from the keyframes' first poses; their triangulation waits for the
+final ones (:class:`_PairMatching`).
 """
 from __future__ import annotations
 
 import json
 import os
+import threading
 import time
 from pathlib import Path
 
@@ -16,12 +19,12 @@ import numpy as np
 
 from panocomp.engine.atomic import atomic_write_text
 from panocomp.engine.errors import InputError
-from panocomp.engine.geometry import write_tum
+from panocomp.engine.geometry import rotation_angle, write_tum
 from panocomp.engine.io import json_safe, read_mask, write_ply
 from panocomp.engine.progress import Progress
 
 from .decoding import COLOUR_DOWNSAMPLE, DecodingFrames
-from .densify import keyframe_pair_points
+from .densify import keyframe_pairs, match_keyframe_pairs, triangulate_keyframe_pairs
 from .full_resolution import full_every, refine_full_resolution
 from .loop_closure import relink_tracks
 from .ground_plane import MIN_FLOOR_POINTS, fit_ground_plane
@@ -72,6 +75,64 @@ def point_colours(tracks: Tracks, point_tracks: np.ndarray, small: np.ndarray) -
     x = np.clip((tracks.u[first] / COLOUR_DOWNSAMPLE).astype(int), 0, w - 1)
     y = np.clip((tracks.v[first] / COLOUR_DOWNSAMPLE).astype(int), 0, h - 1)
     return small[f, y, x]
+
+
+PAIR_PRIOR_TOLERANCE_DEG = 0.5
+"""A keyframe pair matched from the keyframes' first poses is matched again from the final ones
+when its relative rotation changed by more than this (KLT starts where the rotation puts a
+corner: a start a few pixels off finds the same corner, but no longer the same digits)."""
+
+
+class _PairMatching:
+    """The keyframe-pair matching of :func:`sfm.densify.keyframe_pair_points` in a thread,
+    started from the keyframes' first poses (``reconstruct``'s ``on_keyframe_poses``) while the
+    solve goes on: it is OpenCV work (the GIL released), the solve is numpy on one core."""
+
+    def __init__(self, grey, features: int):
+        self.grey, self.features = grey, features
+        self.pairs: list = []
+        self.priors: list = []
+        self.matches: list = []
+        self._thread: threading.Thread | None = None
+        self._error: BaseException | None = None
+        self.matched_again = 0
+
+    def start(self, keyframes, rotations) -> None:
+        slot = {int(k): i for i, k in enumerate(keyframes)}
+        self.pairs = keyframe_pairs(keyframes, np.ones(int(np.max(keyframes)) + 1, bool))
+        self.priors = [rotations[slot[b]].T @ rotations[slot[a]] for a, b in self.pairs]
+        self._thread = threading.Thread(target=self._run, name="panocomp-keyframe-pairs", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        try:
+            self.matches = match_keyframe_pairs(self.grey, self.pairs, self.priors, self.features)
+        except BaseException as exc:   # raised in the caller
+            self._error = exc
+
+    def points(self, keyframes, registered, rotations, centres, small):
+        """Points and colours from the final poses; pairs the thread did not match, or matched
+        from a rotation more than ``PAIR_PRIOR_TOLERANCE_DEG`` off the final one, matched here."""
+        if self._thread is not None:
+            self._thread.join()
+            if self._error is not None:
+                raise self._error
+        started = dict(zip(self.pairs, self.priors))
+        found = {(m.a, m.b): m for m in self.matches}
+        matches, again, priors = [], [], []
+        for a, b in keyframe_pairs(keyframes, registered):
+            final = rotations[b].T @ rotations[a]
+            prior = started.get((a, b))
+            if prior is not None and np.rad2deg(rotation_angle(prior.T @ final)) <= PAIR_PRIOR_TOLERANCE_DEG:
+                if (a, b) in found:
+                    matches.append(found[(a, b)])
+            else:
+                again.append((a, b))
+                priors.append(final)
+        matches += match_keyframe_pairs(self.grey, again, priors, self.features)
+        self.matched_again = len(again)
+        matches.sort(key=lambda m: m.a)
+        return triangulate_keyframe_pairs(matches, rotations, centres, small, COLOUR_DOWNSAMPLE)
 
 
 def apply_metric_scale(rec: Reconstruction, camera_height: float | None, camera_up: np.ndarray):
@@ -142,20 +203,22 @@ def track_video(video: str | os.PathLike, out_dir: str | os.PathLike, options: T
 
     t2 = time.perf_counter()
     n = len(small)
+    pairs = _PairMatching(frames.grey, opts.tracking.features_for(*size)) if opts.sfm.keyframe_points else None
     rec = reconstruct(tracks.frame, tracks.track, tracks.bearings(), n, fps, opts.sfm,
-                      progress.sub("structure from motion") if progress else None)
+                      progress.sub("structure from motion") if progress else None,
+                      on_keyframe_poses=pairs.start if pairs is not None else None)
     rec.trajectory.timestamps = (np.arange(n) + opts.start) / fps
     timings["sfm_s"] = time.perf_counter() - t2
     colours = point_colours(tracks, rec.point_tracks, small)
     if opts.sfm.keyframe_points and not rec.rotation_only:
         t3 = time.perf_counter()
-        extra, extra_colours = keyframe_pair_points(frames.grey, rec.keyframes, rec.trajectory.rotations,
-                                                    rec.trajectory.centres, rec.registered, small,
-                                                    opts.tracking.features_for(*size), COLOUR_DOWNSAMPLE)
+        extra, extra_colours = pairs.points(rec.keyframes, rec.registered, rec.trajectory.rotations,
+                                            rec.trajectory.centres, small)
         rec.points = np.vstack([rec.points, extra])
         rec.point_tracks = np.concatenate([rec.point_tracks, np.full(len(extra), -1, np.int64)])
         colours = np.vstack([colours, extra_colours])
         rec.report["points_keyframe_pairs"] = int(len(extra))
+        rec.report["keyframe_pairs_matched_after_the_solve"] = pairs.matched_again
         rec.report["points"] = int(len(rec.points))
         timings["keyframe_points_s"] = time.perf_counter() - t3
     camera_up = np.mean(rec.trajectory.rotations[:, :, 1], axis=0)

@@ -466,8 +466,12 @@ def _original_ids(old_track: np.ndarray, new_track: np.ndarray, n_new: int) -> n
 
 def reconstruct(frame: np.ndarray, track: np.ndarray, bearings: np.ndarray, n_frames: int,
                 fps: float = 30.0, params: SfmParams | None = None,
-                progress: Progress | None = None) -> Reconstruction:
-    """Camera path and points from observations (frame index, track id, unit bearing) of a video."""
+                progress: Progress | None = None, on_keyframe_poses=None) -> Reconstruction:
+    """Camera path and points from observations (frame index, track id, unit bearing) of a video.
+
+    ``on_keyframe_poses(keyframes, rotations)``, if given, is called once the keyframes' first
+    poses are chained (before their bundle adjustment): what needs only keyframe rotations
+    close to the final ones can start there (the track stage's keyframe-pair matching)."""
     params = params or SfmParams()
     timings = {}
     t0 = time.perf_counter()
@@ -495,6 +499,8 @@ def reconstruct(frame: np.ndarray, track: np.ndarray, bearings: np.ndarray, n_fr
             builder.bundle(k)
         report(progress, k, len(keyframes), "keyframe poses")
     timings["initial_poses_s"] = time.perf_counter() - t1
+    if on_keyframe_poses is not None:
+        on_keyframe_poses(keyframes, builder.rot.copy())
     t2 = time.perf_counter()
     builder.triangulate(len(keyframes) - 1)
     # a split round follows: this solve only decides the split and warm-starts the full one

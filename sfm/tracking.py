@@ -8,7 +8,7 @@ anchor images only):
   count up without duplicates. Near the poles detection happens in the rotated view (below).
 * **Frame to frame** — pyramidal KLT (``cv2.calcOpticalFlowPyrLK``) from where the estimated
   camera rotation moves each point (constant angular velocity; the rotation is re-estimated every
-  frame from the tracks by a robust fit of bearings, ``Rotation.align_vectors``).
+  frame from the tracks by a robust fit of bearings, Kabsch).
 * **Templates** (the paper's change 2: no sliding) — the prediction is refined against the
   feature's template, the patch where it was (re-)anchored (:mod:`sfm.template_refinement`). A
   template is re-anchored after ``max_template_age`` frames or when it no longer matches (error,
@@ -47,7 +47,6 @@ from typing import Sequence
 import cv2
 import numpy as np
 from scipy.spatial import cKDTree
-from scipy.spatial.transform import Rotation
 
 from panocomp.engine.errors import InputError
 from panocomp.engine.geometry import pixel_to_bearing
@@ -132,8 +131,12 @@ def _check_mask(mask, h: int, w: int) -> np.ndarray | None:
 
 
 def _align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Rotation R minimising Σ‖R a_i − b_i‖² (unit bearings, rows)."""
-    return Rotation.align_vectors(b, a)[0].as_matrix()
+    """Rotation R minimising Σ‖R a_i − b_i‖² (unit bearings, rows): Kabsch, one 3×3 SVD
+    (``Rotation.align_vectors`` gives the same to 1e-15, at five times the cost a call)."""
+    u, _, vt = np.linalg.svd(b.T @ a)
+    if np.linalg.det(u @ vt) < 0:
+        u[:, 2] = -u[:, 2]
+    return u @ vt
 
 
 # --------------------------------------------------------------------------------------------

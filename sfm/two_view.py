@@ -133,12 +133,20 @@ def _ransac(fit, inliers_of, n: int, sample: int, params: TwoViewParams, rng, ba
 
 
 def _epipolar_inliers(e, b1, b2, thr):
-    """Cheap inlier test equivalent to ``epipolar_angle < thr`` (sines, no arcsin)."""
-    n1 = np.swapaxes(e @ b2.T, -1, -2)                     # one matmul per model, not an einsum
-    n2 = np.swapaxes(np.swapaxes(e, -1, -2) @ b1.T, -1, -2)
-    s = np.sin(thr)
-    a = np.sum(n1 * b1, -1) ** 2 < s * s * np.sum(n1 * n1, -1)
-    return a & (np.sum(n2 * b2, -1) ** 2 < s * s * np.sum(n2 * n2, -1))
+    """Cheap inlier test equivalent to ``epipolar_angle < thr`` (sines, no arcsin).
+
+    The normals stay (models, 3, N): one matmul per model, and the products over the three
+    coordinates are sums of three contiguous rows, not reductions over a length-3 last axis."""
+    n1 = e @ b2.T                                          # normals of b1's epipolar planes
+    n2 = np.swapaxes(e, -1, -2) @ b1.T
+    s2 = np.sin(thr) ** 2
+    a = _dot3(n1, b1.T) ** 2 < s2 * _dot3(n1, n1)
+    return a & (_dot3(n2, b2.T) ** 2 < s2 * _dot3(n2, n2))
+
+
+def _dot3(x, y):
+    """Σ_i x[..., i, :]·y[..., i, :] over the three coordinates (axis −2)."""
+    return x[..., 0, :] * y[..., 0, :] + x[..., 1, :] * y[..., 1, :] + x[..., 2, :] * y[..., 2, :]
 
 
 def _refine_essential(b1, b2, inl, thr):
@@ -191,7 +199,7 @@ def estimate_relative_pose(b1: np.ndarray, b2: np.ndarray, params: TwoViewParams
     cos_thr = np.cos(thr)
 
     def rot_inliers(models):
-        return ok & (np.einsum("ni,kij,nj->kn", b1, models, b2) > cos_thr)
+        return ok & (_dot3(models @ b2.T, b1.T) > cos_thr)               # b₁ᵀ R b₂ per model
 
     # The rotation model only wins when it explains ≥ 95 % of what the essential matrix does, i.e.
     # at a high inlier ratio, where a 3-point RANSAC finishes in a few dozen samples: capping it

@@ -223,13 +223,16 @@ def test_bundle_adjustment_without_observations_leaves_the_poses():
 
 
 def test_schur_layout_matches_the_dense_reduced_system():
-    """The reduced camera system built from the precomputed layout (several point chunks) is
-    S = U − W V⁻¹ Wᵀ and −g_c + W V⁻¹ g_p of the dense matrices."""
+    """The reduced camera system built from the precomputed layout (several point groups, by
+    the cameras that see them and by size) is S = U − W V⁻¹ Wᵀ and −g_c + W V⁻¹ g_p of the
+    dense matrices, and its Wᵀ·dc is the dense one."""
     import panocomp.sfm.bundle as bundle
 
     rng = np.random.default_rng(4)
     n_free, n_pt = 5, 40
-    pairs = np.array([(c, p) for c in range(n_free) for p in range(n_pt) if rng.random() < 0.6])
+    # most points seen by a few neighbouring cameras (a band), some by all of them
+    pairs = np.array([(c, p) for c in range(n_free) for p in range(n_pt)
+                      if (p < 10 or abs(c - p % n_free) <= 1) and rng.random() < 0.8])
     cam, pt = pairs[:, 0], pairs[:, 1]
     wblk = rng.normal(size=(len(pairs), 6, 3))
     vinv = rng.normal(size=(n_pt, 3, 3))
@@ -242,12 +245,16 @@ def test_schur_layout_matches_the_dense_reduced_system():
     for p in range(n_pt):
         v_inv[3 * p: 3 * p + 3, 3 * p: 3 * p + 3] = vinv[p]
     old_chunk = bundle.SCHUR_CHUNK_BYTES
-    bundle.SCHUR_CHUNK_BYTES = 8 * 30 * 3 * 2 * 7      # 7 points a chunk: 6 chunks
+    bundle.SCHUR_CHUNK_BYTES = 8 * 30 * 3 * 2 * 7      # at most 7 full-width points a chunk
     try:
         layout = bundle._SchurLayout(cam, pt, n_free, n_pt)
     finally:
         bundle.SCHUR_CHUNK_BYTES = old_chunk
-    assert len(layout.chunks) == 6
-    s, rhs = layout.reduce(u, gc, gp, vinv, wblk)
+    assert len(layout.chunks) >= 6
+    assert any(r1 - r0 < 30 for r0, r1, *_ in layout.chunks)      # some span only part of the cameras
+    assert sorted(layout.order.tolist()) == list(range(len(pairs)))
+    s, rhs, w_t = layout.reduce(u, gc, gp, vinv, wblk[layout.order])
     np.testing.assert_allclose(s, u - w @ v_inv @ w.T, atol=1e-10)
     np.testing.assert_allclose(rhs, -gc + w @ v_inv @ gp, atol=1e-10)
+    dc = rng.normal(size=30)
+    np.testing.assert_allclose(w_t(dc).ravel(), w.T @ dc, atol=1e-10)

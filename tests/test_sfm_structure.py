@@ -27,6 +27,30 @@ def test_keyframe_pairs_add_points_on_the_surfaces():
     assert len(none) == 0
 
 
+def test_keyframe_pairs_matched_beside_the_solve_from_the_first_poses():
+    """The track stage matches keyframe pairs in a thread from the keyframes' first poses
+    (sfm.pipeline._PairMatching) and triangulates from the final ones: the same points as
+    keyframe_pair_points to within a few; a pair whose rotation moved by more than the
+    tolerance is matched again from the final poses."""
+    from panocomp.sfm import pipeline
+
+    frames, rots, centres = _room_video()
+    n = len(frames)
+    small = np.repeat(frames[:, ::4, ::4, None], 3, axis=3)
+    kf = np.arange(0, n, 5)
+    ref, _ = keyframe_pair_points(frames, kf, rots, centres, np.ones(n, bool), small, 200, 4)
+    off = rotation_from_rotvec(np.radians([0.0, 0.1, 0.05]))       # within the tolerance
+    first = rots[kf] @ off
+    first[2] = rots[kf[2]] @ rotation_from_rotvec(np.radians([0.0, 3.0, 0.0]))   # beyond it
+    job = pipeline._PairMatching(frames, 200)
+    job.start(kf, first)
+    pts, col = job.points(kf, np.ones(n, bool), rots, centres, small)
+    assert job.matched_again == 1            # pairs (0, 5), (10, 15), (20, 25): only the one with keyframe 10
+    assert len(pts) == len(col) and abs(len(pts) - len(ref)) <= 0.02 * len(ref)
+    wall = np.abs(np.min(ROOM[None] - np.abs(pts), axis=1))
+    assert np.median(wall) < 0.05 and np.percentile(wall, 90) < 0.15
+
+
 def test_full_resolution_refinement_under_rotation():
     """Tracked at 512 px, refined on the 1024-px frames: the error to the ground truth halves."""
     n = 24
