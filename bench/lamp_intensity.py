@@ -11,7 +11,10 @@ key light is then refined twice from the same probes and lamp position:
 Reported: estimated / true irradiance from the lamp at the probes (luminance; median over the
 probes for the truth, exposure × I / d² with the renderer's exposure — its tone curve is close to
 linear below the clip), and the lamp's colour error (angle between RGB vectors). Run by hand:
-``python bench/lamp_intensity.py [--seeds 5 11 21 …]``; results go to bench/results/.
+``python bench/lamp_intensity.py [--seeds 5 11 21 …] [--response known] [--out DIR]``; results go
+to bench/results/ (or DIR). ``--response known``: each project told the generator's camera curve
+(settings.camera_response shoulder:W, as a user who knows the camera; the truth then in its units,
+exposure × I / W).
 """
 from __future__ import annotations
 
@@ -29,7 +32,7 @@ from panocomp.engine.colour import LUMA  # noqa: E402
 DEFAULT_SEEDS = [200, 201, 202, 203, 204, 205, 206, 207]   # not the rooms the thresholds were set on (5–96)
 
 
-def one_room(seed: int, tmp: Path) -> dict:
+def one_room(seed: int, tmp: Path, response_known: bool = False) -> dict:
     from panocomp.engine.geometry import read_tum
     from panocomp.engine.io import load_npz
     from panocomp.lighting.key_light_video import estimate_key_light_video
@@ -38,14 +41,16 @@ def one_room(seed: int, tmp: Path) -> dict:
 
     root = tmp / f"room{seed}"
     res, entry, process_s = processed_synthetic_room(root, seed, "lamp", frames=90, width=512,
-                                                     camera_height_known=True, env_width=128)
+                                                     camera_height_known=True, env_width=128,
+                                                     response_known=response_known)
     ground = json.loads((entry / "ground.json").read_text())
     stab = load_npz(entry / "stabilisation.npz")
     levelled = read_tum(entry / "trajectory_levelled.tum")
     found = estimate_key_light_video(res.video, stab["rotations"], levelled.centres, max_lights=1)
     lamps = [lt for lt in found if lt.position is not None]
     scene = res.scene
-    truth = scene["tone"]["exposure"] * np.asarray(scene["light"]["lamp_intensity"], np.float64)
+    units = 1.0 / scene["tone"]["white"] if response_known else 1.0     # the camera's clip = 1
+    truth = units * scene["tone"]["exposure"] * np.asarray(scene["light"]["lamp_intensity"], np.float64)
     gt_pos = np.asarray(scene["light"]["lamp_position"], np.float64)
     gt_traj = read_tum(root / "footage" / "groundtruth.tum")
     probes_doc = load_probes(entry / "probes")
@@ -69,7 +74,14 @@ def one_room(seed: int, tmp: Path) -> dict:
 
 
 def main(argv=None) -> int:
-    rows, out = run_rooms(__doc__, one_room, DEFAULT_SEEDS, argv)
+    import argparse
+    import functools
+
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument("--response", choices=["assumed", "known"], default="assumed")
+    known, rest = pre.parse_known_args(argv)
+    rows, out = run_rooms(__doc__, functools.partial(one_room, response_known=known.response == "known"),
+                          DEFAULT_SEEDS, rest)
     summary = {}
     for name in ("probe_hdr", "floor_falloff"):
         r = np.array([row[name]["ratio"] for row in rows if name in row])
