@@ -33,6 +33,7 @@ from panocomp.engine.colour import srgb_eotf, srgb_oetf
 from panocomp.engine.errors import InputError
 
 CODES = np.arange(256) / 255.0
+TOP_BAND = (200, 240)           # a measured response's codes above this band are extrapolated from it
 ENCODE_LUT_SIZE = 4096          # the GPU's encode table, sampled at u = linear^(1/4)
 RESPONSE_FILES = (".csv", ".txt", ".cube")
 NAMED = ("auto", "srgb", "rec709", "hlg", "pq")
@@ -314,6 +315,14 @@ def calibrate_from_brackets(images: list[np.ndarray], times: list[float], names:
     rows = cv2.createCalibrateDebevec(samples=200).process(bgr, t.astype(np.float32)).reshape(256, 3)[:, ::-1]
     rows = np.maximum.accumulate(np.maximum(np.asarray(rows, np.float64), 0.0), axis=0)
     rows = rows - rows[0]
+    # the top codes are where clipped highlights (and a JPEG's ringing around them) land whatever
+    # the exposure: their light is unmeasured. They continue the well-exposed band's log slope.
+    band = np.arange(TOP_BAND[0], TOP_BAND[1] + 1)
+    with np.errstate(divide="ignore"):
+        logs = np.log(np.maximum(rows[band], 1e-30))
+    slope = np.polyfit(band, logs, 1)[0]
+    top = np.arange(TOP_BAND[1] + 1, 256)
+    rows[top] = rows[TOP_BAND[1]] * np.exp(np.outer(top - TOP_BAND[1], slope))
     if not np.all(np.isfinite(rows)) or np.any(rows[-1] <= 0):
         raise InputError("the set did not give a rising response: check that the images show one still view")
     table = rows / rows[-1] + np.arange(256)[:, None] * 1e-9

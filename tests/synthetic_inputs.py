@@ -1,6 +1,6 @@
 """Synthetic inputs shared by several test files: video frames that carry their index, bearings of
-known room points seen by two views or along a camera path (ground truth known), and the textured
-equirect worlds of the lighting tests."""
+known room points seen by two views or along a camera path (ground truth known), the textured
+equirect worlds of the lighting tests, and bracketed photos of a camera of known response."""
 import numpy as np
 
 from panocomp.engine.geometry import pixel_grid_bearings, rotation_from_rotvec
@@ -94,3 +94,27 @@ def wall_texture(w: int, h: int, seed) -> np.ndarray:
             k = rng.normal(size=3) * 5.0
             tex[..., c] += np.cos(d @ k + rng.uniform(0, 2 * np.pi))
     return tex
+
+
+def bracketed_photos(tmp_path, curve, times, exif: bool) -> list:
+    """A still view (patches of a high dynamic range) photographed by a camera of response ``curve``
+    (engine.camera_response) at each exposure time: JPEGs with the time in their EXIF, or PNGs
+    without EXIF."""
+    from PIL import Image
+
+    rng = np.random.default_rng(5)
+    light = np.exp(rng.normal(-2.5, 1.5, (60, 80, 1))) * np.array([1.0, 0.85, 0.7])
+    light = np.kron(light, np.ones((4, 4, 1)))                     # patches, as a scene has
+    paths = []
+    for k, t in enumerate(times):
+        img = Image.fromarray(curve.encode_codes(light * t))
+        path = tmp_path / f"shot_{k}.jpg"
+        if exif:
+            e = Image.Exif()
+            e.get_ifd(0x8769)[33434] = float(t)
+            img.save(path, quality=98, exif=e)
+        else:
+            img.save(path.with_suffix(".png"))
+            path = path.with_suffix(".png")
+        paths.append(path)
+    return paths

@@ -9,6 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gl_skip import gl
+from synthetic_inputs import bracketed_photos
 
 from panocomp.engine.camera_response import SRGB, parse_response, read_response_file
 from panocomp.engine.colour import srgb_eotf
@@ -214,42 +215,19 @@ def test_an_hlg_tagged_video_is_decoded_as_hlg(tmp_path):
     assert camera_response(project).name == "srgb"
 
 
-def _brackets(tmp_path, curve, times, exif: bool):
-    """A still view (textured, high dynamic range) photographed at several exposure times."""
-    from PIL import Image
-
-    rng = np.random.default_rng(5)
-    light = np.exp(rng.normal(-2.5, 1.5, (60, 80, 1))) * np.array([1.0, 0.85, 0.7])
-    light = np.kron(light, np.ones((4, 4, 1)))                     # patches, as a scene has
-    paths = []
-    for k, t in enumerate(times):
-        img = Image.fromarray(curve.encode_codes(light * t))
-        path = tmp_path / f"shot_{k}.jpg"
-        if exif:
-            e = Image.Exif()
-            e.get_ifd(0x8769)[33434] = float(t)
-            img.save(path, quality=98, exif=e)
-        else:
-            img.save(path.with_suffix(".png"))
-            path = path.with_suffix(".png")
-        paths.append(path)
-    return paths
-
-
 def test_panocomp_response_measures_a_bracketed_set(tmp_path):
     from test_cli import panocomp
 
     curve = parse_response("shoulder:4")
     times = [1 / 8, 1 / 4, 1 / 2, 1, 2, 4]
-    paths = _brackets(tmp_path, curve, times, exif=False)
+    paths = bracketed_photos(tmp_path, curve, times, exif=False)
     out = tmp_path / "camera.csv"
     r = panocomp("response", out, *paths, "--times", "1/8", "1/4", "0.5", "1", "2", "4")
     assert r.returncode == 0, r.stderr
     measured = parse_response("camera.csv", root=tmp_path)
     codes = np.array([32, 64, 128, 192, 240])
-    np.testing.assert_allclose(measured.table[codes], curve.table[codes] / curve.table[250] * measured.table[250],
-                               rtol=0.06)            # the darkest codes are the least sampled
-    jpgs = _brackets(tmp_path, curve, times, exif=True)                    # the times from EXIF
+    np.testing.assert_allclose(measured.table[codes], curve.table[codes], rtol=0.05)
+    jpgs = bracketed_photos(tmp_path, curve, times, exif=True)                    # the times from EXIF
     assert panocomp("response", tmp_path / "exif.csv", *jpgs).returncode == 0
     bad = panocomp("response", tmp_path / "x.csv", *paths)                 # PNGs carry no EXIF
     assert bad.returncode == 2 and "--times" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1

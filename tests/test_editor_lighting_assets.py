@@ -15,6 +15,7 @@ pytest.importorskip("pytestqt")
 
 from gl_skip import gl
 from editor_testing import results_read  # noqa: E402
+from synthetic_inputs import bracketed_photos  # noqa: E402
 from scene_inputs import make_project, write_box_gltf, write_entries
 
 SUN = {"kind": "sun", "direction": [0.0, 0.5, -0.8660254], "intensity": [2.0, 1.8, 1.5]}
@@ -189,7 +190,19 @@ def test_lighting_panel_sets_the_camera_response(qtbot, context, tmp_path, monke
     monkeypatch.setattr(lighting_panel, "ask_response_file", lambda parent, start="": str(table))
     assert panel.choose_response_file()
     assert settings().camera_response == "camera.csv"                  # stored relative to the project
-    for expected in ("shoulder:6", "rec709", "auto"):
+    from panocomp.engine.camera_response import parse_response
+
+    shots = bracketed_photos(tmp_path, parse_response("gamma:2.2"), [0.25, 1.0, 4.0], exif=True)
+    monkeypatch.setattr(lighting_panel, "ask_bracket_photos", lambda parent, start="": [str(p) for p in shots])
+    assert panel.measure_response()                                        # measured off the UI thread
+    qtbot.waitUntil(lambda: settings().camera_response == "camera_response.csv", timeout=10000)
+    measured = parse_response("camera_response.csv", root=context.document.project.root)
+    assert measured.table[128, 1] == pytest.approx((128 / 255) ** 2.2, rel=0.05) and panel.response_photos.isEnabled()
+    monkeypatch.setattr(lighting_panel, "ask_bracket_photos", lambda parent, start="": [str(shots[0])])
+    with qtbot.waitSignal(context.error, timeout=10000) as said:
+        panel.measure_response()                                           # one photo: refused, said why
+    assert "at least two images" in said.args[0]
+    for expected in ("camera.csv", "shoulder:6", "rec709", "auto"):
         context.undo_stack.undo()
         assert settings().camera_response == expected
     assert panel.response.currentData() == "auto"

@@ -185,18 +185,6 @@ def cmd_itm(args) -> int:
     return 0
 
 
-def _exposure_time(path: Path) -> float | None:
-    """ExposureTime (seconds) from a photo's EXIF, or None."""
-    try:
-        from PIL import Image
-
-        with Image.open(path) as im:
-            value = im.getexif().get_ifd(0x8769).get(33434)
-        return float(value) if value else None
-    except Exception:                     # any unreadable EXIF: the user gives --times
-        return None
-
-
 def _exposure_text(text: str) -> float:
     import argparse
 
@@ -210,34 +198,11 @@ def _exposure_text(text: str) -> float:
 
 def cmd_response(args) -> int:
     """Measure the camera's response from a bracketed set and write it for settings.camera_response."""
-    import numpy as np
+    from panocomp.app.pipeline.response_measure import measure_response
 
-    from panocomp.engine.camera_response import calibrate_from_brackets, write_response_file
-    from panocomp.engine.errors import InputError
-    from panocomp.engine.io import read_image
-
-    if Path(args.out).suffix.lower() not in (".csv", ".txt"):
-        raise InputError("the response is written as .csv or .txt (256 rows of code → light)", args.out)
-    paths = [Path(p) for p in args.images]
-    images = []
-    for path in paths:
-        img = read_image(path)
-        if img.dtype != np.uint8:
-            raise InputError("an 8-bit photo (JPEG, PNG, 8-bit TIFF) is needed: the response maps 8-bit codes", path)
-        images.append(img)
-    if args.times is not None:
-        times = list(args.times)
-    else:
-        times = [_exposure_time(p) for p in paths]
-        missing = [str(p) for p, t in zip(paths, times) if t is None]
-        if missing:
-            raise InputError(f"no exposure time in the EXIF of {', '.join(missing)}: give them with "
-                             f"--times (seconds, in the images' order)")
-    response = calibrate_from_brackets(images, times, paths)
-    write_response_file(args.out, response)
-    mid = response.table[128].mean()
-    print(f"wrote {args.out} (from {len(images)} exposures {', '.join(f'{t:.4g} s' for t in times)}; "
-          f"code 128 is {mid:.3f} of the clip's light, sRGB's 0.216); "
+    response, times = measure_response(Path(args.out), [Path(p) for p in args.images], args.times)
+    print(f"wrote {args.out} (from {len(times)} exposures {', '.join(f'{t:.4g} s' for t in times)}; "
+          f"code 128 is {response.table[128].mean():.3f} of the clip's light, sRGB's 0.216); "
           f"use it with `panocomp settings PROJECT camera_response={Path(args.out).name}`")
     return 0
 

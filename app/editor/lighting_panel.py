@@ -38,6 +38,14 @@ def ask_response_file(parent: QWidget, start: str = "") -> str:
     return QFileDialog.getOpenFileName(parent, "The camera's response", start, RESPONSE_FILTER)[0]
 
 
+def ask_bracket_photos(parent: QWidget, start: str = "") -> list[str]:
+    """The bracketed photos the user picks ([] when cancelled); tests replace it."""
+    from PySide6.QtWidgets import QFileDialog
+
+    return QFileDialog.getOpenFileNames(parent, "A bracketed set: one view at several exposures", start,
+                                        "Photos (*.jpg *.jpeg *.png *.tif *.tiff)")[0]
+
+
 def ask_hdri_file(parent: QWidget, start: str = "") -> str:
     """The HDR panorama the user picks ('' when cancelled); tests replace it."""
     from PySide6.QtWidgets import QFileDialog
@@ -74,6 +82,7 @@ class LightingPanel(QWidget):
     process_requested = Signal()        # the banner's Process button: the main window runs Process
     lights_changed = Signal()           # light_handles() changed (the viewport redraws them)
     light_selected = Signal(int)        # the light being edited (-1: none)
+    response_measured = Signal(object, str)   # (stored path or None, error text): from the measuring thread
 
     def __init__(self, context, parent: QWidget | None = None):
         super().__init__(parent)
@@ -191,9 +200,15 @@ class LightingPanel(QWidget):
         self.response_file.setToolTip("a response measured from bracketed shots (256 rows of code → light, "
                                       ".csv/.txt, or a 1D .cube LUT)")
         self.response_file.clicked.connect(self.choose_response_file)
+        self.response_photos = QPushButton("From photos…", objectName="lighting_response_photos")
+        self.response_photos.setToolTip("measure the camera's response from a bracketed set: one still view "
+                                        "shot at several exposure times (their EXIF says which)")
+        self.response_photos.clicked.connect(self.measure_response)
+        self.response_measured.connect(self._measured, Qt.QueuedConnection)
         response_row = QHBoxLayout()
         response_row.addWidget(self.response, 1)
         response_row.addWidget(self.response_file)
+        response_row.addWidget(self.response_photos)
         probes_form = QFormLayout(probes_box)
         probes_form.addRow("Along the path", self.probes)
         probes_form.addRow(self.probes_label)
@@ -379,6 +394,46 @@ class LightingPanel(QWidget):
             return False
         path = ask_response_file(self, str(doc.project.root))
         return bool(path) and self.set_response(doc.project.store_path(path))
+
+    def measure_response(self) -> bool:
+        """Measure the response from bracketed photos into the project's camera_response.csv, on a
+        thread (large photos take seconds to read); ``response_measured`` then sets it."""
+        doc = self.document
+        if doc is None:
+            return False
+        photos = ask_bracket_photos(self, str(doc.project.root))
+        if not photos:
+            return False
+        import threading
+
+        out = doc.project.root / "camera_response.csv"
+        self.response_photos.setEnabled(False)
+        self.context.status_message.emit(f"measuring the camera's response from {len(photos)} photos…")
+        threading.Thread(target=self._measure, args=(out, [Path(p) for p in photos]), name="response",
+                         daemon=True).start()
+        return True
+
+    def _measure(self, out: Path, photos: list[Path]) -> None:                  # the measuring thread
+        from panocomp.app.pipeline.response_measure import measure_response
+        from panocomp.engine.errors import InputError
+
+        try:
+            measure_response(out, photos)
+            result = (out, "")
+        except (InputError, OSError) as exc:
+            result = (None, str(exc))
+        try:
+            self.response_measured.emit(*result)
+        except RuntimeError:       # the panel went with its window
+            pass
+
+    def _measured(self, out, error: str) -> None:
+        self.response_photos.setEnabled(True)
+        doc = self.document
+        if error:
+            self.context.error.emit(error)
+        elif doc is not None:
+            self.set_response(doc.project.store_path(out))
 
     def set_response(self, value: str) -> bool:
         """The footage's camera response (a curve's name, or a response file's stored path)."""
