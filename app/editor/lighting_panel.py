@@ -26,9 +26,9 @@ _RELEVANT = {"lights", "probe_segments", "ground_selection", "hdri", "camera_res
 HDRI_FILTER = "HDR panoramas (*.exr *.hdr)"
 RESPONSE_FILTER = "Camera responses (*.csv *.txt *.cube)"
 # the curves offered (engine.camera_response; the box also takes gamma:G, shoulder:W typed in)
-RESPONSES = (("auto", "Auto (the video's tag, else sRGB)"), ("srgb", "sRGB"), ("rec709", "Rec. 709"),
-             ("gamma:2.2", "Gamma 2.2"), ("hlg", "HLG (BT.2100)"), ("pq", "PQ (ST 2084)"),
-             ("shoulder:4", "sRGB, soft highlight shoulder (4)"), ("shoulder:16", "sRGB, strong highlight shoulder (16)"))
+RESPONSES = (("auto", "Auto"), ("srgb", "sRGB"), ("rec709", "Rec. 709"), ("gamma:2.2", "Gamma 2.2"),
+             ("hlg", "HLG (BT.2100)"), ("pq", "PQ (ST 2084)"), ("shoulder:4", "sRGB + soft shoulder"),
+             ("shoulder:16", "sRGB + strong shoulder"))
 
 
 def ask_response_file(parent: QWidget, start: str = "") -> str:
@@ -189,11 +189,14 @@ class LightingPanel(QWidget):
         self.response = QComboBox(objectName="lighting_response")
         self.response.setEditable(True)
         self.response.setInsertPolicy(QComboBox.NoInsert)
+        self.response.setSizeAdjustPolicy(QComboBox.AdjustToMinimumContentsLengthWithIcon)
+        self.response.setMinimumContentsLength(14)          # the long names do not widen the dock
         for value, label in RESPONSES:
             self.response.addItem(label, value)
         self.response.setToolTip("how the video's codes map to light, as the camera recorded it: the HDR "
-                                 "recovery decodes by it and the objects are encoded by it (type gamma:G or "
-                                 "shoulder:W for another curve)")
+                                 "recovery decodes by it and the objects are encoded by it. Auto: the video's "
+                                 "HLG / PQ / linear tag, else sRGB; a shoulder rolls the highlights off and "
+                                 "clips 4 or 16 times brighter than sRGB (type gamma:G or shoulder:W for another)")
         self.response.activated.connect(lambda i: self.set_response(self.response.itemData(i)))
         self.response.lineEdit().editingFinished.connect(self._response_typed)
         self.response_file = QPushButton("Measured…", objectName="lighting_response_file")
@@ -205,14 +208,14 @@ class LightingPanel(QWidget):
                                         "shot at several exposure times (their EXIF says which)")
         self.response_photos.clicked.connect(self.measure_response)
         self.response_measured.connect(self._measured, Qt.QueuedConnection)
-        response_row = QHBoxLayout()
-        response_row.addWidget(self.response, 1)
-        response_row.addWidget(self.response_file)
-        response_row.addWidget(self.response_photos)
+        response_buttons = QHBoxLayout()
+        response_buttons.addWidget(self.response_file)
+        response_buttons.addWidget(self.response_photos)
         probes_form = QFormLayout(probes_box)
         probes_form.addRow("Along the path", self.probes)
         probes_form.addRow(self.probes_label)
-        probes_form.addRow("Camera response", response_row)
+        probes_form.addRow("Camera response", self.response)
+        probes_form.addRow(response_buttons)
         probes_form.addRow("Light from", self.hdri_label)
         probes_form.addRow(hdri_buttons)
 
