@@ -13,6 +13,7 @@ import json
 import os
 import threading
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -267,11 +268,16 @@ def track_video(video: str | os.PathLike, out_dir: str | os.PathLike, options: T
         "ground_plane": rep["ground_plane"],
     }
     out.mkdir(parents=True, exist_ok=True)
-    write_tum(out / "trajectory.tum", rec.trajectory,
-              header=f"panocomp track {Path(video).name}; scale: {rep['scale']}")
-    write_ply(out / "points.ply", rec.points, colours)
-    tracks.save(out / "tracks.npz")
-    atomic_write_text(out / "cameras.json", json.dumps(cameras, indent=2))
+    # atomic writes (each waits for the disk twice, fsync of the file and the folder) at once, so
+    # the waits overlap instead of adding up; report.json last, once the others are there
+    writes = [lambda: write_tum(out / "trajectory.tum", rec.trajectory,
+                                header=f"panocomp track {Path(video).name}; scale: {rep['scale']}"),
+              lambda: write_ply(out / "points.ply", rec.points, colours),
+              lambda: tracks.save(out / "tracks.npz"),
+              lambda: atomic_write_text(out / "cameras.json", json.dumps(cameras, indent=2))]
+    with ThreadPoolExecutor(len(writes), thread_name_prefix="panocomp-write") as pool:
+        for job in [pool.submit(w) for w in writes]:
+            job.result()
     atomic_write_text(out / "report.json", json.dumps(json_safe(rep), indent=2))
     return rec
 

@@ -521,7 +521,8 @@ def reconstruct(frame: np.ndarray, track: np.ndarray, bearings: np.ndarray, n_fr
     t4 = time.perf_counter()
     track_of = np.arange(n_tracks)          # original track id of every (split) track
     splits = []
-    for _ in range(params.bundle.split_rounds if splitting else 0):
+    rounds = params.bundle.split_rounds if splitting else 0
+    for i in range(rounds):
         report(progress, len(keyframes), len(keyframes), f"splitting drifting tracks ({len(splits) + 1})")
         new_track, n_new, changed = split_drifting_tracks(obs, builder, rot, cen, params.bundle)
         if changed < SPLIT_MIN_FRACTION * len(obs.frame):
@@ -532,8 +533,9 @@ def reconstruct(frame: np.ndarray, track: np.ndarray, bearings: np.ndarray, n_fr
         builder = builder.with_tracks(obs, n_new)
         builder.triangulate(len(keyframes) - 1)
         ba1 = builder.bundle(len(keyframes) - 1, final=True) or ba1
-        rot, cen, registered, errors, outlier_fraction = _all_frames(obs, builder, keyframes, n_frames, params,
-                                                                     rotation_only, [], quick)
+        if i + 1 < rounds:   # the next round's cut is decided from these poses (the last one's: below)
+            rot, cen, registered, errors, outlier_fraction = _all_frames(obs, builder, keyframes, n_frames,
+                                                                         params, rotation_only, [], quick)
     if quick_first and not splits and not rotation_only:   # nothing was cut: the full solve here
         ba1 = builder.bundle(len(keyframes) - 1, final=True) or ba1
     if splitting:   # the final poses from the full observation budget

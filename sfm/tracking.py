@@ -245,8 +245,12 @@ class _Tracker:
             self.refiner.refine(live, np.flatnonzero(sel), x1, c)
         # 4. forward–backward check, back to frame p from the rotation *prior* (not the estimate
         #    made from these very forward results: that would steer the way back to the start)
+        #    (only for the points still alive: KLT treats every point on its own)
         r_cp = prior.T
         for view, idx in groups:
+            idx = idx[ok[idx]]
+            if idx.size == 0:
+                continue
             u1 = x1[idx, 0].astype(np.float64) + 0.5 - m
             v1 = x1[idx, 1].astype(np.float64) + 0.5
             gu, gv = self._predict(u1, v1, view, r_cp)
