@@ -153,7 +153,6 @@ def relink_tracks(tracks: Tracks, grey, params: LoopClosureParams | None = None,
     bearings = tracks.bearings()
     starts = np.searchsorted(tracks.frame, np.arange(tracks.n_frames + 1))
     merges = _Merges(tracks)
-    matcher = cv2.BFMatcher(describe.norm)
     breaks = np.array(report["breaks"], np.int64)
     max_dist = params.max_distance if params.descriptor == "orb" else params.max_distance_sift
     store: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}   # frame → (tracks, obs, desc)
@@ -169,7 +168,7 @@ def relink_tracks(tracks: Tracks, grey, params: LoopClosureParams | None = None,
         signature = place_signature(grey[f])
         for j in _candidate_frames(signature, signatures, f, _before_breaks(f, breaks, store), params):
             d_track, d_obs, d_desc = store[j]
-            qa, da = _pair_matches(matcher, desc, d_desc, q_track, d_track, merges, params, max_dist)
+            qa, da = _pair_matches(describe.norm, desc, d_desc, q_track, d_track, merges, params, max_dist)
             if len(qa) < params.min_inliers:
                 continue
             ok = _verify(bearings[q_obs[qa]], bearings[d_obs[da]], tv, rng, params)
@@ -236,30 +235,25 @@ def _candidate_frames(signature: np.ndarray, earlier: dict, f: int, after_break:
     return order + [j for j in after_break if j not in order]
 
 
-def _pair_matches(matcher, desc_q, desc_d, q_track, d_track, merges: _Merges, params, max_distance: float):
+def _pair_matches(norm: int, desc_q, desc_d, q_track, d_track, merges: _Merges, params, max_distance: float):
     """Mutual nearest neighbours between two frames' features that pass the ratio test and are
-    not already one track: (query rows, earlier rows)."""
+    not already one track: (query rows, earlier rows).
+
+    ``cv2.batchDistance`` gives the two nearest neighbours as arrays (what ``BFMatcher.knnMatch``
+    computes, without one DMatch object per feature); ``norm``: the descriptors' OpenCV norm."""
     if len(desc_d) < 2:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    fwd = matcher.knnMatch(desc_q, desc_d, k=2)
-    back = matcher.match(desc_d, desc_q)
-    back_best = np.full(len(desc_d), -1)
-    for m in back:
-        back_best[m.queryIdx] = m.trainIdx
-    qa, da = [], []
-    for i, ms in enumerate(fwd):
-        if not ms:
-            continue
-        m = ms[0]
-        if m.distance > max_distance or back_best[m.trainIdx] != i:
-            continue
-        if len(ms) > 1 and m.distance >= params.ratio * ms[1].distance:
-            continue
-        if merges.find(int(q_track[i])) == merges.find(int(d_track[m.trainIdx])):
-            continue
-        qa.append(i)
-        da.append(m.trainIdx)
-    return np.array(qa, np.int64), np.array(da, np.int64)
+    dtype = cv2.CV_32S if norm == cv2.NORM_HAMMING else cv2.CV_32F
+    dist, nn = cv2.batchDistance(desc_q, desc_d, dtype, normType=norm, K=2, update=0, crosscheck=False)
+    _, back = cv2.batchDistance(desc_d, desc_q, dtype, normType=norm, K=1, update=0, crosscheck=False)
+    dist = dist.astype(np.float64)
+    best = nn[:, 0]
+    ok = (best >= 0) & (dist[:, 0] <= max_distance)
+    ok[ok] = back[best[ok], 0] == np.flatnonzero(ok)                 # mutual
+    ok &= ~((nn[:, 1] >= 0) & (dist[:, 0] >= params.ratio * dist[:, 1]))
+    qa = np.array([i for i in np.flatnonzero(ok).tolist()
+                   if merges.find(int(q_track[i])) != merges.find(int(d_track[best[i]]))], np.int64)
+    return qa, best[qa].astype(np.int64)
 
 
 def _verify(b_f, b_j, tv, rng, params):

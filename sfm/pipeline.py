@@ -31,6 +31,7 @@ from .loop_closure import relink_tracks
 from .ground_plane import MIN_FLOOR_POINTS, fit_ground_plane
 from .params import TrackOptions
 from .reconstruct import Reconstruction, reconstruct
+from .threads import blas_threads
 from .tracking import track_frames
 from .tracks import Tracks
 
@@ -165,7 +166,14 @@ def apply_metric_scale(rec: Reconstruction, camera_height: float | None, camera_
 
 def track_video(video: str | os.PathLike, out_dir: str | os.PathLike, options: TrackOptions | None = None,
                 progress: Progress | None = None) -> Reconstruction:
-    """Run tracking and SfM on ``video`` and write the results into ``out_dir``."""
+    """Run tracking and SfM on ``video`` and write the results into ``out_dir``.
+
+    numpy's BLAS runs on one thread meanwhile (sfm.threads: its second thread only spins)."""
+    with blas_threads(1):
+        return _track_video(video, out_dir, options, progress)
+
+
+def _track_video(video, out_dir, options: TrackOptions | None, progress: Progress | None) -> Reconstruction:
     from panocomp.engine.video import check_projection, probe_video
 
     opts = options or TrackOptions()

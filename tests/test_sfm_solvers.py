@@ -258,3 +258,19 @@ def test_schur_layout_matches_the_dense_reduced_system():
     np.testing.assert_allclose(rhs, -gc + w @ v_inv @ gp, atol=1e-10)
     dc = rng.normal(size=30)
     np.testing.assert_allclose(w_t(dc).ravel(), w.T @ dc, atol=1e-10)
+
+
+def test_blas_threads_limits_numpys_openblas_and_restores_it():
+    """The track stage runs numpy's OpenBLAS on one thread (sfm.threads) and gives back what was set."""
+    import numpy as np
+
+    from panocomp.sfm.threads import _openblas, blas_threads
+
+    libs = _openblas()
+    blas = np.show_config(mode="dicts")["Build Dependencies"]["blas"]["name"]
+    if "openblas" in blas:
+        assert libs, "numpy's OpenBLAS was not found"
+    before = [get() for get, _ in libs]
+    with blas_threads(1):
+        assert all(get() == 1 for get, _ in libs)
+    assert [get() for get, _ in libs] == before
