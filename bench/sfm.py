@@ -440,7 +440,7 @@ def cmd_speed_one(args):
 
     seq = Path(args.clip)
     video = seq / "video.mp4"
-    out = args.data / "speed_runs" / (args.tag or "run") / seq.name
+    out = args.data / "speed_runs" / (args.run_tag or "run") / seq.name
     warm = TrackOptions()
     warm.stop = 8
     track_video(video, out.with_name(out.name + "_warm"), warm)
@@ -451,7 +451,7 @@ def cmd_speed_one(args):
     gt = read_tum(seq / "groundtruth.tum")
     e = evaluate(gt, np.arange(len(rec.trajectory.centres)), rec.trajectory.centres, rec.trajectory.rotations)
     rep = rec.report
-    print(json.dumps({"tag": args.tag, "clip": seq.name, "wall_s": wall, "cpu_s": cpu, "decode_full_s": dec,
+    print(json.dumps({"tag": args.run_tag, "clip": seq.name, "wall_s": wall, "cpu_s": cpu, "decode_full_s": dec,
                       "ratio_to_decode": wall / dec, "pos_mean_mm": e["pos_mean_mm"], "ends_mm": e["ends_mm"],
                       "middle_mm": e["middle_mm"], "points": rep["points"],
                       "reproj_median_px": rep["reprojection_error_px"]["median"],
@@ -477,7 +477,7 @@ def cmd_speed(args):
     for rep in range(args.reps):
         for clip in clips:
             for tag, tree in (tags if rep % 2 == 0 else tags[::-1]):
-                cmd = [sys.executable, __file__, "speed-one", "--clip", str(clip), "--tag", tag,
+                cmd = [sys.executable, __file__, "speed-one", "--clip", str(clip), "--run-tag", tag,
                        "--data", str(args.data)] + (["--tree", tree] if tree else [])
                 p = subprocess.run(cmd, capture_output=True, text=True)
                 line = [x for x in p.stdout.splitlines() if x.startswith("{")]
@@ -513,6 +513,27 @@ def speed_summary(runs: list) -> dict:
             seeds[tag] = {"mean": float(np.mean(e)), "median": float(np.median(e)), "worst": float(np.max(e)),
                           "n": len(e)}
     return {"rows": rows, "seeds": seeds}
+
+
+def speed_table(payload: dict) -> list[str]:
+    """Markdown rows of a ``speed`` result: per clip, old and new medians side by side."""
+    lines = ["| clip | old × decode | new × decode | old wall s | new wall s | decode s (old / new runs) "
+             "| old CPU s | new CPU s | old mm | new mm | points old / new | runs |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for clip, r in payload["summary"]["rows"].items():
+        o, n = r.get("old"), r.get("new")
+        if not (o and n):
+            continue
+        lines.append(f"| {clip} | {o['ratio_to_decode']:.2f} | **{n['ratio_to_decode']:.2f}** | {o['wall_s']:.2f} | "
+                     f"{n['wall_s']:.2f} | {o['decode_full_s']:.2f} / {n['decode_full_s']:.2f} | {o['cpu_s']:.2f} | "
+                     f"{n['cpu_s']:.2f} | {o['pos_mean_mm']:.4f} | {n['pos_mean_mm']:.4f} | {o['points']} / {n['points']} "
+                     f"| {o['runs']} + {n['runs']} |")
+    seeds = payload["summary"].get("seeds", {})
+    if seeds:
+        lines += ["", "20 varied seeds (640×60), mean / median / worst camera-centre error: "
+                  + "; ".join(f"{tag} {v['mean']:.3f} / {v['median']:.3f} / {v['worst']:.3f} mm"
+                              for tag, v in seeds.items())]
+    return lines
 
 
 def _points_cell(r) -> str:
@@ -659,7 +680,7 @@ def main():
     ap.add_argument("--out", default="sfm_speed.json", help="speed: result file in bench/results")
     ap.add_argument("--clip", help=argparse.SUPPRESS)
     ap.add_argument("--tree", help=argparse.SUPPRESS)
-    ap.add_argument("--tag", default="", help=argparse.SUPPRESS)
+    ap.add_argument("--run-tag", default="", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.command == "speed" and not args.old_tree:
         ap.error("speed needs --old-tree")
