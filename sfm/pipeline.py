@@ -31,7 +31,6 @@ from .loop_closure import relink_tracks
 from .ground_plane import MIN_FLOOR_POINTS, fit_ground_plane
 from .params import TrackOptions
 from .reconstruct import Reconstruction, reconstruct
-from .threads import blas_threads
 from .tracking import track_frames
 from .tracks import Tracks
 
@@ -168,8 +167,13 @@ def track_video(video: str | os.PathLike, out_dir: str | os.PathLike, options: T
                 progress: Progress | None = None) -> Reconstruction:
     """Run tracking and SfM on ``video`` and write the results into ``out_dir``.
 
-    numpy's BLAS runs on one thread meanwhile (sfm.threads: its second thread only spins)."""
-    with blas_threads(1):
+    numpy's BLAS runs on one thread meanwhile: the solve's products are too small for a second
+    BLAS thread to pay, and it spins on the core the decoder and the keyframe-pair matching use
+    (7–9 % less wall time for the track stage on the 1920 benchmark clips, results the same:
+    bench/results/sfm_speed.md)."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
         return _track_video(video, out_dir, options, progress)
 
 

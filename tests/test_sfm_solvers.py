@@ -260,17 +260,17 @@ def test_schur_layout_matches_the_dense_reduced_system():
     np.testing.assert_allclose(w_t(dc).ravel(), w.T @ dc, atol=1e-10)
 
 
-def test_blas_threads_limits_numpys_openblas_and_restores_it():
-    """The track stage runs numpy's OpenBLAS on one thread (sfm.threads) and gives back what was set."""
-    import numpy as np
+def test_the_track_stage_runs_blas_on_one_thread_and_restores_it(monkeypatch):
+    """The track stage runs numpy's BLAS on one thread (sfm.pipeline.track_video) and gives back
+    what was set."""
+    from threadpoolctl import threadpool_info
 
-    from panocomp.sfm.threads import _openblas, blas_threads
+    from panocomp.sfm import pipeline
 
-    libs = _openblas()
-    blas = np.show_config(mode="dicts")["Build Dependencies"]["blas"]["name"]
-    if "openblas" in blas:
-        assert libs, "numpy's OpenBLAS was not found"
-    before = [get() for get, _ in libs]
-    with blas_threads(1):
-        assert all(get() == 1 for get, _ in libs)
-    assert [get() for get, _ in libs] == before
+    def blas():
+        return [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+
+    before, inside = blas(), []
+    monkeypatch.setattr(pipeline, "_track_video", lambda *a: inside.append(blas()))
+    pipeline.track_video("unused.mp4", "unused")
+    assert inside == [[1] * len(before)] and blas() == before
