@@ -148,11 +148,6 @@ class CameraResponse:
         u = np.linspace(0.0, 1.0, size)
         return self.encode(np.repeat((u ** 4)[:, None], 3, axis=1)).astype(np.float32)
 
-    def to_srgb_codes(self, codes: np.ndarray) -> np.ndarray:
-        """uint8 codes re-encoded as an sRGB camera would have recorded the same light (for the
-        models that were trained on sRGB footage, which only rank and shape highlights)."""
-        return np.clip(np.round(255.0 * srgb_oetf(self.decode_codes(codes))), 0, 255).astype(np.uint8)
-
 
 def _per_channel(x: np.ndarray, xp: np.ndarray, fp: np.ndarray) -> np.ndarray:
     """np.interp per RGB channel (``x``'s last axis is RGB, or any shape for a grey curve; xp, fp
