@@ -68,9 +68,10 @@ def recover_hdr(ldr_uint8_rgb: np.ndarray, method: str = "auto", response=None) 
     """(H, W, 3) uint8 → (H, W, 3) float32 linear HDR (clip level 1), never NaN/inf.
 
     ``response`` (engine.camera_response; None = sRGB): the methods were made for sRGB footage;
-    for another camera each pixel's expansion over the inverse sRGB curve (1 where nothing clips)
-    multiplies the inverse of the camera's own response instead, so unclipped light is the
-    camera's and only clipped regions are expanded.
+    for another camera unclipped light is the camera's own inverse curve and the energy a method
+    finds above the sRGB curve is added onto it (:func:`_through_response`; multiplying the
+    camera's clip by the method's factor instead made a white card 1.7× too bright on median in
+    a synthetic lamp room, bench/results/plane_match_notes.md).
     """
     if method not in METHODS:
         raise InputError(f"unknown ITM method {method!r}; valid: {', '.join(METHODS)}")
