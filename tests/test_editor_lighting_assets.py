@@ -166,46 +166,46 @@ def test_lighting_panel_uses_the_users_hdri(qtbot, context, tmp_path, monkeypatc
 
 
 def test_lighting_panel_sets_the_camera_response(qtbot, context, tmp_path, monkeypatch):
-    from panocomp.app.editor import lighting_panel
+    from panocomp.app.editor import camera_response_controls
     from panocomp.app.editor.lighting_panel import LightingPanel
 
     settings = lambda: context.document.project.settings      # noqa: E731
     panel = LightingPanel(context)
     qtbot.addWidget(panel)
     results_read(qtbot, context)
-    assert panel.response.currentData() == "auto"
-    panel.response.setCurrentIndex(panel.response.findData("rec709"))
-    panel.response.activated.emit(panel.response.currentIndex())       # what picking it in the list does
+    assert panel.camera.response.currentData() == "auto"
+    panel.camera.response.setCurrentIndex(panel.camera.response.findData("rec709"))
+    panel.camera.response.activated.emit(panel.camera.response.currentIndex())       # what picking it in the list does
     assert settings().camera_response == "rec709"
-    panel.response.setEditText("shoulder:6")                            # another curve, typed in
-    panel.response.lineEdit().editingFinished.emit()
+    panel.camera.response.setEditText("shoulder:6")                            # another curve, typed in
+    panel.camera.response.lineEdit().editingFinished.emit()
     assert settings().camera_response == "shoulder:6"
-    panel.response.setEditText("sepia")
+    panel.camera.response.setEditText("sepia")
     with qtbot.waitSignal(context.error, timeout=1000) as said:
-        panel.response.lineEdit().editingFinished.emit()
+        panel.camera.response.lineEdit().editingFinished.emit()
     assert "camera_response" in said.args[0] and settings().camera_response == "shoulder:6"
-    assert panel.response.currentText() == "shoulder:6"                 # the box shows what holds
+    assert panel.camera.response.currentText() == "shoulder:6"                 # the box shows what holds
     table = context.document.project.root / "camera.csv"
     table.write_text("\n".join(str((k / 255) ** 2.2) for k in range(256)))
-    monkeypatch.setattr(lighting_panel, "ask_response_file", lambda parent, start="": str(table))
-    assert panel.choose_response_file()
+    monkeypatch.setattr(camera_response_controls, "ask_response_file", lambda parent, start="": str(table))
+    assert panel.camera.choose_response_file()
     assert settings().camera_response == "camera.csv"                  # stored relative to the project
     from panocomp.engine.camera_response import parse_response
 
     shots = bracketed_photos(tmp_path, parse_response("gamma:2.2"), [0.25, 1.0, 4.0], exif=True)
-    monkeypatch.setattr(lighting_panel, "ask_bracket_photos", lambda parent, start="": [str(p) for p in shots])
-    assert panel.measure_response()                                        # measured off the UI thread
+    monkeypatch.setattr(camera_response_controls, "ask_bracket_photos", lambda parent, start="": [str(p) for p in shots])
+    assert panel.camera.measure_response()                                        # measured off the UI thread
     qtbot.waitUntil(lambda: settings().camera_response == "camera_response.csv", timeout=10000)
     measured = parse_response("camera_response.csv", root=context.document.project.root)
-    assert measured.table[128, 1] == pytest.approx((128 / 255) ** 2.2, rel=0.05) and panel.response_photos.isEnabled()
-    monkeypatch.setattr(lighting_panel, "ask_bracket_photos", lambda parent, start="": [str(shots[0])])
+    assert measured.table[128, 1] == pytest.approx((128 / 255) ** 2.2, rel=0.05) and panel.camera.response_photos.isEnabled()
+    monkeypatch.setattr(camera_response_controls, "ask_bracket_photos", lambda parent, start="": [str(shots[0])])
     with qtbot.waitSignal(context.error, timeout=10000) as said:
-        panel.measure_response()                                           # one photo: refused, said why
+        panel.camera.measure_response()                                           # one photo: refused, said why
     assert "at least two images" in said.args[0]
     for expected in ("camera.csv", "shoulder:6", "rec709", "auto"):
         context.undo_stack.undo()
         assert settings().camera_response == expected
-    assert panel.response.currentData() == "auto"
+    assert panel.camera.response.currentData() == "auto"
 
 
 # --------------------------------------------------------------------------------------------

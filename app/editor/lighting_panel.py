@@ -16,6 +16,7 @@ from PySide6.QtWidgets import (QAbstractSpinBox, QColorDialog, QComboBox, QDoubl
 
 from panocomp.app.pipeline import light_edit as le
 
+from .camera_response_controls import CameraResponseControls
 from .document_binding import DocumentBinding
 from .shot_loader import ShotLoader
 
@@ -24,26 +25,6 @@ STALE_TEXT = "Lighting out of date — Process to update"
 UNPROCESSED_TEXT = "No lighting yet — Process to estimate it"
 _RELEVANT = {"lights", "probe_segments", "ground_selection", "hdri", "camera_response"}
 HDRI_FILTER = "HDR panoramas (*.exr *.hdr)"
-RESPONSE_FILTER = "Camera responses (*.csv *.txt *.cube)"
-# the curves offered (engine.camera_response; the box also takes gamma:G, shoulder:W typed in)
-RESPONSES = (("auto", "Auto"), ("srgb", "sRGB"), ("rec709", "Rec. 709"), ("gamma:2.2", "Gamma 2.2"),
-             ("hlg", "HLG (BT.2100)"), ("pq", "PQ (ST 2084)"), ("shoulder:4", "sRGB + soft shoulder"),
-             ("shoulder:16", "sRGB + strong shoulder"))
-
-
-def ask_response_file(parent: QWidget, start: str = "") -> str:
-    """The measured camera response file the user picks ('' when cancelled); tests replace it."""
-    from PySide6.QtWidgets import QFileDialog
-
-    return QFileDialog.getOpenFileName(parent, "The camera's response", start, RESPONSE_FILTER)[0]
-
-
-def ask_bracket_photos(parent: QWidget, start: str = "") -> list[str]:
-    """The bracketed photos the user picks ([] when cancelled); tests replace it."""
-    from PySide6.QtWidgets import QFileDialog
-
-    return QFileDialog.getOpenFileNames(parent, "A bracketed set: one view at several exposures", start,
-                                        "Photos (*.jpg *.jpeg *.png *.tif *.tiff)")[0]
 
 
 def ask_hdri_file(parent: QWidget, start: str = "") -> str:
@@ -82,7 +63,6 @@ class LightingPanel(QWidget):
     process_requested = Signal()        # the banner's Process button: the main window runs Process
     lights_changed = Signal()           # light_handles() changed (the viewport redraws them)
     light_selected = Signal(int)        # the light being edited (-1: none)
-    response_measured = Signal(object, str)   # (stored path or None, error text): from the measuring thread
 
     def __init__(self, context, parent: QWidget | None = None):
         super().__init__(parent)
@@ -186,36 +166,11 @@ class LightingPanel(QWidget):
         hdri_buttons = QHBoxLayout()
         hdri_buttons.addWidget(self.hdri_button)
         hdri_buttons.addWidget(self.hdri_clear)
-        self.response = QComboBox(objectName="lighting_response")
-        self.response.setEditable(True)
-        self.response.setInsertPolicy(QComboBox.NoInsert)
-        self.response.setSizeAdjustPolicy(QComboBox.AdjustToMinimumContentsLengthWithIcon)
-        self.response.setMinimumContentsLength(14)          # the long names do not widen the dock
-        for value, label in RESPONSES:
-            self.response.addItem(label, value)
-        self.response.setToolTip("how the video's codes map to light, as the camera recorded it: the HDR "
-                                 "recovery decodes by it and the objects are encoded by it. Auto: the video's "
-                                 "HLG / PQ / linear tag, else sRGB; a shoulder rolls the highlights off and "
-                                 "clips 4 or 16 times brighter than sRGB (type gamma:G or shoulder:W for another)")
-        self.response.activated.connect(lambda i: self.set_response(self.response.itemData(i)))
-        self.response.lineEdit().editingFinished.connect(self._response_typed)
-        self.response_file = QPushButton("Measured…", objectName="lighting_response_file")
-        self.response_file.setToolTip("a response measured from bracketed shots (256 rows of code → light, "
-                                      ".csv/.txt, or a 1D .cube LUT)")
-        self.response_file.clicked.connect(self.choose_response_file)
-        self.response_photos = QPushButton("From photos…", objectName="lighting_response_photos")
-        self.response_photos.setToolTip("measure the camera's response from a bracketed set: one still view "
-                                        "shot at several exposure times (their EXIF says which)")
-        self.response_photos.clicked.connect(self.measure_response)
-        self.response_measured.connect(self._measured, Qt.QueuedConnection)
-        response_buttons = QHBoxLayout()
-        response_buttons.addWidget(self.response_file)
-        response_buttons.addWidget(self.response_photos)
+        self.camera = CameraResponseControls(self.context, lambda: self.document)
         probes_form = QFormLayout(probes_box)
         probes_form.addRow("Along the path", self.probes)
         probes_form.addRow(self.probes_label)
-        probes_form.addRow("Camera response", self.response)
-        probes_form.addRow(response_buttons)
+        probes_form.addRow("Camera response", self.camera)
         probes_form.addRow("Light from", self.hdri_label)
         probes_form.addRow(hdri_buttons)
 
@@ -371,84 +326,7 @@ class LightingPanel(QWidget):
                                   f"in the {'current' if self.state.current else 'last'} lighting")
         self.probes_label.setVisible(built is not None)
         self._show_hdri()
-        self._show_response()
-
-    def _show_response(self) -> None:
-        doc = self.document
-        value = "auto" if doc is None else doc.project.settings.camera_response
-        was, self._updating = self._updating, True
-        try:
-            i = self.response.findData(value)
-            if i >= 0:
-                self.response.setCurrentIndex(i)
-            else:
-                self.response.setEditText(Path(value).name if Path(value).suffix else value)
-        finally:
-            self._updating = was
-
-    def _response_typed(self) -> None:
-        text = self.response.currentText().strip()
-        i = self.response.findText(text)
-        self.set_response(self.response.itemData(i) if i >= 0 else text)
-
-    def choose_response_file(self) -> bool:
-        doc = self.document
-        if doc is None:
-            return False
-        path = ask_response_file(self, str(doc.project.root))
-        return bool(path) and self.set_response(doc.project.store_path(path))
-
-    def measure_response(self) -> bool:
-        """Measure the response from bracketed photos into the project's camera_response.csv, on a
-        thread (large photos take seconds to read); ``response_measured`` then sets it."""
-        doc = self.document
-        if doc is None:
-            return False
-        photos = ask_bracket_photos(self, str(doc.project.root))
-        if not photos:
-            return False
-        import threading
-
-        out = doc.project.root / "camera_response.csv"
-        self.response_photos.setEnabled(False)
-        self.context.status_message.emit(f"measuring the camera's response from {len(photos)} photos…")
-        threading.Thread(target=self._measure, args=(out, [Path(p) for p in photos]), name="response",
-                         daemon=True).start()
-        return True
-
-    def _measure(self, out: Path, photos: list[Path]) -> None:                  # the measuring thread
-        from panocomp.app.pipeline.response_measure import measure_response
-        from panocomp.engine.errors import InputError
-
-        try:
-            measure_response(out, photos)
-            result = (out, "")
-        except (InputError, OSError) as exc:
-            result = (None, str(exc))
-        try:
-            self.response_measured.emit(*result)
-        except RuntimeError:       # the panel went with its window
-            pass
-
-    def _measured(self, out, error: str) -> None:
-        self.response_photos.setEnabled(True)
-        doc = self.document
-        if error:
-            self.context.error.emit(error)
-        elif doc is not None:
-            self.set_response(doc.project.store_path(out))
-
-    def set_response(self, value: str) -> bool:
-        """The footage's camera response (a curve's name, or a response file's stored path)."""
-        doc = self.document
-        if self._updating or doc is None or not value or value == doc.project.settings.camera_response:
-            return False
-        from panocomp.app.pipeline.edits import change_settings
-
-        ok = self.context.attempt(lambda: change_settings(doc, "Camera response", camera_response=value))
-        if not ok:
-            self._show_response()           # back to what the project holds
-        return ok
+        self.camera.show_current()
 
     def _show_hdri(self) -> None:
         doc = self.document
