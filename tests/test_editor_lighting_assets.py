@@ -198,11 +198,13 @@ def test_lighting_panel_sets_the_camera_response(qtbot, context, tmp_path, monke
     qtbot.waitUntil(lambda: settings().camera_response == "camera_response.csv", timeout=10000)
     measured = parse_response("camera_response.csv", root=context.document.project.root)
     assert measured.table[128, 1] == pytest.approx((128 / 255) ** 2.2, rel=0.05) and panel.camera.response_photos.isEnabled()
+    assert panel.camera.measure_response()                                 # again: a new file, the old one kept
+    qtbot.waitUntil(lambda: settings().camera_response == "camera_response_2.csv", timeout=10000)
     monkeypatch.setattr(camera_response_controls, "ask_bracket_photos", lambda parent, start="": [str(shots[0])])
     with qtbot.waitSignal(context.error, timeout=10000) as said:
         panel.camera.measure_response()                                           # one photo: refused, said why
     assert "at least two images" in said.args[0]
-    for expected in ("camera.csv", "shoulder:6", "rec709", "auto"):
+    for expected in ("camera_response.csv", "camera.csv", "shoulder:6", "rec709", "auto"):
         context.undo_stack.undo()
         assert settings().camera_response == expected
     assert panel.camera.response.currentData() == "auto"

@@ -33,6 +33,16 @@ def ask_bracket_photos(parent: QWidget, start: str = "") -> list[str]:
                                         PHOTO_FILTER)[0]
 
 
+def _free_name(folder: Path) -> Path:
+    """``MEASURED_NAME`` in ``folder``, numbered past the ones there: a new measurement never
+    overwrites an earlier one, so undoing it gives back the earlier response as it was."""
+    stem, suffix = Path(MEASURED_NAME).stem, Path(MEASURED_NAME).suffix
+    path, k = folder / MEASURED_NAME, 2
+    while path.exists():
+        path, k = folder / f"{stem}_{k}{suffix}", k + 1
+    return path
+
+
 class CameraResponseControls(QWidget):
     """``response`` (the box, objectName "lighting_response"), ``response_file`` ("Measured…") and
     ``response_photos`` ("From photos…"); ``document()`` gives the open document (or None)."""
@@ -101,8 +111,9 @@ class CameraResponseControls(QWidget):
         return bool(path) and self.set_response(doc.project.store_path(path))
 
     def measure_response(self) -> bool:
-        """Measure the response from bracketed photos into the project's ``MEASURED_NAME``, on a
-        thread (large photos take seconds to read); ``measured`` then sets it."""
+        """Measure the response from bracketed photos into a new file in the project folder
+        (:func:`_free_name`), on a thread (large photos take seconds to read); ``measured`` then
+        sets it."""
         doc = self.document()
         if doc is None:
             return False
@@ -111,7 +122,7 @@ class CameraResponseControls(QWidget):
             return False
         self.response_photos.setEnabled(False)
         self.context.status_message.emit(f"measuring the camera's response from {len(photos)} photos…")
-        threading.Thread(target=self._measure, args=(doc.project.root / MEASURED_NAME, [Path(p) for p in photos]),
+        threading.Thread(target=self._measure, args=(_free_name(doc.project.root), [Path(p) for p in photos]),
                          name="response", daemon=True).start()
         return True
 
