@@ -171,13 +171,18 @@ def _closed_form(name: str, decode, encode) -> CameraResponse:
 SRGB = _closed_form("srgb", srgb_eotf, srgb_oetf)
 
 
+def auto_curve(transfer: str | None) -> str:
+    """The curve ``auto`` means for a video's transfer tag (FFmpeg's color_trc name)."""
+    return TRANSFER_TAGS.get(str(transfer or "").lower(), "srgb")
+
+
 def parse_response(spec: str | None, root: Path | None = None, transfer: str | None = None) -> CameraResponse:
     """The response a ``camera_response`` setting names (see the module's list); ``root`` is the
     project folder a file is relative to, ``transfer`` the video's color_trc tag (for ``auto``)."""
     spec = "auto" if spec is None else str(spec).strip()
     low = spec.lower()
     if low == "auto":
-        low = TRANSFER_TAGS.get(str(transfer or "").lower(), "srgb")
+        low = auto_curve(transfer)
     if low == "srgb":
         return SRGB
     if low == "rec709":
@@ -333,5 +338,5 @@ def write_response_file(path, response: CameraResponse) -> None:
     atomic_write_text(Path(path), "\n".join(lines) + "\n")
 
 
-__all__ = ["CameraResponse", "SRGB", "parse_response", "read_response_file", "calibrate_from_brackets",
+__all__ = ["CameraResponse", "SRGB", "auto_curve", "parse_response", "read_response_file", "calibrate_from_brackets",
            "write_response_file", "RESPONSE_FILES", "TRANSFER_TAGS"]

@@ -61,7 +61,8 @@ NADIR_TO_CENTRE = rotation_from_rotvec([-np.pi / 2, 0.0, 0.0])
 def probe_hdr(ldr: np.ndarray, method: str = "auto", response=None) -> tuple[np.ndarray, str]:
     """Linear HDR float32 of a probe's LDR uint8 RGB frame, and the name of what produced it
     (``auto`` is recorded as what it resolved to). A blank frame (all black, all white, one flat
-    colour) has no highlights to expand: it keeps its codes through the inverse sRGB curve."""
+    colour) has no highlights to expand: it keeps its codes through the inverse camera response
+    (``response``, engine.camera_response; None = sRGB)."""
     if method not in METHODS:
         raise InputError(f"unknown ITM method {method!r}; valid: {', '.join(METHODS)}")
     if method == "auto":

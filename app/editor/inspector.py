@@ -15,20 +15,13 @@ from PySide6.QtWidgets import (QCheckBox, QComboBox, QFormLayout, QGroupBox, QHB
 
 from panocomp.app.pipeline import edits
 from panocomp.engine.errors import PanocompError
+from panocomp.engine.scene import asset_path, channel_at, quat_from_yaw_pitch_roll, yaw_pitch_roll
 
 from .document_binding import DocumentBinding
 from .inspector_widgets import (ANIMATED_STYLE, KEYED_STYLE, ColourButton, FieldSpin, KeyButton, OverrideField,
                                 Vec3Row)
 from .scene_info import SceneInfo, info_of
 from .shot_loader import ShotLoader
-
-
-def _scene():
-    """engine.scene, imported on first use: it brings scipy (≈ 0.5 s of a launch)."""
-    from panocomp.engine import scene
-
-    return scene
-
 
 REST_POSE = "(rest pose)"
 _animation_names: dict[str, tuple[float, list[str] | str]] = {}   # asset path → (mtime, names | error)
@@ -282,11 +275,11 @@ class Inspector(QWidget):
 
     def _show_transform(self, obj) -> None:
         t = self.document.time
-        pos = _scene().channel_at(obj, "position", t)
-        rot = _scene().channel_at(obj, "rotation", t)
-        scale = _scene().channel_at(obj, "scale", t)
+        pos = channel_at(obj, "position", t)
+        rot = channel_at(obj, "rotation", t)
+        scale = channel_at(obj, "scale", t)
         self.position.show_values(self.info.to_user(pos))
-        self.rotation.show_values(np.degrees(_scene().yaw_pitch_roll(rot)))
+        self.rotation.show_values(np.degrees(yaw_pitch_roll(rot)))
         self.scale.show_values(self.info.to_user(scale))
         half = 0.5 / self.document.fps
         for c, row in zip(edits.CHANNELS, (self.position, self.rotation, self.scale)):
@@ -301,7 +294,7 @@ class Inspector(QWidget):
                                + ", ".join(map(str, frames[:12])) + (" …" if len(frames) > 12 else ""))
 
     def _show_animation(self, obj) -> None:
-        names = animation_names(_scene().asset_path(self.document.project, obj))
+        names = animation_names(asset_path(self.document.project, obj))
         self.clip.clear()
         self.clip.addItem(REST_POSE, None)
         if isinstance(names, str):
@@ -360,7 +353,7 @@ class Inspector(QWidget):
         obj = self.current()
         if obj is None:
             return
-        pos = _scene().channel_at(obj, "position", self.document.time).copy()
+        pos = channel_at(obj, "position", self.document.time).copy()
         pos[axis] = float(self.info.to_scene(value))
         self._transform("Move", merge_key, position=pos)
 
@@ -368,15 +361,15 @@ class Inspector(QWidget):
         obj = self.current()
         if obj is None:
             return
-        ypr = list(_scene().yaw_pitch_roll(_scene().channel_at(obj, "rotation", self.document.time)))
+        ypr = list(yaw_pitch_roll(channel_at(obj, "rotation", self.document.time)))
         ypr[axis] = float(np.radians(value))
-        self._transform("Rotate", merge_key, rotation=_scene().quat_from_yaw_pitch_roll(*ypr))
+        self._transform("Rotate", merge_key, rotation=quat_from_yaw_pitch_roll(*ypr))
 
     def _scale(self, axis: int, value: float, merge_key: str) -> None:
         obj = self.current()
         if obj is None:
             return
-        scale = _scene().channel_at(obj, "scale", self.document.time).copy()
+        scale = channel_at(obj, "scale", self.document.time).copy()
         new = float(self.info.to_scene(value))
         if self.uniform.isChecked():
             scale = scale * (new / scale[axis])

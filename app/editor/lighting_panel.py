@@ -1,6 +1,7 @@
 """The lighting panel: the shot's key lights (kind, direction, intensity, colour; add, remove, back to
 the estimated ones), the probe count, the footage's camera response, the user's own HDRI in place
-of the recovered HDR, and the ground plane (re-fitted from points picked in the viewport). Every change is an undoable settings edit through the context; what the light stage
+of the recovered HDR, and the ground plane (re-fitted from points picked in the viewport). Every
+change is an undoable settings edit through the context; what the light stage
 would have to rebuild is said in a banner with a Process button (``process_requested``). The
 viewport draws a handle per light (:meth:`LightingPanel.light_handles`) and drags it through
 :meth:`LightingPanel.set_light_direction`."""

@@ -16,14 +16,7 @@ import numpy as np
 
 from panocomp.app.pipeline import edits
 from panocomp.engine.geometry import matrix_to_quat, quat_canonical, quat_multiply, rotation_from_rotvec
-
-
-def _scene():
-    """engine.scene, imported on first use: it brings scipy (≈ 0.5 s of a launch)."""
-    from panocomp.engine import scene
-
-    return scene
-
+from panocomp.engine.scene import channel_at
 
 KINDS = {"move": "Move", "rotate": "Rotate", "scale": "Scale"}
 SNAP_MOVE_M = 0.1           # Ctrl: moves in steps of 10 cm (scene units without a scale)
@@ -100,9 +93,9 @@ class ModalTransform:
     def __post_init__(self):
         t = self.doc.time
         objs = [self.doc.object(i) for i in self.ids]
-        self.pos0 = {o.id: _scene().channel_at(o, "position", t) for o in objs}
-        self.rot0 = {o.id: _scene().channel_at(o, "rotation", t) for o in objs}
-        self.scale0 = {o.id: _scene().channel_at(o, "scale", t) for o in objs}
+        self.pos0 = {o.id: channel_at(o, "position", t) for o in objs}
+        self.rot0 = {o.id: channel_at(o, "rotation", t) for o in objs}
+        self.scale0 = {o.id: channel_at(o, "scale", t) for o in objs}
         self.pivot = np.mean([self.pos0[i] for i in self.ids], axis=0)
         self.text = self._describe(None)
 

@@ -62,7 +62,6 @@ def scene_info(project, entry=_LOOK_UP) -> SceneInfo:
         world = None if entry is None else world_of(entry)
     except (PanocompError, OSError, ValueError):
         world = None
-
     info = SceneInfo(world=world, units=units_text(world), ground_y=None if world is None else world.floor_y)
     if entry is not None:
         try:

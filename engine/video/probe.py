@@ -22,7 +22,7 @@ from typing import Iterator
 
 import numpy as np
 
-from ..camera_response import TRANSFER_TAGS
+from ..camera_response import auto_curve
 from ..errors import InputError
 from .spherical_metadata import read_spherical_metadata
 
@@ -448,8 +448,7 @@ def format_info(info: VideoInfo) -> str:
         f"frames:      {info.frame_count}",
         f"duration:    {info.duration_s:.3f} s ({hours:d}:{mins:02d}:{secs:06.3f})",
         f"codec:       {info.codec}, {info.pix_fmt}, {rate}",
-        f"transfer:    {info.transfer or 'untagged'} (camera_response auto: "
-        f"{TRANSFER_TAGS.get(info.transfer, 'srgb')})",
+        f"transfer:    {info.transfer or 'untagged'} (camera_response auto: {auto_curve(info.transfer)})",
         f"container:   {info.container}",
         f"audio:       {'yes' if info.has_audio else 'no'}",
         f"projection:  {info.projection.kind} — {info.projection.message}",
