@@ -119,3 +119,35 @@ def test_a_perspective_view_is_the_cpu_composite_over_the_resampled_footage(rend
     assert np.abs(out.astype(int) - composite_over(layers.objects, background, layers.plane_change)).max() <= 1
     empty = renderer.composite_perspective(scene(ball, probes, []), video, yaw, pitch, fov, 96, 64, TILT.T)
     assert np.abs(empty.astype(int) - background).max() <= 1
+
+
+@gl
+def test_the_shadow_lookups_run_only_where_a_shadow_can_fall(renderer, ball, probes):
+    """The plane's parts: the composite leaves the shadow lookups out of most of a view that
+    looks at an object, its occlusion of the sky and its shadow, and what comes back is what
+    evaluating everything everywhere gives."""
+    from panocomp.engine.render.regions import equirect_regions
+
+    sc = scene(ball, probes, [ahead(0.3, -0.5, 1.6)])
+    yaw, pitch, fov, w, h = 0.3, -0.5, 1.2, 160, 96
+    renderer.skips = False
+    try:
+        whole_view = renderer.perspective_layers(sc, yaw, pitch, fov, w, h)
+        whole_frame = renderer.equirect_layers(sc, W, H)
+    finally:
+        renderer.skips = True
+    view = renderer.perspective_layers(sc, yaw, pitch, fov, w, h)
+    kinds = {f.shadows: sum(g.pixels for g in renderer._focus if g.shadows == f.shadows) for f in renderer._focus}
+    assert kinds.get(False, 0) > 0 and 0 < kinds.get(True, 0) < 0.5 * w * h
+    frame = renderer.equirect_layers(sc, W, H)
+    prep = renderer._prepare(sc)
+    from panocomp.engine.render.local_scene import plane_patch
+
+    patch = plane_patch(sc.ground_y, prep.casters, list(sc.lights))
+    regions = equirect_regions(sc.rotation, sc.centre, prep.spheres, patch, W, H)
+    assert any(r.shadows for r in regions) and not all(r.shadows for r in regions)
+    assert [r.shadows for r in regions] == sorted(r.shadows for r in regions)    # shadowed last
+    for got, want in ((view, whole_view), (frame, whole_frame)):
+        assert np.any(want.plane_change < -0.05)                                 # a shadow is there
+        assert np.abs(got.plane_change - want.plane_change).max() < 1e-5
+        assert np.abs(got.objects - want.objects).max() < 1e-5

@@ -13,6 +13,8 @@ diagnostics, composited on the CPU by ``composite_over``).
 """
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from panocomp.engine.camera_response import SRGB, CameraResponse
@@ -49,8 +51,8 @@ class CompositePass:
         self._patch = False
         self._occluders = 0                 # this frame's occluders (0: no probe lights the plane)
         self.plane_on = False
-        self.lights = (0, False)            # this frame's key lights: (count, whether any has a shadow map)
-        self.sun_patch = False              # whether a sun lights only what its sunlit patch casts
+        # this frame's key lights (object_pass.light_defines): with their shadow maps, and without
+        self.lights = (frozenset({"N_LIGHTS 0"}), frozenset({"N_LIGHTS 0"}))
         self.objects = None                 # "FACES" | "FLAT" | None
         self.projection = "equirect"
 
@@ -147,7 +149,8 @@ class CompositePass:
         data = np.ascontiguousarray(frame[first_row:first_row + rows, :, :3], np.uint8)
         self._video.write(data, viewport=(0, 0, w, rows), alignment=1)
 
-    def _defines(self, layers: bool, resample: bool, objects: str | None, plane: bool) -> frozenset:
+    def _defines(self, layers: bool, resample: bool, objects: str | None, plane: bool,
+                 shadows: bool = True) -> frozenset:
         d = {"LAYERS"} if layers else ({"RESAMPLE"} if resample else set())
         if self.encode_lut is not None and not layers:
             d.add("ENCODE_LUT")
@@ -156,19 +159,16 @@ class CompositePass:
         if objects is not None:
             d.add(objects)
         if plane:
-            d |= {"PLANE", f"N_LIGHTS {self.lights[0]}"}
-            if not self.lights[1]:
-                d.add("NO_SHADOWS")
-            if self.sun_patch:
-                d.add("SUN_PATCH")
+            d |= {"PLANE"} | self.lights[0 if shadows else 1]
             if self._occluders:
                 d |= {"PLANE_SKY", f"N_OCCLUDERS {self._occluders}"}
         return frozenset(d)
 
     def _run(self, region: Region, layers: bool, resample: bool, objects: str | None, plane: bool,
              at: tuple[int, int] = (0, 0)):
-        """The pass over ``region`` into the target's viewport at ``at`` (its bottom-left corner)."""
-        prog, vao = self._program(self._defines(layers, resample, objects, plane))
+        """The pass over ``region`` into the target's viewport at ``at`` (its bottom-left corner);
+        without the shadow lookups where the region says no shadow falls."""
+        prog, vao = self._program(self._defines(layers, resample, objects, plane, region.shadows))
         if objects is not None:
             self._objects_tex.use(OBJECTS_UNIT)
         for name, value in self._state.items():
@@ -185,14 +185,19 @@ class CompositePass:
 
     def _passes(self, region: Region, layers: bool, resample: bool, focus: list[Region] | None):
         """The region in one pass; or, ``focus`` given (regions of the whole image ``region``): the
-        background alone everywhere and everything over the ``focus`` regions, where the objects
-        and the plane can show (the variant that composites costs several times the background's)."""
-        if focus is None or sum(f.pixels for f in focus) >= 0.8 * region.pixels:
+        background alone everywhere, everything but the shadows over the ``focus`` regions where
+        no shadow falls, where the objects and the plane can show, then everything over those where
+        one can (the variant that composites costs several times the background's, its shadow
+        lookups most of it). A kind of focus that covers most of the image is drawn over all of it."""
+        lit, shadowed = ([p for f in focus or () if f.shadows == s for p in f.parts()] for s in (False, True))
+        if focus is None or sum(p.pixels for p in shadowed) >= 0.8 * region.pixels:
             return self._run(region, layers, resample, self.objects, self.plane_on)
-        fbo = self._run(region, layers, resample, None, False)
-        for part in (p for f in focus for p in f.parts()):
-            fbo = self._run(part, layers, resample, self.objects, self.plane_on,
-                            (part.first, region.height - part.bottom))
+        if sum(p.pixels for p in lit) >= 0.8 * region.pixels:
+            fbo, lit = self._run(replace(region, shadows=False), layers, resample, self.objects, self.plane_on), []
+        else:
+            fbo = self._run(region, layers, resample, None, False)
+        for part in lit + shadowed:
+            fbo = self._run(part, layers, resample, self.objects, self.plane_on, (part.first, region.height - part.bottom))
         return fbo
 
     def composite(self, frame: np.ndarray, region: Region, to_camera: np.ndarray | None,

@@ -1,9 +1,11 @@
 """The local scene of differential rendering: the part of the ground plane the objects can change.
 
-The plane pass (``render_plane.frag``) draws one rectangle of the plane y = ``ground_y``: the
-casters' footprints, their shadows cast along each shadowing light onto the plane, and the reach of
-their occlusion of the sky. Outside it the objects change nothing, so nothing is drawn there; with
-no caster near enough (and no shadow reaching the plane) there is no plane pass at all.
+The composite pass evaluates the plane's change inside one rectangle of the plane y = ``ground_y``:
+the casters' footprints, their shadows cast along each shadowing light onto the plane, and the reach
+of their occlusion of the sky. Outside it the objects change nothing, so nothing is evaluated there;
+with no caster near enough (and no shadow reaching the plane) there is no plane at all. Inside it,
+the rectangle's parts say where each caster's shadow and each occluder's reach can be, so that a
+view evaluates the shadow lookups (most of the plane's cost) only where a shadow can fall.
 """
 from __future__ import annotations
 
@@ -35,17 +37,25 @@ class Caster:
         return np.append(0.5 * (self.lo + self.hi), float(np.prod(half)) ** (1.0 / 3.0))
 
 
+def rect_corners(rect, y: float) -> np.ndarray:
+    """The four corners (in order) of a rectangle (x0, z0, x1, z1) of the plane at height y."""
+    x0, z0, x1, z1 = rect
+    return np.array([[x0, y, z0], [x1, y, z0], [x1, y, z1], [x0, y, z1]], np.float64)
+
+
 @dataclass(frozen=True)
 class PlanePatch:
-    """The rectangle of the plane to draw (x0, z0, x1, z1), its height and the occluders near it."""
+    """The rectangle of the plane to draw (x0, z0, x1, z1), its height and the occluders near it;
+    ``parts``: (rectangle, whether a shadow can fall in it) for each caster's shadow from each
+    shadowing light and each occluder's reach, together holding every point the objects change."""
 
     rect: tuple[float, float, float, float]
     y: float
     occluders: np.ndarray          # (k, 4)
+    parts: tuple = ()
 
     def corners(self) -> np.ndarray:
-        x0, z0, x1, z1 = self.rect
-        return np.array([[x0, self.y, z0], [x1, self.y, z0], [x1, self.y, z1], [x0, self.y, z1]])
+        return rect_corners(self.rect, self.y)
 
 
 def _box_corners(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -80,7 +90,7 @@ def plane_patch(ground_y: float | None, casters: list[Caster], shadowing: list[L
     if ground_y is None or not casters:
         return None
     y = float(ground_y)
-    points, occluders = [], []
+    parts, occluders = [], []                         # (points on the plane, shadowed)
     for c in casters:
         occ = c.occluder
         if c.hi[1] <= y:
@@ -90,21 +100,24 @@ def plane_patch(ground_y: float | None, casters: list[Caster], shadowing: list[L
         if 0.0 < height < reach:
             occluders.append(occ)
             r = np.sqrt(reach * reach - height * height)
-            points += [[occ[0] - r, y, occ[2] - r], [occ[0] + r, y, occ[2] + r]]
+            parts.append(([[occ[0] - r, y, occ[2] - r], [occ[0] + r, y, occ[2] + r]], False))
         corners = _box_corners(c.lo, c.hi)
         for light in shadowing:
             ground = _shadow_points(corners, light, y, c.radius)
             if ground is not None:
-                points += list(ground)
-                points += [[c.lo[0], y, c.lo[2]], [c.hi[0], y, c.hi[2]]]
-    if not points:
+                parts.append((list(ground) + [[c.lo[0], y, c.lo[2]], [c.hi[0], y, c.hi[2]]], True))
+    if not parts:
         return None
-    pts = np.asarray(points, np.float64)
+    pts = np.concatenate([np.asarray(p, np.float64) for p, _ in parts])
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     pad = 0.05 * float(np.max(hi - lo)) + 1e-6         # room for the soft edges
+    boxes = []
+    for p, shadowed in parts:
+        plo, phi = np.min(p, axis=0), np.max(p, axis=0)
+        boxes.append(((plo[0] - pad, plo[2] - pad, phi[0] + pad, phi[2] + pad), shadowed))
     occluders.sort(key=lambda o: -o[3])
     return PlanePatch((lo[0] - pad, lo[2] - pad, hi[0] + pad, hi[2] + pad), y,
-                      np.asarray(occluders[:MAX_OCCLUDERS], np.float64).reshape(-1, 4))
+                      np.asarray(occluders[:MAX_OCCLUDERS], np.float64).reshape(-1, 4), tuple(boxes))
 
 
-__all__ = ["Caster", "PlanePatch", "plane_patch", "OCCLUSION_REACH", "MAX_OCCLUDERS"]
+__all__ = ["Caster", "PlanePatch", "plane_patch", "rect_corners", "OCCLUSION_REACH", "MAX_OCCLUDERS"]

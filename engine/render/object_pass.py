@@ -36,6 +36,15 @@ def material_defines(prim) -> frozenset:
     return frozenset(out)
 
 
+def light_defines(kinds: list[tuple[bool, bool, int]], sun_patch: bool = False) -> frozenset:
+    """The defines of a frame's key lights (render_lights.glsl): per light (a lamp, drawn with its
+    highlight, its shadow map: 0 none, 1 a tile, 2 a cube); ``sun_patch``: a sun lights only what
+    its sunlit patch casts."""
+    codes = [4 * bool(lamp) + 8 * bool(specular) + int(shadow) for lamp, specular, shadow in kinds]
+    out = {f"N_LIGHTS {len(codes)}"} | {f"LIGHT_KIND_{i} {c}" for i, c in enumerate(codes)}
+    return frozenset(out | ({"SUN_PATCH"} if sun_patch else set()))
+
+
 class ObjectPass:
     """The shader variants, the default textures and the frame's light features."""
 
@@ -52,18 +61,16 @@ class ObjectPass:
         self.black_env = ctx.texture((1, 1), 3, np.zeros(3, np.float32).tobytes(), dtype="f4")
         self.no_joints = ctx.texture((4, 1), 4, np.zeros(16, np.float32).tobytes(), dtype="f4")
         self.no_joints.filter = (moderngl.NEAREST, moderngl.NEAREST)
-        self.set_lights(0, False)
+        self.set_lights(frozenset({"N_LIGHTS 0"}))
 
     @property
     def base_program(self):
         """A variant to make the primitives' first vertex arrays for (every variant takes the same inputs)."""
         return self.pbr.get(self.frame_defines)
 
-    def set_lights(self, count: int, shadows: bool, sun_patch: bool = False) -> None:
-        """The frame's number of key lights, whether any has a shadow map and whether a sun lights
-        only what its sunlit patch casts (compiled in)."""
-        self.frame_defines = frozenset({f"N_LIGHTS {int(count)}"} | (set() if shadows else {"NO_SHADOWS"})
-                                       | ({"SUN_PATCH"} if sun_patch else set()))
+    def set_lights(self, defines: frozenset) -> None:
+        """The frame's key lights as compiled in (:func:`light_defines`)."""
+        self.frame_defines = frozenset(defines)
 
     def _defines(self, d: Draw) -> frozenset:
         out = set(self.frame_defines | material_defines(d.prim))

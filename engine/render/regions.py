@@ -12,9 +12,11 @@ front of a face projects inside its corners' hull.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
+
+from .local_scene import rect_corners
 
 MARGIN_PX = 2.0           # beyond the bounds: bilinear lookups and anti-aliased edges stay inside
 
@@ -22,7 +24,8 @@ MARGIN_PX = 2.0           # beyond the bounds: bilinear lookups and anti-aliased
 @dataclass(frozen=True)
 class Region:
     """Rows ``top`` ≤ r < ``bottom`` and columns (``first`` + i) mod ``width``, i < ``count``, of a
-    ``width`` × ``height`` image."""
+    ``width`` × ``height`` image; ``shadows``: whether a shadow can fall in it (else the composite
+    pass leaves the shadow lookups out there)."""
 
     top: int
     bottom: int
@@ -30,6 +33,7 @@ class Region:
     count: int
     width: int
     height: int
+    shadows: bool = True
 
     @property
     def rows(self) -> int:
@@ -42,9 +46,9 @@ class Region:
     def parts(self) -> list["Region"]:
         """The region as one or two regions that do not cross the seam (the last column's edge)."""
         head = min(self.count, self.width - self.first)
-        out = [Region(self.top, self.bottom, self.first, head, self.width, self.height)]
+        out = [Region(self.top, self.bottom, self.first, head, self.width, self.height, self.shadows)]
         if head < self.count:
-            out.append(Region(self.top, self.bottom, 0, self.count - head, self.width, self.height))
+            out.append(Region(self.top, self.bottom, 0, self.count - head, self.width, self.height, self.shadows))
         return out
 
     def paste(self, out: np.ndarray, block: np.ndarray) -> None:
@@ -127,17 +131,24 @@ class Cover:
             self.longitudes(0.0, math.pi)
 
     def region(self) -> Region | None:
-        """The smallest region holding everything added (one arc of columns), None: nothing."""
+        """The smallest region holding everything added (one arc of columns), None: nothing; its
+        first column and its rows counted from the bottom start even, so that a region drawn on
+        its own pairs its pixels into the same 2 × 2 quads (the same derivatives: the shadow
+        filter's footprint) as the whole image."""
         if self.top >= self.bottom or not self.columns.any():
             return None
+        top = self.top - self.top % 2
+        bottom = min(self.height, self.bottom + (self.height - self.bottom) % 2)
         if self.columns.all():
-            return Region(self.top, self.bottom, 0, self.width, self.width, self.height)
+            return Region(top, bottom, 0, self.width, self.width, self.height)
         idx = np.flatnonzero(self.columns)
         gaps = np.diff(np.append(idx, idx[0] + self.width))
         k = int(np.argmax(gaps))                  # the columns after idx[k] up to the next are empty
         first = int(idx[(k + 1) % len(idx)])
-        count = int((idx[k] - first) % self.width) + 1
-        return Region(self.top, self.bottom, first, count, self.width, self.height)
+        count = int((idx[k] - first) % self.width) + 1 + first % 2
+        if count >= self.width:
+            return Region(top, bottom, 0, self.width, self.width, self.height)
+        return Region(top, bottom, first - first % 2, count, self.width, self.height)
 
 
 def _latitude(p: np.ndarray) -> float:
@@ -161,50 +172,52 @@ def _closest_xz(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def merged(a: Region, b: Region) -> Region:
-    """The smallest region holding two regions of one image."""
+    """The smallest region holding two regions of one image (shadowed if either is)."""
     cover = Cover(a.width, a.height, 0.0)
     for r in (a, b):
         cover.top, cover.bottom = min(cover.top, r.top), max(cover.bottom, r.bottom)
         cover.columns[(r.first + np.arange(r.count)) % r.width] = True
-    return cover.region()
+    return replace(cover.region(), shadows=a.shadows or b.shadows)
 
 
 def equirect_regions(rotation: np.ndarray, eye: np.ndarray, spheres, patch, width: int,
                      height: int) -> list[Region]:
     """The regions of an equirect frame (output-to-world ``rotation``, seen from ``eye``) that
     bounding spheres (world centre, radius) and a plane patch (``local_scene.PlanePatch`` or None)
-    can reach: one per sphere and one for the patch, merged wherever one region holding two costs
-    no more than both (an object in the sky and its shadow on the floor stay two bands)."""
+    can reach: one per sphere and one per part of the patch (flagged where a shadow can fall),
+    merged wherever one region holding two of a kind costs no more than both (an object in the sky
+    and its shadow on the floor stay two bands). Shadowed regions come last: where regions overlap,
+    the last one composited holds everything."""
     rot = np.asarray(rotation, np.float64).reshape(3, 3)
     eye = np.asarray(eye, np.float64).reshape(3)
     covers = []
     for c, r in spheres:
-        covers.append(Cover(width, height))
-        covers[-1].sphere((np.asarray(c, np.float64) - eye) @ rot, float(r))
-    if patch is not None:
-        x0, z0, x1, z1 = patch.rect
+        covers.append((Cover(width, height), False))
+        covers[-1][0].sphere((np.asarray(c, np.float64) - eye) @ rot, float(r))
+    for rect, shadowed in (() if patch is None else patch.parts or ((patch.rect, True),)):
+        x0, z0, x1, z1 = rect
         poles = []
         for up in (rot[:, 1], -rot[:, 1]):          # the output's zenith and nadir rays
             t = (patch.y - eye[1]) / up[1] if abs(up[1]) > 1e-12 else -1.0
             hit = eye + t * up
             poles.append(bool(t > 0 and x0 <= hit[0] <= x1 and z0 <= hit[2] <= z1))
-        covers.append(Cover(width, height))
-        covers[-1].polygon((patch.corners() - eye) @ rot, (poles[0], poles[1]))
-    regions = [r for r in (c.region() for c in covers) if r is not None]
+        covers.append((Cover(width, height), shadowed))
+        covers[-1][0].polygon((rect_corners(rect, patch.y) - eye) @ rot, (poles[0], poles[1]))
+    regions = [replace(r, shadows=s) for r, s in ((c.region(), s) for c, s in covers) if r is not None]
     joined = True
     while joined and len(regions) > 1:
         joined = False
         for i in range(len(regions)):
             for j in range(i + 1, len(regions)):
                 m = merged(regions[i], regions[j])
-                if m.pixels <= regions[i].pixels + regions[j].pixels:
+                if regions[i].shadows == regions[j].shadows and m.pixels <= regions[i].pixels + regions[j].pixels:
                     regions[i] = m
                     del regions[j]
                     joined = True
                     break
             if joined:
                 break
-    return regions
+    return sorted(regions, key=lambda r: r.shadows)
 
 
 def box_scissor(corners_eye: np.ndarray, tan_x: float, tan_y: float, width: int,
@@ -224,6 +237,26 @@ def box_scissor(corners_eye: np.ndarray, tan_x: float, tan_y: float, width: int,
     return x0, y0, x1 - x0, y1 - y0
 
 
+def merge_rects(rects) -> list[tuple[int, int, int, int]]:
+    """The rectangles (x, y, w, h), any two joined into their bounding one wherever it holds no more
+    pixels than both (overlapping or adjacent ones): fewer passes at no extra cost."""
+    out = [r for r in rects if r is not None and r[2] > 0 and r[3] > 0]
+    joined = True
+    while joined and len(out) > 1:
+        joined = False
+        for i in range(len(out)):
+            for j in range(i + 1, len(out)):
+                u = union_rect([out[i], out[j]])
+                if u[2] * u[3] <= out[i][2] * out[i][3] + out[j][2] * out[j][3]:
+                    out[i] = u
+                    del out[j]
+                    joined = True
+                    break
+            if joined:
+                break
+    return out
+
+
 def union_rect(rects) -> tuple[int, int, int, int] | None:
     """The bounding (x, y, w, h) of the given rectangles (None entries skipped)."""
     rects = [r for r in rects if r is not None]
@@ -236,4 +269,5 @@ def union_rect(rects) -> tuple[int, int, int, int] | None:
     return x0, y0, x1 - x0, y1 - y0
 
 
-__all__ = ["Region", "Cover", "full_region", "merged", "equirect_regions", "box_scissor", "union_rect", "MARGIN_PX"]
+__all__ = ["Region", "Cover", "full_region", "merged", "equirect_regions", "box_scissor", "merge_rects", "union_rect",
+           "MARGIN_PX"]

@@ -26,9 +26,9 @@ from .composite_pass import CompositePass
 from .frame_scene import DirectionalLight, FrameScene, ObjectStyle, Probe
 from .gl_program import gl_matrix as _mat
 from .gpu_asset import AssetHandle, primitive_draws, upload_asset
-from .local_scene import Caster, PlanePatch, plane_patch
-from .object_pass import UNITS, Draw, ObjectPass
-from .regions import Region, box_scissor, equirect_regions, full_region, union_rect
+from .local_scene import Caster, PlanePatch, plane_patch, rect_corners
+from .object_pass import UNITS, Draw, ObjectPass, light_defines
+from .regions import Region, box_scissor, equirect_regions, full_region, merge_rects, union_rect
 from .shadows import ShadowAtlas
 from .targets import RenderTargets
 from .views import (CUBE_FACES, FACE_GUARD_PX, depth_range, face_size_for, polygon_window, projection_matrix,
@@ -257,15 +257,16 @@ class Renderer:
                             ("patch_floor_y", floor_y.tobytes()), ("patch_soft", soft.tobytes())):
             self.object_pass.pbr.set(name, value)
             self.compose.set(name, value)
-        for name, value in (("n_lights", len(lights)), ("light_where", where.tobytes()),
-                            ("light_power", power.tobytes()), ("light_specular", spec.tobytes()),
-                            ("shadow_on", on.tobytes()), ("shadow_matrix", _mat(mats)), ("shadow_tile", tiles.tobytes()),
+        for name, value in (("light_where", where.tobytes()),
+                            ("light_power", power.tobytes()),
+                            ("shadow_matrix", _mat(mats)), ("shadow_tile", tiles.tobytes()),
                             ("shadow_span", spans.tobytes()), ("shadow_texel", texels.tobytes())):
             self.object_pass.pbr.set(name, value)
             self.compose.set(name, value)
-        self.compose.lights = (len(lights), bool(on.any()))
-        self.compose.sun_patch = bool(counts.any())
-        self.object_pass.set_lights(len(lights), bool(on.any()), bool(counts.any()))
+        kinds = [(float(w[3]) > 0.5, bool(s), int(o)) for w, s, o in zip(where, spec, on[:len(lights)])]
+        defines = light_defines(kinds, bool(counts.any()))
+        self.object_pass.set_lights(defines)
+        self.compose.lights = (defines, light_defines([(lamp, s, 0) for lamp, s, _ in kinds], bool(counts.any())))
         self.object_pass.pbr.set("cam_pos", tuple(float(v) for v in np.asarray(scene.centre, np.float64).reshape(3)))
         self.lut.use(UNITS["brdf_lut"])
         (self._atlas.texture if self._atlas is not None else self.no_shadow).use(UNITS["shadow_atlas"])
@@ -374,14 +375,20 @@ class Renderer:
         finally:
             for t in prep.temps:
                 t.release()
-        window = None
-        if patch is not None:
-            window = (0, 0, width, height) if not self.skips else polygon_window(
-                (patch.corners() - centre) @ rot, tan_x, tan_x * height / width, width, height)
-        seen = window is not None
-        drawn = None if got is None else (int(got[0]), int(got[1]), int(got[2] - got[0]) + 1, int(got[3] - got[1]) + 1)
-        x, y, w, h = union_rect([window, drawn]) or (0, 0, 0, 0)
-        self._focus = [Region(height - y - h, height - y, x, w, width, height)] if w else []
+        windows = []                        # (x, y, w, h) the plane's parts reach, whether shadowed
+        if patch is not None and self.skips:
+            for rect, shadowed in patch.parts:
+                win = polygon_window((rect_corners(rect, patch.y) - centre) @ rot, tan_x, tan_x * height / width,
+                                     width, height)
+                windows += [(win, shadowed)] if win is not None else []
+        elif patch is not None:
+            windows.append(((0, 0, width, height), True))
+        seen = bool(windows)
+        if got is not None:
+            windows.append(((int(got[0]), int(got[1]), int(got[2] - got[0]) + 1, int(got[3] - got[1]) + 1), False))
+        self._focus = [Region(height - y - h, height - y, x, w, width, height, shadowed)
+                       for shadowed in (False, True)
+                       for x, y, w, h in merge_rects([r for r, s in windows if s == shadowed])]
         self.compose.enable_plane(seen)
         if got is not None:
             self.compose.set_objects(self._resolve(target, "view", samples, [got]), [got], flat=True)

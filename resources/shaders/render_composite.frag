@@ -5,7 +5,7 @@
 // (premultiplied linear RGBA) and Δ. Output pixels and bearings follow engine.geometry: equirect
 // λ = 2π(u + ½)/W − π, φ = π/2 − π(v + ½)/H; PERSPECTIVE through view_rotation(yaw, pitch).
 // What a frame does not need is compiled out (defines PERSPECTIVE, FACES or FLAT, PLANE, RESAMPLE,
-// LAYERS; the plane's N_LIGHTS, N_OCCLUDERS, PLANE_SKY, NO_SHADOWS): a CPU rasteriser runs both sides
+// LAYERS; the plane's N_LIGHTS and LIGHT_KIND_i, N_OCCLUDERS, PLANE_SKY): a CPU rasteriser runs both sides
 // of a branch and a loop's body at least once, so an unused path costs as much as a used one.
 // render_brdf, render_ibl, render_lights, render_shadow and render_plane are prepended.
 uniform ivec2 out_size;        // the whole output image

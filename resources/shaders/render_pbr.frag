@@ -1,7 +1,7 @@
 // glTF metallic-roughness shading in linear light (render_brdf, render_material, render_ibl,
 // render_lights, render_shadow and render_punctual are prepended). Output: premultiplied linear RGBA, alpha = coverage.
 // Compiled per material and frame (object_pass.py): USE_TEX_BASE, USE_TEX_MR, USE_NORMAL_MAP, USE_TEX_OCCLUSION,
-// USE_TEX_EMISSIVE, ALPHA_MASK or ALPHA_BLEND (else opaque), PROBE, PROBE_B, N_LIGHTS, NO_SHADOWS.
+// USE_TEX_EMISSIVE, ALPHA_MASK or ALPHA_BLEND (else opaque), PROBE, PROBE_B, N_LIGHTS and LIGHT_KIND_i.
 in vec3 v_world;
 in vec3 v_normal;
 in vec4 v_tangent;

@@ -23,8 +23,18 @@ vec3 sh_radiance(vec3 d) {
          + c2 * d.x * d.z * sh9[7] + c4 * (d.x * d.x - d.y * d.y) * sh9[8];
 }
 
+// Light i (of kind ``kind``, a literal: render_lights' FOR_EACH_LIGHT) adds its irradiance to both,
+// and what its shadow takes to the change.
+void light_on_plane(int i, int kind, vec3 p, float footprint, inout vec3 without, inout vec3 change) {
+    vec3 e;
+    vec3 l = light_towards(i, kind, p, e);
+    float up = max(l.y, 0.0);
+    without += e * up;
+    change += (shadow_visibility(i, kind, p, vec3(0.0, 1.0, 0.0), footprint) - 1.0) * e * up;
+}
+
 // footprint: the pixel's size on the plane (world), which the shadow filter is no finer than. Compiled
-// for the frame's N_OCCLUDERS and N_LIGHTS (constants: a CPU rasteriser runs a loop's body at least
+// for the frame's N_OCCLUDERS and lights (constants: a CPU rasteriser runs a loop's body at least
 // once whatever its uniform bound) and PLANE_SKY (a probe lights the plane).
 vec3 plane_change(vec3 v_world, float footprint) {
     const vec3 n = vec3(0.0, 1.0, 0.0);
@@ -44,13 +54,9 @@ vec3 plane_change(vec3 v_world, float footprint) {
     }
     change -= min(hidden, without);
 #endif
-    for (int i = 0; i < N_LIGHTS; ++i) {
-        vec3 e;
-        vec3 l = light_towards(i, v_world, e);
-        if (l.y <= 0.0) continue;
-        without += e * l.y;
-        change += (shadow_visibility(i, v_world, n, footprint) - 1.0) * e * l.y;
-    }
+#define CALL(i, kind) light_on_plane(i, kind, v_world, footprint, without, change);
+    FOR_EACH_LIGHT
+#undef CALL
     return max(change / max(without, vec3(1e-8)), vec3(-1.0));
 }
 #endif

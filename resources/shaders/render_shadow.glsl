@@ -4,7 +4,6 @@
 // filtered with a Poisson disc of hardware 2×2 PCF taps whose radius is at least the receiver's
 // own pixel footprint (soft edges that do not alias, the same pattern every frame: no shimmer).
 uniform sampler2DShadow shadow_atlas;
-uniform int shadow_on[MAX_LIGHTS];           // 0 none, 1 one tile, 2 a cube
 uniform mat4 shadow_matrix[MAX_LIGHTS * 6];  // world → the light's (face's) clip space, six per light
 uniform vec4 shadow_tile[MAX_LIGHTS * 6];    // atlas offset (xy) and scale (zw) of each tile
 uniform float shadow_span[MAX_LIGHTS];       // world size of a tile's width (a lamp's: at unit distance)
@@ -17,19 +16,16 @@ const vec2 POISSON[SHADOW_TAPS] = vec2[](
     vec2(0.507, 0.064), vec2(0.896, 0.412), vec2(-0.322, -0.933), vec2(-0.792, -0.598));
 
 // 1 where light i reaches p (normal n), 0 in its shadow; footprint: the receiver's pixel size (world).
-// NO_SHADOWS (no light has a map this frame) compiles the lookups out.
-float shadow_visibility(int i, vec3 p, vec3 n, float footprint) {
-#ifdef NO_SHADOWS
-    return 1.0;
-#else
-    if (shadow_on[i] == 0) return 1.0;
+// kind: light i's (render_lights), a literal, so only its own path is compiled.
+float shadow_visibility(int i, int kind, vec3 p, vec3 n, float footprint) {
+    if (LIGHT_SHADOW(kind) == 0) return 1.0;
     float span = shadow_span[i];
     float texel = shadow_texel[i];
     int s = 6 * i;
-    if (light_where[i].w > 0.5) {
+    if (LIGHT_IS_LAMP(kind)) {
         vec3 d = p - light_where[i].xyz;
         span *= length(d);
-        if (shadow_on[i] == 2) {                                     // the cube face d points into
+        if (LIGHT_SHADOW(kind) == 2) {                                     // the cube face d points into
             vec3 a = abs(d);
             s += (a.x >= a.y && a.x >= a.z) ? (d.x > 0.0 ? 0 : 1) : (a.y >= a.z ? (d.y > 0.0 ? 2 : 3)
                                                                                : (d.z > 0.0 ? 4 : 5));
@@ -43,11 +39,11 @@ float shadow_visibility(int i, vec3 p, vec3 n, float footprint) {
         return 1.0;                                                  // outside the casters' frustum
     float ref = min(local.z, 1.0);                                   // beyond the far plane: behind every caster
     float radius = max(1.5 * texel, 0.5 * footprint / span);
+    vec4 tile = shadow_tile[s];
     float lit = 0.0;
     for (int k = 0; k < SHADOW_TAPS; ++k) {
         vec2 st = clamp(local.xy + radius * POISSON[k], vec2(0.5 * texel), vec2(1.0 - 0.5 * texel));
-        lit += texture(shadow_atlas, vec3(shadow_tile[s].xy + shadow_tile[s].zw * st, ref));
+        lit += texture(shadow_atlas, vec3(tile.xy + tile.zw * st, ref));
     }
     return lit / float(SHADOW_TAPS);
-#endif
 }
