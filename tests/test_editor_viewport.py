@@ -111,6 +111,7 @@ def open_viewport(tmp_path, qtbot):
         qtbot.waitUntil(lambda: vp._video[1] is not None and not vp._video[2], timeout=10000)
         # the results are read off the UI thread (ShotLoader), then uploaded at a paint
         qtbot.waitUntil(lambda: not vp.loader.busy and vp.loader.bundle is not None, timeout=20000)
+        qtbot.waitUntil(lambda: vp.scene.world is not None, timeout=10000)    # … at a paint
         return vp
 
     yield open_
@@ -146,7 +147,8 @@ def screenshot(vp, tmp_path: Path, name: str) -> Path:
     """The viewport as the user sees it (toolbar and message too), in tmp_path and in
     $PANOCOMP_SCREENSHOTS when set."""
     path = tmp_path / f"{name}.png"
-    image = vp.grab()
+    QApplication.processEvents()
+    image = vp.screen().grabWindow(vp.winId())       # as on screen: the GL surface is a native window
     assert image.save(str(path))
     if os.environ.get("PANOCOMP_SCREENSHOTS"):
         out = Path(os.environ["PANOCOMP_SCREENSHOTS"])
@@ -242,10 +244,11 @@ def test_a_dropped_model_lands_on_the_ground_under_the_cursor_and_a_click_select
     mime = QMimeData()
     mime.setUrls([QUrl.fromLocalFile(str(model)), QUrl.fromLocalFile(str(tmp_path / "notes.txt"))])
     x, y = 300.0, 180.0
+    # as the window system delivers them: to the GL surface (a native window), which hands them on
     enter = QDragEnterEvent(QPointF(x, y), Qt.CopyAction, mime, Qt.LeftButton, Qt.NoModifier)
-    QApplication.sendEvent(vp, enter)
+    QApplication.sendEvent(vp.surface, enter)
     assert enter.isAccepted()
-    QApplication.sendEvent(vp, QDropEvent(QPointF(x, y), Qt.CopyAction, mime, Qt.LeftButton, Qt.NoModifier))
+    QApplication.sendEvent(vp.surface, QDropEvent(QPointF(x, y), Qt.CopyAction, mime, Qt.LeftButton, Qt.NoModifier))
     doc = vp.document
     assert len(doc.objects) == 1 and not vp.errors
     obj = doc.objects[0]
@@ -260,8 +263,8 @@ def test_a_dropped_model_lands_on_the_ground_under_the_cursor_and_a_click_select
 
     doc.select([])
     u, v = pixel_of(vp, pos + [0.0, 0.15, 0.0], frame)
-    qtbot.mouseClick(vp, Qt.LeftButton, pos=QPoint(int(u), int(v)))
-    assert doc.selection == (obj.id,)
+    qtbot.mouseClick(vp.surface, Qt.LeftButton, pos=QPoint(int(u), int(v)))
+    assert doc.selection == (obj.id,) and vp.hasFocus()            # keys go to the viewport now
     screenshot(vp, tmp_path, "viewport_dropped")
     qtbot.mouseClick(vp, Qt.LeftButton, pos=QPoint(10, SIZE[1] - 10))      # bare floor: nothing there
     assert doc.selection == ()

@@ -15,7 +15,7 @@ APPLICATION = "panocomp editor"
 
 
 def configure_surface_format() -> None:
-    """OpenGL 3.3 core with depth and stencil for every QOpenGLWidget (call before QApplication)."""
+    """OpenGL 3.3 core with depth and stencil for every GL surface (call before QApplication)."""
     fmt = QSurfaceFormat()
     fmt.setVersion(3, 3)
     fmt.setProfile(QSurfaceFormat.CoreProfile)

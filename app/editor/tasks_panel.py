@@ -164,9 +164,9 @@ class JobRow(QFrame):
             fraction = min((self._outer[0] + inner) / self._outer[1], 1.0)
         else:
             fraction = inner
-        # QProgressBar.setValue repaints at once, and in a window holding a QOpenGLWidget that
-        # recomposes the whole window per progress event (47 ms each here, bench/results/editor.md):
-        # with updates off around it, the repaint joins the next queued one
+        # QProgressBar.setValue repaints at once, once per progress event (in a window composed with
+        # OpenGL, as one holding a QOpenGLWidget is, 47 ms each: bench/results/editor.md): with
+        # updates off around it, the repaint joins the next queued one
         self.bar.setUpdatesEnabled(False)
         self.bar.setValue(int(round(1000 * fraction)))
         self.bar.setUpdatesEnabled(True)

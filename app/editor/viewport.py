@@ -15,10 +15,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from PySide6.QtCore import QPointF, Qt, QTimer, Signal
+from PySide6.QtCore import QObject, QPointF, Qt, QTimer, Signal
 from PySide6.QtGui import QAction, QActionGroup
-from PySide6.QtOpenGLWidgets import QOpenGLWidget
-from PySide6.QtWidgets import QHBoxLayout, QLabel, QMenu, QToolButton, QWidget
+from PySide6.QtWidgets import QHBoxLayout, QLabel, QMenu, QToolButton, QVBoxLayout, QWidget
 
 from panocomp.engine.geometry import view_rotation
 
@@ -29,6 +28,7 @@ from .overlays import OVERLAY_LABELS, OVERLAY_TIPS, OVERLAYS, draw_overlays
 from .view_camera import ViewCamera
 from .viewport_input import ViewportInput, model_paths
 from .viewport_scene import ViewportScene
+from .viewport_surface import ViewportSurface
 
 BACKGROUND = (0.11, 0.11, 0.125, 1.0)
 OUTLINE_COLOUR = (1.0, 0.6, 0.15, 1.0)
@@ -67,9 +67,12 @@ def _qt_gl_context():
     return ctx
 
 
-class Viewport(ViewportInput, QOpenGLWidget):
-    """``Viewport(context)``. Signals: ``view_changed`` (turned, zoomed, flat toggled),
-    ``frame_presented(frame)`` (a new frame's image is on screen: for measuring),
+class Viewport(ViewportInput, QWidget):
+    """``Viewport(context)``: a widget whose GL surface is a native child window
+    (``viewport_surface``), with QOpenGLWidget's calls (``update``, ``makeCurrent``,
+    ``grabFramebuffer`` …) on it. Signals: ``view_changed`` (turned, zoomed, flat toggled),
+    ``frame_presented(frame)`` (a new frame's image is drawn: for measuring), ``frameSwapped``
+    (it is on screen),
     ``transform_started(kind)`` / ``transform_finished(confirmed)``, ``message_changed(text)``,
     ``points_picked(rows)``. Actions (checkable, for a View menu): ``view_actions()`` —
     ``action_flat``, ``action_level``, ``gizmo_actions[mode]``, ``overlay_actions[name]``.
@@ -80,6 +83,7 @@ class Viewport(ViewportInput, QOpenGLWidget):
 
     view_changed = Signal()
     frame_presented = Signal(int)
+    frameSwapped = Signal()
     transform_started = Signal(str)
     transform_finished = Signal(bool)
     message_changed = Signal(str)
@@ -92,7 +96,15 @@ class Viewport(ViewportInput, QOpenGLWidget):
         self.setMouseTracking(True)
         self.setAcceptDrops(True)
         self.setMinimumSize(320, 180)
-        self.editor = context                 # not ``context``: QOpenGLWidget.context() is Qt's GL context
+        self.surface = ViewportSurface(self)
+        self.surface.frameSwapped.connect(self.frameSwapped)
+        QObject.setParent(self.surface, self)     # owned by C++: the container deletes it, Python must not
+        self.container = QWidget.createWindowContainer(self.surface, self)
+        self.container.setFocusPolicy(Qt.NoFocus)     # keys reach this widget (the surface forwards its own)
+        fill = QVBoxLayout(self)
+        fill.setContentsMargins(0, 0, 0, 0)
+        fill.addWidget(self.container)
+        self.editor = context                 # not ``context``: context() is Qt's GL context
         self.camera = ViewCamera()
         self.scene = ViewportScene()
         self.shown_overlays: set[str] = {"grid"}
@@ -176,7 +188,7 @@ class Viewport(ViewportInput, QOpenGLWidget):
         self.overlay_button.setFocusPolicy(Qt.NoFocus)
         row.addWidget(self.overlay_button)
         self.toolbar.setStyleSheet(
-            "#viewport_toolbar { background: rgba(20, 20, 24, 170); border-radius: 6px; }"
+            "#viewport_toolbar { background: rgb(20, 20, 24); }"
             "QToolButton { color: #ddd; background: transparent; border: 1px solid transparent;"
             " border-radius: 4px; padding: 1px 5px; font-size: 11px; }"
             "QToolButton:hover { border-color: #777; }"
@@ -186,9 +198,11 @@ class Viewport(ViewportInput, QOpenGLWidget):
         self.toolbar.move(8, 8)
         self.message = QLabel(self, objectName="viewport_message")
         self.message.setWordWrap(True)
-        self.message.setStyleSheet("background: rgba(20, 20, 24, 190); color: #eee; padding: 6px 10px;"
-                                   " border-radius: 6px;")
+        self.message.setStyleSheet("background: rgb(20, 20, 24); color: #eee; padding: 6px 10px;")
         self.message.hide()
+        for w in (self.toolbar, self.message):        # native too, or the surface would cover them
+            w.setAttribute(Qt.WA_NativeWindow)
+            w.raise_()
 
     def view_actions(self) -> list[QAction]:
         """Every action of the viewport's toolbar (a View menu can hold them)."""
@@ -214,6 +228,28 @@ class Viewport(ViewportInput, QOpenGLWidget):
     def resizeEvent(self, event) -> None:
         super().resizeEvent(event)
         self._place_message()
+
+    # -- the surface's GL, as QOpenGLWidget offers it ----------------------------------------------
+    def update(self) -> None:
+        self.surface.update()
+
+    def context(self):
+        return self.surface.context()
+
+    def makeCurrent(self) -> None:
+        self.surface.makeCurrent()
+
+    def doneCurrent(self) -> None:
+        self.surface.doneCurrent()
+
+    def defaultFramebufferObject(self) -> int:
+        return self.surface.defaultFramebufferObject()
+
+    def grabFramebuffer(self):
+        """What the surface shows, drawn afresh (after a swap its back buffer is undefined)."""
+        self.makeCurrent()
+        self.paintGL()
+        return self.surface.grabFramebuffer()
 
     # -- view settings --------------------------------------------------------------------------
     def set_flat(self, flat: bool) -> None:
@@ -313,9 +349,9 @@ class Viewport(ViewportInput, QOpenGLWidget):
             self.ctx, self.gl_error = None, f"OpenGL 3.3 is not available for the viewport ({exc})"
             return
         self.scene.rebuild()
-        self.context().aboutToBeDestroyed.connect(self._release_gl)
 
-    def _release_gl(self) -> None:
+    def release_gl(self) -> None:
+        """Free the GL objects (the surface calls it before it goes: its context is still there)."""
         if self.ctx is None:
             return
         self.makeCurrent()
