@@ -184,11 +184,11 @@ class CompositePass:
         return fbo
 
     def _passes(self, region: Region, layers: bool, resample: bool, focus: list[Region] | None):
-        """The region in one pass; or, ``focus`` given (regions of the whole image ``region``): the
-        background alone everywhere, everything but the shadows over the ``focus`` regions where
-        no shadow falls, where the objects and the plane can show, then everything over those where
-        one can (the variant that composites costs several times the background's, its shadow
-        lookups most of it). A kind of focus that covers most of the image is drawn over all of it."""
+        """The region in one pass; or, ``focus`` given (regions of the whole image ``region``, where
+        the objects and the plane can show): the background alone everywhere, then everything
+        without the shadow lookups over the focus regions no shadow falls in, then everything over
+        those a shadow can fall in (each costs several times the one before). A kind of focus that
+        covers most of the image is drawn over all of it instead."""
         lit, shadowed = ([p for f in focus or () if f.shadows == s for p in f.parts()] for s in (False, True))
         if focus is None or sum(p.pixels for p in shadowed) >= 0.8 * region.pixels:
             return self._run(region, layers, resample, self.objects, self.plane_on)

@@ -204,20 +204,29 @@ def equirect_regions(rotation: np.ndarray, eye: np.ndarray, spheres, patch, widt
         covers.append((Cover(width, height), shadowed))
         covers[-1][0].polygon((rect_corners(rect, patch.y) - eye) @ rot, (poles[0], poles[1]))
     regions = [replace(r, shadows=s) for r, s in ((c.region(), s) for c, s in covers) if r is not None]
+    regions = join_while_no_dearer(regions, lambda a, b: merged(a, b) if a.shadows == b.shadows else None,
+                                   lambda r: r.pixels)
+    return sorted(regions, key=lambda r: r.shadows)
+
+
+def join_while_no_dearer(items: list, join, size) -> list:
+    """``items`` with any two replaced by ``join(a, b)`` (None: they do not join) wherever its
+    ``size`` is no more than both's together, until no two do: fewer passes at no extra cost."""
+    out = list(items)
     joined = True
-    while joined and len(regions) > 1:
+    while joined and len(out) > 1:
         joined = False
-        for i in range(len(regions)):
-            for j in range(i + 1, len(regions)):
-                m = merged(regions[i], regions[j])
-                if regions[i].shadows == regions[j].shadows and m.pixels <= regions[i].pixels + regions[j].pixels:
-                    regions[i] = m
-                    del regions[j]
+        for i in range(len(out)):
+            for j in range(i + 1, len(out)):
+                m = join(out[i], out[j])
+                if m is not None and size(m) <= size(out[i]) + size(out[j]):
+                    out[i] = m
+                    del out[j]
                     joined = True
                     break
             if joined:
                 break
-    return sorted(regions, key=lambda r: r.shadows)
+    return out
 
 
 def box_scissor(corners_eye: np.ndarray, tan_x: float, tan_y: float, width: int,
@@ -239,22 +248,9 @@ def box_scissor(corners_eye: np.ndarray, tan_x: float, tan_y: float, width: int,
 
 def merge_rects(rects) -> list[tuple[int, int, int, int]]:
     """The rectangles (x, y, w, h), any two joined into their bounding one wherever it holds no more
-    pixels than both (overlapping or adjacent ones): fewer passes at no extra cost."""
-    out = [r for r in rects if r is not None and r[2] > 0 and r[3] > 0]
-    joined = True
-    while joined and len(out) > 1:
-        joined = False
-        for i in range(len(out)):
-            for j in range(i + 1, len(out)):
-                u = union_rect([out[i], out[j]])
-                if u[2] * u[3] <= out[i][2] * out[i][3] + out[j][2] * out[j][3]:
-                    out[i] = u
-                    del out[j]
-                    joined = True
-                    break
-            if joined:
-                break
-    return out
+    pixels than both (overlapping or adjacent ones)."""
+    return join_while_no_dearer([r for r in rects if r is not None and r[2] > 0 and r[3] > 0],
+                                lambda a, b: union_rect([a, b]), lambda r: r[2] * r[3])
 
 
 def union_rect(rects) -> tuple[int, int, int, int] | None:
