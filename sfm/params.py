@@ -176,18 +176,38 @@ class TrackingParams(Parameters):
     # --- full-resolution refinement (sfm.full_resolution) ---
     full_res: bool = False
     """Refine the tracked observations at the video's own size when it is larger than the
-    working size (decoded once at full size; tracking stays at the working width). Off by
-    default: with its rotation-only template warp it halves the tracker's error under camera
-    rotation (tests/test_sfm_full_resolution.py) but not under translation in a room, where
-    the tracker's affine templates do better (bench/results/sfm.md, issue 18)."""
+    working size (decoded once at full size; tracking stays at the working width): each track's
+    reference patch matched on the sphere's tangent planes through the camera rotation and an
+    affine deformation fitted with the position (sfm.full_resolution,
+    tests/test_sfm_full_resolution.py). On the 1920 clips it lowers the error on 6 of 7 (mean
+    0.561 → 0.426 mm, worst 1.221 → 0.647; a blurred tumble 0.358 → 0.527) but costs about
+    twice the track stage's time (8–15× decode against the ≤ 6× target): off by default
+    (bench/results/sfm_fullres.md, issue 18)."""
     full_res_budget_mb: float = Field(1200.0, gt=0.0)
     """Full-size grey frames kept for it: every frame while they fit, else every k-th."""
     full_res_win_size: OddWindow = 21
     """KLT window side at the video's resolution (pixels, odd)."""
-    full_res_anchor_age: int = Field(20, ge=1)
+    full_res_anchor_age: int = Field(60, ge=1)
     """A track's full-resolution reference patch is re-anchored after this many frames."""
     full_res_max_shift_px: float = Field(1.0, gt=0.0)
-    """A refinement moving further than this (working pixels) from the tracker's position is refused."""
+    """A refinement moving further than this (working pixels) from its predicted position (the
+    tracker's position plus the track's last refined offset) is refused."""
+    full_res_max_offset_px: float = Field(1.0, gt=0.0)
+    """... or further than this (working pixels) from the tracker's own position: the refinement
+    corrects the tracker's sub-pixel error; it must not walk away from it (its reference chain
+    re-anchored many times would)."""
+    full_res_max_latitude_deg: float = Field(75.0, gt=0.0, le=85.0)
+    """Observations beyond this |latitude| are not refined (a window's columns spread as
+    1/cos(latitude) there); they are shifted by their track's refined offsets. 75° measured
+    against 60°: mean over 7 clips 0.394 vs 0.438 mm (the harness of sfm_fullres.md)."""
+    full_res_iterations: int = Field(6, ge=1)
+    """Gauss–Newton iterations of the affine fit (position and deformation together)."""
+    full_res_deform_damping: float = Field(1.0, ge=0.0)
+    """Damping of each frame's update of the deformation (a share of its terms' mean curvature)."""
+    full_res_min_correlation: float = Field(0.8, ge=-1.0, le=1.0)
+    """A fit whose patch correlates less than this with the reference patch is refused."""
+    full_res_max_deform: float = Field(0.5, gt=0.0)
+    """Re-anchor a track's reference when its deformation exceeds this (entries of A − I)."""
 
     # --- poles ---
     pole_latitude_deg: float = Field(50.0, gt=0.0, le=90.0)
