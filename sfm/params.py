@@ -180,7 +180,7 @@ class TrackingParams(Parameters):
     reference patch matched on the sphere's tangent planes through the camera rotation and an
     affine deformation fitted with the position (sfm.full_resolution,
     tests/test_sfm_full_resolution.py). On the 1920 clips it lowers the error on 6 of 7 (mean
-    0.561 → 0.426 mm, worst 1.221 → 0.647; a blurred tumble 0.358 → 0.527) but costs about
+    0.560 → 0.426 mm, worst 1.221 → 0.647; a blurred tumble 0.358 → 0.527) but costs about
     twice the track stage's time (8–15× decode against the ≤ 6× target): off by default
     (bench/results/sfm_fullres.md, issue 18)."""
     full_res_budget_mb: float = Field(1200.0, gt=0.0)
