@@ -159,6 +159,29 @@ def test_generated_tangents_follow_the_uv_layout(tmp_path, mirrored):
     assert np.allclose(bitangent, [0, 1, 0])
 
 
+def test_a_mirror_seam_splits_the_vertices_so_each_side_keeps_its_tangent(tmp_path):
+    """Two quads facing +z share the edge x = 0 and one texture, mirrored (u = |x|), as the two
+    halves of a symmetric model do: the seam's two vertices become two copies each, and every
+    triangle's corners carry its own side's tangent (+x, w = +1 on the right; −x, w = −1 on the
+    left) instead of the two sides' cancelling mean."""
+    pos = np.array([[-1, 0, 0], [0, 0, 0], [1, 0, 0], [-1, 1, 0], [0, 1, 0], [1, 1, 0]], np.float32)
+    uv = np.stack([np.abs(pos[:, 0]), 1 - pos[:, 1]], axis=1)
+    b = GltfBuilder()
+    mat = b.material(normalTexture={"index": b.png_texture()})
+    b.node(mesh=b.mesh(b.primitive(pos, indices=[0, 1, 4, 0, 4, 3, 1, 2, 5, 1, 5, 4], material=mat,
+                                   TEXCOORD_0=uv)))
+    b.scene([0])
+    prim = load_gltf(b.write_glb(tmp_path / "m.glb")).meshes[0].primitives[0]
+    assert len(prim.positions) == 8                                  # the seam's two vertices, twice
+    corners = prim.indices.reshape(-1)
+    side = np.sign(prim.positions[prim.indices].mean(axis=1)[:, 0]).repeat(3)   # each triangle's side
+    assert np.allclose(prim.tangents[corners], np.c_[side, 0 * side, 0 * side, side], atol=1e-6)
+    assert np.allclose(prim.positions[corners[side > 0]][:, 0].min(), 0.0)     # both sides reach the seam
+    assert np.allclose(prim.positions[corners[side < 0]][:, 0].max(), 0.0)
+    assert np.allclose(prim.uv0[corners], np.stack([np.abs(prim.positions[corners, 0]),
+                                                    1 - prim.positions[corners, 1]], axis=1))
+
+
 def test_quantized_and_normalized_attributes_are_dequantised(tmp_path):
     b = GltfBuilder()
     b.use_extension("KHR_mesh_quantization", required=True)

@@ -4,10 +4,13 @@ tangents generated when the file has none.
 Strips and fans become triangle lists (the spec's vertex order, so winding is kept); points and
 lines are skipped with a warning. Missing normals: flat for a non-indexed primitive (its
 triangles share no vertices once unwelded), area-weighted smooth for an indexed one. Missing
-tangents, when the material has a normal map: per triangle from the UV derivatives (the
-MikkTSpace idea without its vertex splitting), averaged per vertex by area, Gram–Schmidt
-against the normal, handedness in w so that ``bitangent = cross(normal, tangent.xyz) · w``
-points up the image (glTF's v runs down it).
+tangents, when the material has a normal map, as the spec asks (MikkTSpace's scheme): per
+triangle from the UV derivatives, projected on each vertex's tangent plane and averaged over the
+vertex's corners weighted by their angles, Gram–Schmidt against the normal, handedness in w so
+that ``bitangent = cross(normal, tangent.xyz) · w`` points up the image (glTF's v runs down it).
+A vertex where triangles of opposite UV handedness meet (a mirror seam: a symmetric model's two
+halves sharing one texture) is split in two, each copy averaging its own side only; averaged
+together, the two sides' tangents would cancel and the normal map turn wrong along the seam.
 """
 from __future__ import annotations
 
@@ -101,8 +104,9 @@ def smooth_normals(positions: np.ndarray, triangles: np.ndarray) -> np.ndarray:
 
 
 def generate_tangents(positions: np.ndarray, normals: np.ndarray, uvs: np.ndarray,
-                      triangles: np.ndarray) -> np.ndarray:
-    """(N, 4) tangents from the UV derivatives (see the module docstring)."""
+                      triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(K, 4) tangents, the source vertex of each of the K vertices and the triangles in them
+    (see the module docstring: a mirror seam's vertices are split, unused vertices dropped)."""
     p = positions.astype(np.float64)
     uv = uvs.astype(np.float64) * np.array([1.0, -1.0])      # v up the image
     t0, t1, t2 = triangles.T
@@ -111,14 +115,28 @@ def generate_tangents(positions: np.ndarray, normals: np.ndarray, uvs: np.ndarra
     det = d1[:, 0] * d2[:, 1] - d2[:, 0] * d1[:, 1]
     ok = np.abs(det) > 1e-20
     r = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)[:, None]
-    tan = (e1 * d2[:, 1:] - e2 * d1[:, 1:]) * r
-    bit = (e2 * d1[:, :1] - e1 * d2[:, :1]) * r
-    area = np.linalg.norm(np.cross(e1, e2), axis=1)[:, None]
-    tan = _normalise(tan, np.zeros(3)) * area
-    bit = _normalise(bit, np.zeros(3)) * area
-    n = normals.astype(np.float64)
-    t = _scatter(tan, triangles, len(p))
-    b = _scatter(bit, triangles, len(p))
+    tan = _normalise((e1 * d2[:, 1:] - e2 * d1[:, 1:]) * r, np.zeros(3))
+    bit = _normalise((e2 * d1[:, :1] - e1 * d2[:, :1]) * r, np.zeros(3))
+    # each corner joins its vertex's copy for its triangle's handedness; a triangle with no UV
+    # area has none and joins the side most of the vertex's other corners are on
+    corner_v = triangles.reshape(-1)
+    flipped = np.repeat(det < 0, 3)
+    usable = np.repeat(ok, 3)
+    votes = np.bincount(corner_v, np.where(usable, np.where(flipped, 1.0, -1.0), 0.0), minlength=len(p))
+    flipped = np.where(usable, flipped, votes[corner_v] > 0)
+    keys, corner_k = np.unique(2 * corner_v + flipped, return_inverse=True)
+    source = keys // 2
+    n = normals.astype(np.float64)[source]
+    # corner angles, the weights
+    q = p[triangles]                                          # (M, 3 corners, 3)
+    a, b_ = np.roll(q, -1, axis=1) - q, np.roll(q, 1, axis=1) - q
+    cos = np.sum(a * b_, axis=2) / np.maximum(np.linalg.norm(a, axis=2) * np.linalg.norm(b_, axis=2), 1e-300)
+    angle = np.arccos(np.clip(cos, -1.0, 1.0)).reshape(-1, 1)
+    nc = n[corner_k]
+    tc, bc = np.repeat(tan, 3, axis=0), np.repeat(bit, 3, axis=0)
+    tc = _normalise(tc - nc * np.sum(nc * tc, axis=1, keepdims=True), np.zeros(3)) * angle
+    t = _scatter(tc, corner_k[:, None], len(keys))
+    b = _scatter(bc * angle, corner_k[:, None], len(keys))
     t = t - n * np.sum(n * t, axis=1, keepdims=True)
     # where no usable triangle gave a direction: any vector perpendicular to the normal
     helper = np.where(np.abs(n[:, :1]) < 0.9, np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 1.0, 0.0]]))
@@ -127,15 +145,16 @@ def generate_tangents(positions: np.ndarray, normals: np.ndarray, uvs: np.ndarra
     t[weak] = fallback[weak]
     t = _normalise(t, np.array([1.0, 0.0, 0.0]))
     w = np.where(np.sum(np.cross(n, t) * b, axis=1) < 0, -1.0, 1.0)
-    return np.concatenate([t, w[:, None]], axis=1).astype(np.float32)
+    return (np.concatenate([t, w[:, None]], axis=1).astype(np.float32), source,
+            corner_k.reshape(-1, 3).astype(triangles.dtype))
 
 
-def _scatter(values: np.ndarray, triangles: np.ndarray, n: int) -> np.ndarray:
-    """Sum each triangle's value onto its three vertices."""
+def _scatter(values: np.ndarray, elements: np.ndarray, n: int) -> np.ndarray:
+    """Sum each element's value (a triangle's, or a corner's: one column) onto its vertices."""
     out = np.zeros((n, values.shape[1]))
-    for k in range(3):
+    for k in range(elements.shape[1]):
         for c in range(values.shape[1]):
-            out[:, c] += np.bincount(triangles[:, k], values[:, c], minlength=n)
+            out[:, c] += np.bincount(elements[:, k], values[:, c], minlength=n)
     return out
 
 
@@ -202,23 +221,18 @@ def _primitive(doc: Document, entry: dict, where: str, materials: list[Material]
 def _assemble(arrays: dict[str, np.ndarray], triangles: np.ndarray, indexed: bool,
               material: int | None, materials: list[Material]) -> Primitive:
     positions = arrays["POSITION"].astype(np.float32)
-    if "NORMAL" in arrays:
-        normals = _normalise(arrays["NORMAL"].astype(np.float64), np.array([0.0, 0.0, 1.0]))
-        normals = normals.astype(np.float32)
-    elif indexed:
-        normals = smooth_normals(positions, triangles)
-    else:   # flat: every vertex belongs to one triangle
-        per_face = _normalise(face_normals(positions, triangles), np.array([0.0, 0.0, 1.0]))
-        normals = np.zeros((len(positions), 3), np.float32)
-        normals[triangles.reshape(-1)] = np.repeat(per_face, 3, axis=0)
-    uv = {0: arrays.get("TEXCOORD_0"), 1: arrays.get("TEXCOORD_1")}
+    normals = _normals(arrays, positions, triangles, indexed)
     tangents = arrays.get("TANGENT")
     normal_map = materials[material].normal_texture if material is not None else None
     if tangents is not None:
         tangents = tangents.astype(np.float32)
         tangents[:, 3] = np.where(tangents[:, 3] < 0, -1.0, 1.0)
-    elif normal_map is not None and uv[normal_map.texcoord] is not None:
-        tangents = generate_tangents(positions, normals, uv[normal_map.texcoord], triangles)
+    elif normal_map is not None and arrays.get(f"TEXCOORD_{normal_map.texcoord}") is not None:
+        tangents, source, triangles = generate_tangents(positions, normals, arrays[f"TEXCOORD_{normal_map.texcoord}"],
+                                                        triangles)
+        arrays = {k: v[source] for k, v in arrays.items()}      # the split vertices' copies
+        positions, normals = positions[source], normals[source]
+    uv = {0: arrays.get("TEXCOORD_0"), 1: arrays.get("TEXCOORD_1")}
     colours = arrays.get("COLOR_0")
     if colours is not None and colours.shape[1] == 3:
         colours = np.concatenate([colours, np.ones((len(colours), 1), colours.dtype)], axis=1)
@@ -231,3 +245,14 @@ def _assemble(arrays: dict[str, np.ndarray], triangles: np.ndarray, indexed: boo
         joints=None if joints is None else joints.astype(np.uint16),
         weights=None if "WEIGHTS_0" not in arrays else arrays["WEIGHTS_0"].astype(np.float32),
         indices=triangles.astype(np.uint32), material=material)
+
+
+def _normals(arrays: dict[str, np.ndarray], positions: np.ndarray, triangles: np.ndarray, indexed: bool) -> np.ndarray:
+    if "NORMAL" in arrays:
+        return _normalise(arrays["NORMAL"].astype(np.float64), np.array([0.0, 0.0, 1.0])).astype(np.float32)
+    if indexed:
+        return smooth_normals(positions, triangles)
+    per_face = _normalise(face_normals(positions, triangles), np.array([0.0, 0.0, 1.0]))   # flat: every
+    normals = np.zeros((len(positions), 3), np.float32)                                   # vertex in one triangle
+    normals[triangles.reshape(-1)] = np.repeat(per_face, 3, axis=0)
+    return normals
