@@ -16,7 +16,7 @@ pytest.importorskip("pytestqt")
 
 from PySide6.QtCore import QEvent, QMimeData, QPoint, QPointF, Qt, QUrl  # noqa: E402
 from PySide6.QtGui import QDragEnterEvent, QDropEvent, QImage, QKeySequence, QMouseEvent  # noqa: E402
-from PySide6.QtWidgets import QApplication  # noqa: E402
+from PySide6.QtWidgets import QApplication, QToolButton  # noqa: E402
 
 from panocomp.app.pipeline import edits  # noqa: E402
 from panocomp.app.pipeline.document import SceneDocument  # noqa: E402
@@ -279,6 +279,38 @@ def test_a_dropped_model_lands_on_the_ground_under_the_cursor_and_a_click_select
     QApplication.sendEvent(vp, QDropEvent(QPointF(x, y), Qt.CopyAction, mime, Qt.LeftButton, Qt.NoModifier))
     assert doc.objects == [] and vp.editor.undo_stack.count() == steps
     assert len(vp.errors) == 1 and "broken.glb" in vp.errors[0] and "\n" not in vp.errors[0]
+
+
+def test_the_real_pointer_reaches_the_toolbar_over_the_surface_and_the_surface_itself(viewport, qtbot):
+    """Through the window system (the GL surface is a native window with native widgets over it):
+    a click on the toolbar's 360° button toggles it, a drag on the surface turns the view."""
+    from x_pointer import XPointer
+
+    pointer = XPointer.open()
+    if pointer is None:
+        pytest.skip("no X display with XTest for Qt's window")
+    vp = viewport
+    try:
+        button = next(b for b in vp.toolbar.findChildren(QToolButton) if b.defaultAction() is vp.action_flat)
+        at = button.mapToGlobal(button.rect().center())
+        for want in (True, False):
+            pointer.move(at.x(), at.y())
+            qtbot.wait(100)
+            pointer.button(True)
+            pointer.button(False)
+            qtbot.waitUntil(lambda: vp.action_flat.isChecked() == want, timeout=3000)
+        yaw = vp.camera.yaw
+        centre = vp.mapToGlobal(QPoint(vp.width() // 2, vp.height() // 2))
+        pointer.move(centre.x(), centre.y())
+        qtbot.wait(100)
+        pointer.button(True)
+        for k in range(1, 9):
+            pointer.move(centre.x() + 12 * k, centre.y())
+            qtbot.wait(20)
+        pointer.button(False)
+        qtbot.waitUntil(lambda: abs(vp.camera.yaw - yaw) > 0.1, timeout=3000)
+    finally:
+        pointer.close()
 
 
 def test_g_x_moves_along_x_only_as_one_step_and_esc_cancels(viewport, qtbot, tmp_path):

@@ -13,7 +13,7 @@ apt_packages=(libegl1 libgl1 libgl1-mesa-dri libgles2 libglib2.0-0 libfontconfig
               libxkbcommon0 libxkbcommon-x11-0 libxcb-cursor0 libxcb-icccm4 libxcb-image0
               libxcb-keysyms1 libxcb-randr0 libxcb-render-util0 libxcb-shape0 libxcb-xinerama0
               libxcb-xkb1 libxcb-xfixes0 libx11-xcb1)
-[ -n "$extras" ] && apt_packages+=(xvfb xauth)
+[ -n "$extras" ] && apt_packages+=(xvfb xauth libxtst6)     # libxtst6: the tests' real X pointer
 if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
   missing=()
   for p in "${apt_packages[@]}"; do
