@@ -395,10 +395,10 @@ def cmd_speed(args):
             for i, f in enumerate(frames):
                 comp.composite(i, f)
 
-        def perspective(away: bool, samples=None):
+        def perspective(away: bool, samples=None, size=(1280, 720)):
             for i, f in enumerate(frames):
                 yaw, pitch = toward(comp.trajectory, i, helmet_at)
-                comp.composite(i, f, View("perspective", (1280, 720), yaw + (math.pi if away else 0.0),
+                comp.composite(i, f, View("perspective", size, yaw + (math.pi if away else 0.0),
                                           -pitch if away else pitch, math.radians(70.0), samples=samples))
 
         def moving(step: float):
@@ -419,6 +419,9 @@ def cmd_speed(args):
         moving(0.0)
         rows["perspective_1280x720"] = median_fps(lambda: perspective(False), k, reps, c)
         rows["perspective_1280x720_no_msaa"] = median_fps(lambda: perspective(False, samples=0), k, reps, c)
+        # what the editor draws for a 1280×720 view while it moves or plays (viewport.INTERACTIVE_SCALE)
+        rows["perspective_1280x720_interactive"] = median_fps(
+            lambda: perspective(False, samples=0, size=(640, 360)), k, reps, c)
         rows["perspective_1280x720_objects_behind"] = median_fps(lambda: perspective(True), k, reps, c)
         comp.renderer.skips = False           # every face drawn whole, every pixel composited, no culling
         try:

@@ -56,7 +56,8 @@ SPEED_ROWS = [
     ("composite_equirect_no_plane", "… no ground plane (no plane change, no shadows)"),
     ("composite_equirect_no_objects", "… without objects"),
     ("perspective_1280x720", "viewport: perspective 1280×720 looking at the objects (4× MSAA)"),
-    ("perspective_1280x720_no_msaa", "… without MSAA (`View(samples=0)`, while interacting)"),
+    ("perspective_1280x720_no_msaa", "… without MSAA (`View(samples=0)`)"),
+    ("perspective_1280x720_interactive", "… as the editor draws it while the view moves or plays (640×360, no MSAA)"),
     ("perspective_1280x720_objects_behind", "… looking away (objects culled)"),
     ("perspective_1280x720_objects_behind_unculled", "… looking away, skips off (drawn and composited whole)"),
 ]
