@@ -290,6 +290,8 @@ def test_the_real_pointer_reaches_the_toolbar_over_the_surface_and_the_surface_i
     if pointer is None:
         pytest.skip("no X display with XTest for Qt's window")
     vp = viewport
+    vp.raise_()                                      # nothing else between the pointer and it
+    qtbot.wait(50)
     try:
         button = next(b for b in vp.toolbar.findChildren(QToolButton) if b.defaultAction() is vp.action_flat)
         at = button.mapToGlobal(button.rect().center())
