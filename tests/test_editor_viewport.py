@@ -7,6 +7,7 @@ only as one undo step, Esc cancelling, the gizmo dragging along its axis."""
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -147,7 +148,9 @@ def screenshot(vp, tmp_path: Path, name: str) -> Path:
     """The viewport as the user sees it (toolbar and message too), in tmp_path and in
     $PANOCOMP_SCREENSHOTS when set."""
     path = tmp_path / f"{name}.png"
-    QApplication.processEvents()
+    for _ in range(5):                               # the native windows' expose and paint events
+        QApplication.processEvents()
+        time.sleep(0.02)
     image = vp.screen().grabWindow(vp.winId())       # as on screen: the GL surface is a native window
     assert image.save(str(path))
     if os.environ.get("PANOCOMP_SCREENSHOTS"):
