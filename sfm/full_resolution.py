@@ -15,6 +15,14 @@ deformation are fitted by an inverse-compositional affine Lucas–Kanade (bias a
 the contrast differs clearly), all observations of a frame at once (numpy; one ``cv2.remap`` per
 iteration).
 
+What keeps it cheap (about a fifth of the first version's time, same results): each reference
+patch is sampled once, on its own tangent plane, when the track is anchored, and its part of the
+Gauss–Newton system is prepared then (:class:`_Pool`); the in-plane rotation between the current
+tangent plane carried to the reference and the reference's own is absorbed into the fitted affine
+matrix (exact: two bases of one plane). A window's tangent-plane → pixel map is evaluated exactly
+at 4 × 4 nodes and interpolated (:data:`NODES_PER_SIDE`); a point stops iterating once its step is
+below ``full_res_tolerance_px``.
+
 A track's reference is where it was first seen; it is re-anchored when its deformation exceeds
 ``full_res_max_deform``, after ``full_res_anchor_age`` frames, or when a fit fails (correlation
 below ``full_res_min_correlation``, a step of more than ``full_res_max_shift_px`` from the
@@ -26,11 +34,13 @@ definition of its point; frames without a full-size image are left as the tracke
 """
 from __future__ import annotations
 
+import functools
 import math
 import time
 
 import cv2
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from panocomp.engine.geometry import bearing_to_pixel, pixel_to_bearing
 
@@ -65,10 +75,11 @@ def _frame_rotations(tracks: Tracks, bearings: np.ndarray, starts: np.ndarray) -
     return g
 
 
-QUADRATIC_LATITUDE_DEG = 40.0
-"""Up to this |latitude| the templates and the fit sample through each window's quadratic
-tangent-plane → pixel map (off by < 0.02 px at its corners in a 21-px window at 1920 px);
-beyond it, through the exact map (the fit: in its last two iterations, where it converges)."""
+NODES_PER_SIDE = 4
+"""A window's tangent-plane → pixel map is evaluated exactly at 4 × 4 Chebyshev nodes over the
+window and interpolated (bicubic Lagrange) to its pixels: off by ≤ 0.0003 px up to 60° latitude and
+≤ 0.005 px at 75° (a 21-px window at 1920 px, ±1 px shift, 10 % deformation), far below
+``cv2.remap``'s 1/32-px steps, at 16 exact evaluations per window instead of one per pixel."""
 
 
 def _tangent_basis(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -79,83 +90,113 @@ def _tangent_basis(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return e1, np.cross(d, e1)
 
 
+def _atan_small(t: np.ndarray) -> np.ndarray:
+    """arctan of small arguments: its series to t¹³ where |t| ≤ 0.3 everywhere (≤ 1e-9 off;
+    numpy's arctan is several times slower), else numpy's."""
+    if t.size and float(np.abs(t).max()) > 0.3:
+        return np.arctan(t)
+    t2 = t * t
+    return t * (1.0 + t2 * (-1 / 3 + t2 * (1 / 5 + t2 * (-1 / 7 + t2 * (1 / 9 + t2 * (-1 / 11 + t2 / 13))))))
+
+
 def _tangent_pixels(d, e1, e2, qx, qy, fw: int, fh: int, margin: int):
-    """Padded OpenCV pixel coordinates (x, y) of the tangent-plane points ``q`` (n, P) around
-    bearings d (gnomonic: ``d + δ(qx e1 + qy e2)``, δ one equatorial pixel), columns continuous
-    across the seam around each point."""
+    """Padded OpenCV pixel coordinates (x, y) (float64) of the tangent-plane points ``q`` (n, K)
+    around bearings d (gnomonic: ``d + δ(qx e1 + qy e2)``, δ one equatorial pixel), columns
+    continuous across the seam around each point: the longitude and latitude relative to the
+    centre's (tangents of the differences, so that only small arctangents are needed)."""
     delta = 2.0 * math.pi / fw
-    b = d[:, None, :] + delta * (qx[:, :, None] * e1[:, None, :] + qy[:, :, None] * e2[:, None, :])
-    b /= np.linalg.norm(b, axis=2, keepdims=True)
-    u, v = bearing_to_pixel(b.reshape(-1, 3), fw, fh)
-    u, v = u.reshape(qx.shape), v.reshape(qx.shape)
-    uc, _ = bearing_to_pixel(d, fw, fh)
-    u = uc[:, None] + np.mod(u - uc[:, None] + fw / 2, fw) - fw / 2
-    return (u - 0.5 + margin).astype(np.float32), (v - 0.5).astype(np.float32)
+    bx, by, bz = (d[:, k, None] + delta * (qx * e1[:, k, None] + qy * e2[:, k, None]) for k in range(3))
+    dx, dy, dz = d[:, 0, None], d[:, 1, None], d[:, 2, None]
+    uc, vc = bearing_to_pixel(d, fw, fh)
+    # longitude: the angle between the horizontal parts of b and d
+    dlon = _atan_small((bz * dx - bx * dz) / (bx * dx + bz * dz))
+    # latitude: tan(φ_b − φ_d) from tan φ_b and tan φ_d
+    tb = by / np.sqrt(bx * bx + bz * bz)
+    td = dy / np.sqrt(dx * dx + dz * dz)
+    dlat = _atan_small((tb - td) / (1.0 + tb * td))
+    u = uc[:, None] + dlon * (fw / (2.0 * math.pi))
+    v = vc[:, None] - dlat * (fh / math.pi)
+    return u - 0.5 + margin, v - 0.5
 
 
-def _monomials(qx, qy):
-    """(n, 6, P): 1, qx, qy, qx², qx·qy, qy² of tangent coordinates (n, P)."""
-    return np.stack([np.ones_like(qx), qx, qy, qx * qx, qx * qy, qy * qy], axis=1)
-
-
-def _quadratic_map(d, e1, e2, h: float, fw: int, fh: int, margin: int) -> np.ndarray:
-    """Per point, the tangent-plane → padded-pixel map of :func:`_tangent_pixels` as a quadratic
-    in (qx, qy) over the window (±h): coefficients (n, 2, 6) of 1, qx, qy, qx², qx·qy, qy² for x
-    and y, from the exact map at the window's centre, edges and corners (central differences).
-    The fit's iterations evaluate it instead of the exact map near the equator (a fraction of the
-    cost; what the cubic terms leave grows with latitude: ≤ 0.01 px at 30°, 0.08 px at 60° at
-    the corners of a 21-px window at 1920 px)."""
-    n = len(d)
-    k = np.array([[0, 0], [h, 0], [-h, 0], [0, h], [0, -h], [h, h], [h, -h], [-h, h], [-h, -h]], np.float64)
-    qx = np.broadcast_to(k[None, :, 0], (n, 9))
-    qy = np.broadcast_to(k[None, :, 1], (n, 9))
-    mx, my = _tangent_pixels(d, e1, e2, qx, qy, fw, fh, margin)
-    out = np.empty((n, 2, 6))
-    for c, m in enumerate((mx.astype(np.float64), my.astype(np.float64))):
-        f0, fxp, fxm, fyp, fym, fpp, fpm, fmp, fmm = m.T
-        out[:, c, 0] = f0
-        out[:, c, 1] = (fxp - fxm) / (2 * h)
-        out[:, c, 2] = (fyp - fym) / (2 * h)
-        out[:, c, 3] = (fxp - 2 * f0 + fxm) / (2 * h * h)
-        out[:, c, 4] = (fpp - fpm - fmp + fmm) / (4 * h * h)
-        out[:, c, 5] = (fyp - 2 * f0 + fym) / (2 * h * h)
+def _lagrange(nodes: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """(len(nodes), len(x)): the Lagrange basis polynomials of ``nodes`` at x."""
+    out = np.ones((len(nodes), len(x)))
+    for i, a in enumerate(nodes):
+        for j, b in enumerate(nodes):
+            if i != j:
+                out[i] *= (x - b) / (a - b)
     return out
 
 
-def _template_tiles(ref_img, d_ref, e1, e2, win: int, fw: int, fh: int, margin: int) -> np.ndarray:
-    """Each point's template: ``ref_img`` sampled on the tangent-plane grid (window offsets and
-    one pixel of border for the gradients) spanned by (e1, e2) at its reference bearing,
+@functools.lru_cache(maxsize=8)
+def _window(r: int, border: int):
+    """A window of side 2(r + border) + 1 (row-major offsets gx, gy), the Chebyshev nodes (nx, ny)
+    of :data:`NODES_PER_SIDE` ² over it and the interpolation matrix (nodes → window pixels, with
+    a last row of ones that adds each point's centring constant: float32 (K + 1, P))."""
+    h = r + border
+    o = np.arange(-h, h + 1, dtype=np.float64)
+    gx, gy = np.tile(o, o.size), np.repeat(o, o.size)
+    m = NODES_PER_SIDE
+    nd = h * np.cos(math.pi * (2 * np.arange(m) + 1) / (2 * m))
+    lx, ly = _lagrange(nd, gx), _lagrange(nd, gy)
+    mat = np.vstack([(lx[:, None, :] * ly[None, :, :]).reshape(m * m, -1), np.ones((1, gx.size))])
+    return gx, gy, np.repeat(nd, m), np.tile(nd, m), np.ascontiguousarray(mat, dtype=np.float32)
+
+
+def _window_pixels(d, e1, e2, p, b, geom, fw: int, fh: int, margin: int):
+    """Padded pixel coordinates (x, y), float32 (n, P), of every window pixel o of each point
+    sampled at tangent coordinates ``p + B · o`` (p (n, 2), B (n, 2, 2)) around bearings d: the
+    exact map at the nodes, interpolated (around each point's mean, in float32)."""
+    _, _, nx, ny, mat = geom
+    qx = p[:, 0, None] + b[:, 0, 0, None] * nx + b[:, 0, 1, None] * ny
+    qy = p[:, 1, None] + b[:, 1, 0, None] * nx + b[:, 1, 1, None] * ny
+    vx, vy = _tangent_pixels(d, e1, e2, qx, qy, fw, fh, margin)
+    v = np.concatenate([vx, vy])                  # (2n, K)
+    c = v.mean(axis=1, keepdims=True)
+    xy = np.hstack([v - c, c]).astype(np.float32) @ mat
+    n = len(d)
+    return xy[:n], xy[n:]
+
+
+def _templates(img, d, e1, e2, win: int, fw: int, fh: int, margin: int) -> np.ndarray:
+    """Each point's template: ``img`` (padded, float32) sampled on the tangent-plane grid of its
+    bearing d spanned by (e1, e2) (window offsets and one pixel of border for the gradients),
     (n, win + 2, win + 2) float32."""
-    n = len(d_ref)
-    r = win // 2
-    o = np.arange(-r - 1, r + 2, dtype=np.float64)
-    s = o.size
-    qx = np.broadcast_to(np.tile(o, s)[None], (n, s * s))
-    qy = np.broadcast_to(np.repeat(o, s)[None], (n, s * s))
-    cm = _quadratic_map(d_ref, e1, e2, float(r + 1), fw, fh, margin)
-    mx = np.einsum("nk,nkp->np", cm[:, 0], _monomials(qx, qy)).astype(np.float32)
-    my = np.einsum("nk,nkp->np", cm[:, 1], _monomials(qx, qy)).astype(np.float32)
-    far = np.flatnonzero(np.abs(d_ref[:, 1]) > math.sin(math.radians(QUADRATIC_LATITUDE_DEG)))
-    if far.size:
-        mx[far], my[far] = _tangent_pixels(d_ref[far], e1[far], e2[far], qx[far], qy[far], fw, fh, margin)
-    tiles = cv2.remap(ref_img, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    return tiles.reshape(n, s, s).astype(np.float32)
+    n = len(d)
+    geom = _window(win // 2, 1)
+    eye = np.broadcast_to(np.eye(2), (n, 2, 2))
+    x, y = _window_pixels(d, e1, e2, np.zeros((n, 2)), eye, geom, fw, fh, margin)
+    tiles = cv2.remap(img, x, y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    s = win + 2
+    return tiles.reshape(n, s, s)
 
 
-def _affine_lk(cur_img, tiles, frame, deform, iterations: int, damping: float = 1e-3, gain_min: float = 0.1):
-    """Inverse-compositional affine Lucas–Kanade of many patches at once (with bias, and gain
-    where the contrast differs clearly), on the sphere's tangent planes.
+def _gauss_newton(sd: np.ndarray, t: np.ndarray, damping: float):
+    """g (n, 8, P) (rows 0–5 the damped Gauss–Newton matrix applied to the steepest-descent
+    images ``sd``, made zero-mean here; row 6 the zero-mean template, row 7 ones), g·template
+    (n, 6), the template's energy and whether the fit is defined, over the pixels given."""
+    f32 = np.float32
+    tz = t - t.mean(axis=1, keepdims=True)
+    tt = np.einsum("np,np->n", tz, tz).astype(np.float64)
+    sd = sd - sd.mean(axis=2, keepdims=True)    # the bias is fitted: zero-mean steepest descent
+    hess = np.matmul(sd, np.swapaxes(sd, 1, 2)).astype(np.float64)
+    diag = np.einsum("nii->ni", hess)
+    hess[:, np.arange(4), np.arange(4)] += (damping * diag[:, :4].mean(axis=1) + 1e-6)[:, None]
+    ok = (tt > 1e-6) & (np.linalg.det(hess[:, 4:, 4:]) > 1e-9 * np.maximum(diag[:, 4:].prod(axis=1), 1e-30))
+    hess[~ok] = np.eye(6)
+    g = np.empty((len(t), 8, t.shape[1]), f32)
+    g[:, :6] = np.matmul(np.linalg.inv(hess).astype(f32), sd)
+    g[:, 6] = tz
+    g[:, 7] = 1.0
+    gt = np.einsum("nkp,np->nk", g[:, :6], tz).astype(np.float64)
+    return g, gt, tt, ok
 
-    ``tiles`` from :func:`_template_tiles`; ``frame`` = (quadratic, (indices, exact)): each
-    point's tangent-plane → pixel map in the current image ``cur_img`` (padded, float32) around
-    its predicted bearing, as the quadratic of :func:`_quadratic_map`, and for the points at
-    ``indices`` the exact map ``exact(indices, qx, qy) → (x, y)``.
-    The current patch of point i is sampled at tangent coordinates ``p_i + A_i · o``; p (start
-    0) and the deformation A (``deform``: entries of A − I, (n, 4)) are fitted. Returns p (n, 2,
-    tangent pixels from the prediction), the deformations and the normalised correlation of the
-    final patches (−1 where the fit is not defined). ``damping`` (a share of the deformation
-    terms' mean curvature added to them) makes each frame's change of the deformation a damped
-    step: the deformation is a state carried from frame to frame."""
+
+def _prepare(tiles: np.ndarray, damping: float) -> dict:
+    """The inverse-compositional fit's per-template part, computed once per reference (``g``,
+    ``gt``, ``tt``, ``ok`` of :func:`_gauss_newton`). The steepest-descent images are zero-mean
+    (the bias is fitted), so a step needs no zero-mean patch: Δ = g·(patch / gain) − g·template."""
     f32 = np.float32
     n, s = tiles.shape[:2]
     r = s // 2 - 1
@@ -165,79 +206,153 @@ def _affine_lk(cur_img, tiles, frame, deform, iterations: int, damping: float = 
     w = np.arange(-r, r + 1, dtype=f32)
     gx = np.tile(w, w.size)             # column offset of every window pixel
     gy = np.repeat(w, w.size)           # row offset
-    tz = t - t.mean(axis=1, keepdims=True)
-    tt = np.einsum("np,np->n", tz, tz).astype(np.float64)
     sd = np.stack([tx * gx, tx * gy, ty * gx, ty * gy, tx, ty], axis=1)     # (n, 6, P)
-    sd -= sd.mean(axis=2, keepdims=True)        # the bias is fitted: zero-mean steepest descent
-    hess = np.matmul(sd, np.swapaxes(sd, 1, 2)).astype(np.float64)
-    diag = np.einsum("nii->ni", hess)
-    hess[:, np.arange(4), np.arange(4)] += (damping * diag[:, :4].mean(axis=1) + 1e-6)[:, None]
-    ok = (tt > 1e-6) & (np.linalg.det(hess[:, 4:, 4:]) > 1e-9 * np.maximum(diag[:, 4:].prod(axis=1), 1e-30))
-    hess[~ok] = np.eye(6)
-    g = np.matmul(np.linalg.inv(hess).astype(f32), sd)                       # (n, 6, P)
-    cm, exact = frame
-    basis = np.stack([np.ones_like(gx), gx, gy, gx * gx, gx * gy, gy * gy])       # (6, P)
+    g, gt, tt, ok = _gauss_newton(sd, t, damping)
+    return {"g": g, "gt": gt, "tt": tt, "ok": ok}
+
+
+def _affine_lk(cur_img, prep: dict, rows, frame, b0, iterations: int, gain_min: float = 0.1,
+               tol_px: float = 0.0, stats: dict | None = None):
+    """Inverse-compositional affine Lucas–Kanade of many patches at once (with bias, and gain
+    where the contrast differs clearly), on the sphere's tangent planes.
+
+    ``prep`` from :func:`_prepare` of the templates (:func:`_templates`), point i's at row
+    ``rows[i]`` (increasing; other rows are computed and dropped); ``frame`` = (d, e1, e2,
+    fw, fh, margin): each point's predicted bearing and tangent plane in the current image
+    ``cur_img`` (padded, float32). The current patch of point i is sampled at tangent
+    coordinates ``p_i + B_i · o`` (o the template's offsets); p (start 0) and B (start ``b0``,
+    (n, 2, 2)) are fitted. A point stops once an iteration moves its position by less than
+    ``tol_px`` (0: every point runs every iteration); ``stats`` counts the points and the
+    patches sampled. Returns p (n, 2, tangent pixels from the prediction), B and the normalised
+    correlation of the last patch sampled (−1 where the fit is not defined). Each frame's change of the
+    deformation is a damped step (:func:`_prepare`): the deformation is a state carried from
+    frame to frame."""
+    d, e1, e2, fw, fh, margin = frame
+    rows = np.asarray(rows)
+    ok = prep["ok"][rows]
+    n, npx = rows.size, prep["g"].shape[2]
+    m_rows = len(prep["g"])
+    r = int(round(math.sqrt(npx))) // 2
+    geom = _window(r, 0)
     p = np.zeros((n, 2))
-    a = np.empty((n, 2, 2))
-    a[:, 0, 0], a[:, 0, 1], a[:, 1, 0], a[:, 1, 1] = (1.0 + deform[:, 0], deform[:, 1], deform[:, 2],
-                                                      1.0 + deform[:, 3])
-
-    def sample(final: bool):
-        # the quadratic map of q = p + A·o, as a quadratic in the window offsets o: per point six
-        # coefficients, then one small matrix product gives every sample position
-        al = np.stack([p[:, 0], a[:, 0, 0], a[:, 0, 1]], axis=1)     # qx as a linear form in (1, ox, oy)
-        be = np.stack([p[:, 1], a[:, 1, 0], a[:, 1, 1]], axis=1)
-
-        def prod(l, m):
-            return np.stack([l[:, 0] * m[:, 0], l[:, 0] * m[:, 1] + l[:, 1] * m[:, 0],
-                             l[:, 0] * m[:, 2] + l[:, 2] * m[:, 0], l[:, 1] * m[:, 1],
-                             l[:, 1] * m[:, 2] + l[:, 2] * m[:, 1], l[:, 2] * m[:, 2]], axis=1)
-
-        lin_a = np.concatenate([al, np.zeros((n, 3))], axis=1)
-        lin_b = np.concatenate([be, np.zeros((n, 3))], axis=1)
-        terms = np.stack([np.eye(6)[0][None].repeat(n, 0), lin_a, lin_b, prod(al, al), prod(al, be),
-                          prod(be, be)], axis=1)                     # (n, 6 terms, 6 o-coefficients)
-        coef = np.matmul(cm, terms)                                  # (n, 2, 6)
-        xy = np.matmul(coef.astype(f32), basis)                      # (n, 2, P)
-        if final and exact[0].size:   # far from the equator the quadratic is not close enough:
-            # the last iterations (where the fit converges) sample through the exact map
-            i = exact[0]
-            qx = p[i, 0, None] + a[i, 0, 0, None] * gx + a[i, 0, 1, None] * gy
-            qy = p[i, 1, None] + a[i, 1, 0, None] * gx + a[i, 1, 1, None] * gy
-            xy[i, 0], xy[i, 1] = exact[1](i, qx, qy)
-        iw = cv2.remap(cur_img, xy[:, 0], xy[:, 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        return iw - iw.mean(axis=1, keepdims=True)
-
-    # contrast matched only where it differs clearly (exposure, lighting): fitting a gain on
-    # every patch adds its own noise to the position (as the tracker's templates, gain_min)
-    iz = sample(False)
-    gain = np.sqrt(np.einsum("np,np->n", iz, iz) / np.maximum(tt, 1e-6))
-    gain = np.where(np.abs(np.log(np.maximum(gain, 1e-6))) > math.log(1.0 + gain_min),
-                    np.clip(gain, 0.25, 4.0), 1.0).astype(f32)
+    b = np.array(b0, dtype=np.float64)
+    cross = np.zeros(n)          # of the last patch sampled: Σ patch·template, Σ patch² (zero-mean)
+    energy = np.ones(n)
+    gain = None
+    if stats is not None:
+        stats["points"] += n
+    g = prep["g"]
+    gt, tt = prep["gt"][rows], prep["tt"][rows]
+    act = np.flatnonzero(ok)      # the points still iterating
+    buf = np.zeros((m_rows, npx), np.float32)
     for it in range(iterations):
-        if it:
-            iz = sample(it >= iterations - 2)
-        e = iz / gain[:, None] - tz
-        dp = np.matmul(g, e[:, :, None])[:, :, 0].astype(np.float64)
-        # W ← W ∘ W(Δp)⁻¹:  A ← A (I + D)⁻¹,  p ← p − A_new Δt
+        if act.size == 0:
+            break
+        x, y = _window_pixels(d[act], e1[act], e2[act], p[act], b[act], geom, fw, fh, margin)
+        iw = cv2.remap(cur_img, x, y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        if stats is not None:
+            stats["samples"] += len(act)
+        ra = rows[act]
+        if ra.size == m_rows:
+            prod = np.matmul(g, iw[:, :, None])[:, :, 0]
+        elif ra.size < 0.4 * m_rows:
+            prod = np.matmul(g[ra], iw[:, :, None])[:, :, 0]
+        else:   # the other rows are computed and dropped: cheaper than gathering g's
+            buf[ra] = iw
+            prod = np.matmul(g, buf[:, :, None])[ra, :, 0]
+        prod = prod.astype(np.float64)
+        cross[act] = prod[:, 6]
+        energy[act] = np.einsum("np,np->n", iw, iw).astype(np.float64) - prod[:, 7] ** 2 / npx
+        if gain is None:
+            # contrast matched only where it differs clearly (exposure, lighting): fitting a
+            # gain on every patch adds its own noise to the position (as the tracker's templates)
+            gn = np.sqrt(np.maximum(energy, 0.0) / np.maximum(tt, 1e-6))
+            gain = np.where(np.abs(np.log(np.maximum(gn, 1e-6))) > math.log(1.0 + gain_min),
+                            np.clip(gn, 0.25, 4.0), 1.0)
+        dp = prod[:, :6] / gain[act, None] - gt[act]
+        # W ← W ∘ W(Δp)⁻¹:  B ← B (I + D)⁻¹,  p ← p − B_new Δt
         m00, m01, m10, m11 = 1.0 + dp[:, 0], dp[:, 1], dp[:, 2], 1.0 + dp[:, 3]
         det = m00 * m11 - m01 * m10
-        step_ok = ok & (np.abs(det) > 0.5) & np.isfinite(dp).all(axis=1)
+        step_ok = ok[act] & (np.abs(det) > 0.5) & np.isfinite(dp).all(axis=1)
         det = np.where(step_ok, det, 1.0)
-        minv = np.stack([m11, -m01, -m10, m00], axis=1).reshape(n, 2, 2) / det[:, None, None]
-        a_new = a @ minv
-        p_new = p - np.einsum("nij,nj->ni", a_new, dp[:, 4:])
-        a[step_ok], p[step_ok] = a_new[step_ok], p_new[step_ok]
-        ok &= step_ok
-    iz = sample(True)
-    ncc = np.einsum("np,np->n", iz, tz) / np.sqrt(np.maximum(np.einsum("np,np->n", iz, iz) * tt, 1e-12))
-    d = np.stack([a[:, 0, 0] - 1.0, a[:, 0, 1], a[:, 1, 0], a[:, 1, 1] - 1.0], axis=1)
-    return p, d, np.where(ok, ncc, -1.0)
+        minv = np.stack([m11, -m01, -m10, m00], axis=1).reshape(-1, 2, 2) / det[:, None, None]
+        b_new = b[act] @ minv
+        p_new = p[act] - np.einsum("nij,nj->ni", b_new, dp[:, 4:])
+        moved = np.hypot(p_new[:, 0] - p[act, 0], p_new[:, 1] - p[act, 1])
+        upd = act[step_ok]
+        b[upd], p[upd] = b_new[step_ok], p_new[step_ok]
+        ok[act[~step_ok]] = False
+        keep = step_ok & (moved > tol_px) if tol_px > 0.0 else step_ok
+        if not keep.all():
+            act = act[keep]
+    # the correlation of the last patch sampled (one step before the final position: below the
+    # tolerance where a point stopped early)
+    ncc = cross / np.sqrt(np.maximum(energy * tt, 1e-12))
+    return p, b, np.where(ok, ncc, -1.0)
+
+
+class _Pool:
+    """The prepared templates (:func:`_prepare`) of the tracks with a live reference, one row
+    each in rows 0 … size − 1 (``slot[track]``, −1 for none): the fit reads them in place, in
+    row order, instead of gathering them every frame; a re-anchored track's row is overwritten,
+    rows of tracks that ended are filled by the last rows."""
+
+    def __init__(self, n_tracks: int):
+        self.slot = np.full(n_tracks, -1, np.int64)
+        self.track = np.zeros(0, np.int64)
+        self.arrays: dict[str, np.ndarray] = {}
+        self.size = 0
+
+    def view(self) -> dict:
+        return {k: a[:self.size] for k, a in self.arrays.items()}
+
+    def put(self, tracks: np.ndarray, prep: dict) -> None:
+        new = tracks[self.slot[tracks] < 0]
+        need = self.size + new.size
+        if need > len(self.track):
+            cap = max(need, 2 * len(self.track), 256)
+            self.track = np.concatenate([self.track, np.zeros(cap - len(self.track), np.int64)])
+            for k, a in prep.items():
+                old = self.arrays.get(k)
+                grown = np.zeros((cap,) + a.shape[1:], a.dtype)
+                if old is not None:
+                    grown[:self.size] = old[:self.size]
+                self.arrays[k] = grown
+        self.slot[new] = np.arange(self.size, need)
+        self.track[self.size:need] = new
+        self.size = need
+        rows = self.slot[tracks]
+        for k, a in prep.items():
+            self.arrays[k][rows] = a
+
+    def keep(self, alive_tracks: np.ndarray) -> None:
+        """Drop the rows of the tracks not in ``alive_tracks`` (a mask over tracks)."""
+        live = alive_tracks[self.track[:self.size]]
+        if live.all():
+            return
+        dead = np.flatnonzero(~live)
+        self.slot[self.track[dead]] = -1
+        m = self.size - dead.size
+        holes = dead[dead < m]
+        movers = np.flatnonzero(live)
+        movers = movers[movers >= m]
+        for a in self.arrays.values():
+            a[holes] = a[movers]
+        self.track[holes] = self.track[movers]
+        self.slot[self.track[holes]] = holes
+        self.size = m
 
 
 def refine_full_resolution(tracks: Tracks, full: list, params: TrackingParams) -> tuple[Tracks, dict]:
     """``tracks`` with observations in frames that have a full-size image (``full[f]``, (H, W)
     uint8 or None) refined there; positions stay in working pixels (float)."""
+    # numpy's BLAS on one thread (as in the track stage): the many small products here run
+    # several times slower where its threads spin against a loaded machine
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _refine(tracks, full, params)
+
+
+def _refine(tracks: Tracks, full: list, params: TrackingParams) -> tuple[Tracks, dict]:
     t0 = time.perf_counter()
     report = {"frames": 0, "refined": 0, "kept": 0, "near_poles": 0, "refused_correlation": 0,
               "refused_step": 0, "anchors": 0, "time_s": 0.0}
@@ -251,6 +366,7 @@ def refine_full_resolution(tracks: Tracks, full: list, params: TrackingParams) -
     # a window's columns spread as 1/cos(latitude): the seam padding covers the widest one
     margin = int(math.ceil((win // 2 + 2) / max(math.cos(math.radians(pole)), 0.05))) + 4
     iterations = int(params.full_res_iterations)
+    tol = float(params.full_res_tolerance_px)
     u, v = tracks.u, tracks.v
     bearings = tracks.bearings()
     starts = np.searchsorted(tracks.frame, np.arange(tracks.n_frames + 1))
@@ -258,56 +374,58 @@ def refine_full_resolution(tracks: Tracks, full: list, params: TrackingParams) -
     nt = tracks.n_tracks
     ref_frame = np.full(nt, -1, np.int64)
     ref_d = np.zeros((nt, 3))                  # bearing of each track's reference
+    ref_basis = np.zeros((nt, 2, 3))           # and its tangent plane's (e1, e2)
     deform = np.zeros((nt, 4))                 # residual affine deformation (entries of A − I)
     offset = np.zeros((nt, 2))                 # last refined − tracker position (full-size px)
     obs_offset = np.zeros((len(tracks), 2))     # refined − tracker position (working px)
     obs_good = np.zeros(len(tracks), bool)
-    padded: dict[int, np.ndarray] = {}
+    # the live references' templates, prepared for the fit (_Pool: one row each, kept compact)
+    pool = _Pool(nt)
     lat_ok_v = (tracks.height * (0.5 - pole / 180.0), tracks.height * (0.5 + pole / 180.0))
     max_step = params.full_res_max_shift_px * scale
     max_offset = params.full_res_max_offset_px * scale
+    stats = {"points": 0, "samples": 0}
     for f in frames:
-        padded[f] = cv2.copyMakeBorder(full[f], 0, 0, margin, margin, cv2.BORDER_WRAP)
+        cur = np.empty((fh, fw + 2 * margin), np.float32)      # wrapped at the seam
+        cur[:, margin:-margin] = full[f]
+        cur[:, :margin] = full[f][:, -margin:]
+        cur[:, -margin:] = full[f][:, :margin]
         s = slice(starts[f], starts[f + 1])
         tr = tracks.track[s].astype(np.int64)
         x = np.stack([u[s] * scale - 0.5 + margin, v[s] * scale - 0.5], axis=1)
         pred = x + offset[tr]
         usable = (v[s] > lat_ok_v[0]) & (v[s] < lat_ok_v[1])
-        has_ref = usable & (ref_frame[tr] >= 0)
+        has_ref = usable & (pool.slot[tr] >= 0)
         refined = pred.copy()
         good = np.zeros(len(tr), bool)
         too_far = np.zeros(len(tr), bool)
         # the predicted bearings and their tangent planes (east, down)
         d_pred = pixel_to_bearing(np.mod(pred[:, 0] + 0.5 - margin, fw), pred[:, 1] + 0.5, fw, fh)
         e1, e2 = _tangent_basis(d_pred)
-        # templates from each reference image, then one fit of every point of the frame
-        fit = np.zeros(0, np.int64)
-        tiles = []
-        for r in np.unique(ref_frame[tr[has_ref]]).tolist():
-            g = np.flatnonzero(has_ref & (ref_frame[tr] == r))
-            if len(g) < 3:
-                continue
-            if r not in padded:      # a track back after a gap (re-acquired)
-                padded[r] = cv2.copyMakeBorder(full[r], 0, 0, margin, margin, cv2.BORDER_WRAP)
-            # the current tangent plane carried to the reference by the camera rotation
-            r_rc = rot[r] @ rot[f].T
-            dr = ref_d[tr[g]]
-            e1r = e1[g] @ r_rc.T
-            e1r -= np.einsum("ni,ni->n", e1r, dr)[:, None] * dr
-            e1r /= np.linalg.norm(e1r, axis=1, keepdims=True)
-            tiles.append(_template_tiles(padded[r], dr, e1r, np.cross(dr, e1r), win, fw, fh, margin))
-            fit = np.concatenate([fit, g])
+        # each reference's prepared templates, and the in-plane rotation from the current
+        # tangent plane (carried to the reference by the camera rotation) to the reference's own
+        fit = np.flatnonzero(has_ref)
         if fit.size:
+            fit = fit[np.argsort(pool.slot[tr[fit]])]       # in the pool's order
+            rows = pool.slot[tr[fit]]
+            # the current tangent planes carried to each reference frame by the camera rotation
+            rf = ref_frame[tr[fit]]
+            e1r = np.einsum("nij,nj->ni", rot[rf] @ rot[f].T, e1[fit])
+            cs = np.einsum("nki,ni->nk", ref_basis[tr[fit]], e1r)
+            cs /= np.maximum(np.hypot(cs[:, 0], cs[:, 1]), 1e-12)[:, None]
+            # carried plane → reference plane: o_ref = R o, R = [[c, −s], [s, c]]; the patch at
+            # the current offsets p + A·o is the template at R·o: the fit's matrix is B = A Rᵀ
+            c_, s_ = cs[:, 0], cs[:, 1]
+            rt = np.stack([c_, s_, -s_, c_], axis=1).reshape(-1, 2, 2)          # Rᵀ
+            dm = deform[tr[fit]]
+            a0 = np.stack([1.0 + dm[:, 0], dm[:, 1], dm[:, 2], 1.0 + dm[:, 3]], axis=1).reshape(-1, 2, 2)
             df, e1f, e2f = d_pred[fit], e1[fit], e2[fit]
-            qmap = _quadratic_map(df, e1f, e2f, float(win // 2), fw, fh, margin)
-            far = np.flatnonzero(np.abs(df[:, 1]) > math.sin(math.radians(QUADRATIC_LATITUDE_DEG)))
-            exact = (far, lambda i, qx, qy: _tangent_pixels(df[i], e1f[i], e2f[i], qx, qy, fw, fh, margin))
-            q, dfm, ncc = _affine_lk(padded[f].astype(np.float32), np.concatenate(tiles), (qmap, exact),
-                                     deform[tr[fit]], iterations, params.full_res_deform_damping,
-                                     params.template_gain_min)
-            qx, qy = q[:, :1], q[:, 1:]
-            pos = np.stack(_tangent_pixels(d_pred[fit], e1[fit], e2[fit], qx, qy, fw, fh, margin), axis=1)[:, :, 0]
-            pos = pos.astype(np.float64)
+            q, bfit, ncc = _affine_lk(cur, pool.view(), rows, (df, e1f, e2f, fw, fh, margin), a0 @ rt, iterations,
+                                      params.template_gain_min, tol, stats)
+            afit = bfit @ np.swapaxes(rt, 1, 2)
+            dfm = np.stack([afit[:, 0, 0] - 1.0, afit[:, 0, 1], afit[:, 1, 0], afit[:, 1, 1] - 1.0], axis=1)
+            px, py = _tangent_pixels(df, e1f, e2f, q[:, :1], q[:, 1:], fw, fh, margin)
+            pos = np.stack([px[:, 0], py[:, 0]], axis=1)
             pos[:, 0] = pred[fit, 0] + np.mod(pos[:, 0] - pred[fit, 0] + fw / 2, fw) - fw / 2
             step = np.hypot(pos[:, 0] - pred[fit, 0], pos[:, 1] - pred[fit, 1])
             off = np.hypot(pos[:, 0] - x[fit, 0], pos[:, 1] - x[fit, 1])
@@ -334,20 +452,29 @@ def refine_full_resolution(tracks: Tracks, full: list, params: TrackingParams) -
         report["near_poles"] += int((~usable).sum())
         # (re-)anchor: new tracks, failed fits, deformations beyond the bound, old references
         age = f - ref_frame[tr]
-        anchor = usable & ((ref_frame[tr] < 0) | (has_ref & ~good) | (age >= params.full_res_anchor_age)
+        anchor = usable & (~has_ref | ~good | (age >= params.full_res_anchor_age)
                            | (np.abs(deform[tr]).max(axis=1) > params.full_res_max_deform))
         ref_frame[tr[anchor]] = f
         # an anchor is where its track's reference is defined: known by definition
         idx = starts[f] + np.flatnonzero(anchor)
         obs_offset[idx] = (refined[anchor] - x[anchor]) / scale
         obs_good[idx] = True
-        ref_d[tr[anchor]] = pixel_to_bearing(np.mod(refined[anchor, 0] + 0.5 - margin, fw),
-                                             refined[anchor, 1] + 0.5, fw, fh)
+        ra = refined[anchor]
+        ref_d[tr[anchor]] = pixel_to_bearing(np.mod(ra[:, 0] + 0.5 - margin, fw), ra[:, 1] + 0.5, fw, fh)
         deform[tr[anchor]] = 0.0
         report["anchors"] += int(anchor.sum())
-        live_refs = set(np.unique(ref_frame[tr[ref_frame[tr] >= 0]]).tolist())
-        for k in [k for k in padded if k not in live_refs and k != f]:
-            del padded[k]
+        if anchor.any():
+            ta = tr[anchor]
+            o = np.argsort(ta)
+            da = ref_d[ta[o]]
+            b1, b2 = _tangent_basis(da)
+            ref_basis[ta[o], 0], ref_basis[ta[o], 1] = b1, b2
+            tiles = _templates(cur, da, b1, b2, win, fw, fh, margin)
+            pool.put(ta[o], _prepare(tiles, params.full_res_deform_damping))
+        # a reference is kept while its track goes on (a track back after a gap is anchored anew)
+        seen = np.zeros(nt, bool)
+        seen[tr] = True
+        pool.keep(seen)
     # every other observation of a refined track in these frames: the tracker's position plus the
     # track's offset, interpolated between its refined observations before and after
     # (frames without a full-size image are left as the tracker put them)
@@ -359,6 +486,7 @@ def refine_full_resolution(tracks: Tracks, full: list, params: TrackingParams) -
     u = np.where(u >= tracks.width, 0.0, u)
     v = np.clip(tracks.v + off[:, 1], 0.0, tracks.height)
     report["frames"] = len(frames)
+    report["samples_per_fit"] = round(stats["samples"] / max(stats["points"], 1), 2)
     report["time_s"] = round(time.perf_counter() - t0, 4)
     out = Tracks(tracks.frame, tracks.track, u, v, tracks.width, tracks.height, tracks.n_frames, tracks.n_tracks,
                  tracks.detected_frame, tracks.breaks)

@@ -179,10 +179,10 @@ class TrackingParams(Parameters):
     working size (decoded once at full size; tracking stays at the working width): each track's
     reference patch matched on the sphere's tangent planes through the camera rotation and an
     affine deformation fitted with the position (sfm.full_resolution,
-    tests/test_sfm_full_resolution.py). On the 1920 clips it lowers the error on 6 of 7 (mean
-    0.560 → 0.426 mm, worst 1.221 → 0.647; a blurred tumble 0.358 → 0.527) but costs about
-    twice the track stage's time (8–15× decode against the ≤ 6× target): off by default
-    (bench/results/sfm_fullres.md, issue 18)."""
+    tests/test_sfm_full_resolution.py). On the 7 clips at 1920 of bench/results/sfm_fullres.md it
+    lowers the error on 6 (mean 0.560 → 0.398 mm, worst 1.221 → 0.661; a blurred tumble 0.358 →
+    0.508) at 1.3–3.0× decode for the refinement, the whole run 5.3–9.7× decode against the
+    ≤ 6× target (defaults 3.9–6.7×): off by default (issue 18)."""
     full_res_budget_mb: float = Field(1200.0, gt=0.0)
     """Full-size grey frames kept for it: every frame while they fit, else every k-th."""
     full_res_win_size: OddWindow = 21
@@ -201,7 +201,12 @@ class TrackingParams(Parameters):
     1/cos(latitude) there); they are shifted by their track's refined offsets. 75° measured
     against 60°: mean over 7 clips 0.394 vs 0.438 mm (the harness of sfm_fullres.md)."""
     full_res_iterations: int = Field(6, ge=1)
-    """Gauss–Newton iterations of the affine fit (position and deformation together)."""
+    """Gauss–Newton iterations of the affine fit (position and deformation together), at most."""
+    full_res_tolerance_px: float = Field(0.02, ge=0.0)
+    """A point's fit stops once an iteration moves it by less than this (full-size pixels; 0:
+    every point runs every iteration). 0.02 against 0.01 on the 7 clips of
+    bench/results/sfm_fullres.md (harness): mean 0.376 vs 0.382 mm, 3.8 vs 4.6 patches sampled
+    a fit (6 without)."""
     full_res_deform_damping: float = Field(1.0, ge=0.0)
     """Damping of each frame's update of the deformation (a share of its terms' mean curvature)."""
     full_res_min_correlation: float = Field(0.8, ge=-1.0, le=1.0)

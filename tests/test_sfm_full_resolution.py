@@ -55,8 +55,8 @@ def test_affine_fit_recovers_a_known_patch_warp():
     u0, v0 = rng.uniform(100, fw - 100, n), rng.uniform(0.42 * fh, 0.58 * fh, n)   # |latitude| < 15°
     d = pixel_to_bearing(u0, v0, fw, fh)
     e1, e2 = fr._tangent_basis(d)
-    ref = cv2.copyMakeBorder(img, 0, 0, margin, margin, cv2.BORDER_WRAP)
-    tiles = fr._template_tiles(ref, d, e1, e2, win, fw, fh, margin)
+    ref = cv2.copyMakeBorder(img, 0, 0, margin, margin, cv2.BORDER_WRAP).astype(np.float32)
+    tiles = fr._templates(ref, d, e1, e2, win, fw, fh, margin)
     # the current image: the reference stretched 6 % sideways, sheared 4 % and moved (0.37, −0.21)
     # px; each point is looked for from 0.3–0.5 px off its true position
     a_true = np.array([[1.06, 0.04], [0.0, 0.98]])
@@ -70,20 +70,23 @@ def test_affine_fit_recovers_a_known_patch_warp():
     dc = pixel_to_bearing(np.mod(start[:, 0] + 0.5, fw), start[:, 1] + 0.5, fw, fh)
     c1, c2 = fr._tangent_basis(dc)
     cur_p = cv2.copyMakeBorder(cur, 0, 0, margin, margin, cv2.BORDER_WRAP).astype(np.float32)
-    qmap = fr._quadratic_map(dc, c1, c2, float(win // 2), fw, fh, margin)
-    exact = (np.zeros(0, np.int64), None)
+    eye = np.broadcast_to(np.eye(2), (n, 2, 2))
     errs = {}
-    for name, damping in (("affine", 1e-3), ("rotation only", 1e9)):
-        q, dfm, ncc = fr._affine_lk(cur_p, tiles, (qmap, exact), np.zeros((n, 4)), 12, damping)
+    for name, damping, tol in (("affine", 1e-3, 0.0), ("affine, stopping early", 1e-3, 0.02),
+                               ("rotation only", 1e9, 0.0)):
+        prep = fr._prepare(tiles, damping)
+        q, b, ncc = fr._affine_lk(cur_p, prep, np.arange(n), (dc, c1, c2, fw, fh, margin), eye, 12,
+                                  tol_px=tol)
         x, y = fr._tangent_pixels(dc, c1, c2, q[:, :1], q[:, 1:], fw, fh, margin)
         pos = np.stack([x[:, 0] - margin, y[:, 0]], axis=1)
         pos[:, 0] = true_x[:, 0] + np.mod(pos[:, 0] - true_x[:, 0] + fw / 2, fw) - fw / 2
         errs[name] = np.hypot(*(pos - true_x).T)[keep]
-        if name == "affine":
+        if name.startswith("affine"):
             assert np.median(ncc[keep]) > 0.99
             # the deformation (tangent plane ≈ pixel grid here): within 0.02 of the true one
-            a_fit = np.median(dfm[keep], axis=0) + np.array([1.0, 0.0, 0.0, 1.0])
+            a_fit = np.median(b[keep].reshape(-1, 4), axis=0)
             assert np.abs(a_fit - a_true.ravel()).max() < 0.02
+    assert np.median(errs["affine, stopping early"]) < 0.05
     assert np.median(errs["affine"]) < 0.05 and np.percentile(errs["affine"], 90) < 0.15
     assert np.median(errs["rotation only"]) > 2.0 * np.median(errs["affine"])
 
@@ -138,3 +141,47 @@ def test_unrefined_observations_follow_their_track_offsets():
     np.testing.assert_allclose(out[[0, 2, 4, 5, 6]], [[1, -1], [1 + 2 / 3, -1 / 3], [1 + 4 / 3, 1 / 3], [3, 1], [3, 1]])
     np.testing.assert_array_equal(out[[1, 3]], 0.0)
     assert fr.full_every(300, 1920, 960, 1200) == 1 and fr.full_every(3000, 1920, 960, 1200) == 5
+
+
+def test_window_map_interpolated_from_nodes_matches_the_exact_map():
+    """The window's tangent-plane → pixel map, evaluated exactly at 4 × 4 nodes and interpolated,
+    stays within 0.01 px of the exact map at every pixel up to 75° latitude (shifted by up to 1
+    px and deformed by 10 %), across the seam too."""
+    fw, fh, margin, r = 1920, 960, 60, 10
+    rng = np.random.default_rng(3)
+    geom = fr._window(r, 0)
+    gx, gy = geom[0], geom[1]
+    for lat in (0.0, 40.0, 60.0, 75.0, -75.0):
+        n = 100
+        u = rng.uniform(0, fw, n)
+        u[:3] = (0.2, fw - 0.2, fw / 2)
+        d = pixel_to_bearing(u, np.full(n, (0.5 - lat / 180.0) * fh), fw, fh)
+        e1, e2 = fr._tangent_basis(d)
+        p = rng.uniform(-1, 1, (n, 2))
+        b = np.eye(2) + rng.uniform(-0.1, 0.1, (n, 2, 2))
+        x, y = fr._window_pixels(d, e1, e2, p, b, geom, fw, fh, margin)
+        qx = p[:, :1] + b[:, 0, :1] * gx + b[:, 0, 1:] * gy
+        qy = p[:, 1:] + b[:, 1, :1] * gx + b[:, 1, 1:] * gy
+        ex, ey = fr._tangent_pixels(d, e1, e2, qx, qy, fw, fh, margin)
+        assert np.hypot(x - ex, y - ey).max() < 0.01, lat
+        # and the exact map is the gnomonic projection's: the bearings of the pixels found
+        # lie on the rays through the tangent-plane points
+        bx = pixel_to_bearing(np.mod(ex - margin + 0.5, fw), ey + 0.5, fw, fh)
+        ray = d[:, None] + (2 * np.pi / fw) * (qx[..., None] * e1[:, None] + qy[..., None] * e2[:, None])
+        ray /= np.linalg.norm(ray, axis=-1, keepdims=True)
+        assert np.abs(bx - ray).max() < 1e-9
+
+
+def test_template_pool_keeps_rows_compact():
+    pool = fr._Pool(10)
+    mk = lambda t, v: {"g": np.full((len(t), 2), v, np.float32), "ok": np.ones(len(t), bool)}
+    pool.put(np.array([3, 5, 7]), mk([3, 5, 7], 1.0))
+    pool.put(np.array([5, 8]), mk([5, 8], 2.0))          # 5 re-anchored: its row overwritten
+    assert pool.size == 4 and pool.slot[5] >= 0 and pool.view()["g"][pool.slot[5], 0] == 2.0
+    alive = np.zeros(10, bool)
+    alive[[5, 8]] = True
+    pool.keep(alive)
+    assert pool.size == 2 and set(pool.track[:2]) == {5, 8}
+    assert pool.slot[3] == -1 and pool.slot[7] == -1
+    assert (pool.view()["g"][pool.slot[[5, 8]], 0] == 2.0).all()
+    assert np.array_equal(pool.track[pool.slot[[5, 8]]], [5, 8])
