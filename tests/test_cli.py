@@ -162,3 +162,25 @@ def test_settings_shows_sets_validates_and_resets(tmp_path):
     assert panocomp("settings", tmp_path / "proj", "level=null", "probe_segments=null").returncode == 0
     s = json.loads((tmp_path / "proj" / "project.json").read_text())["settings"]
     assert s["level"] == "auto" and s["probe_segments"] is None
+
+
+def test_full_resolution_tracking_is_a_setting_and_a_track_flag(tmp_path):
+    """``settings full_resolution=true`` makes the track stage refine at the video's size: its
+    options say so and its cache key changes (so Process reruns it); ``track --full-res`` too."""
+    from panocomp.app.cli.main import build_parser
+    from panocomp.app.pipeline.stage_inputs import track_key, track_options
+    from panocomp.engine.project import load_project
+
+    video = tmp_path / "shot.mp4"
+    write_video(video)
+    assert panocomp("new", tmp_path / "proj", video).returncode == 0
+    before = load_project(tmp_path / "proj")
+    assert not track_options(before).tracking.full_res
+    assert panocomp("settings", tmp_path / "proj", "full_resolution=true").returncode == 0
+    after = load_project(tmp_path / "proj")
+    assert after.settings.full_resolution and track_options(after).tracking.full_res
+    assert track_key(after) != track_key(before)
+    r = panocomp("settings", tmp_path / "proj", "full_resolution=maybe")
+    assert r.returncode == 2 and "settings.full_resolution" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    args = build_parser().parse_args(["track", str(video), "--out", str(tmp_path / "t"), "--full-res"])
+    assert args.full_res and not build_parser().parse_args(["track", str(video), "--out", "x"]).full_res

@@ -75,6 +75,7 @@ def cmd_track(args) -> int:
                         mask_path=args.mask, start=args.start, stop=args.stop, force=args.force)
     if args.features:
         opts.tracking.max_features = args.features
+    opts.tracking.full_res = args.full_res
     progress, listener = cli_progress(args)
     try:
         rec = track_video(args.video, args.out, opts, progress)
@@ -140,6 +141,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--mask", default=None, help="mask image: white = usable, black = ignored")
     s.add_argument("--features", type=positive_int, default=None,
                    help="target number of tracked features at 1024×512")
+    s.add_argument("--full-res", action="store_true",
+                   help="refine the tracks at the video's own size when it is larger than the working width "
+                        "(a finer camera path at about 1.3-3x the decode time more; bench/results/sfm_fullres.md)")
     s.add_argument("--start", type=int, default=0, help="first frame")
     s.add_argument("--stop", type=int, default=None, help="frame after the last one")
     s.add_argument("--force", action="store_true", help="accept a video that is not 2:1")

@@ -109,10 +109,12 @@ def track_options(project):
 
     s = project.settings
     mask = mask_path(project)
-    return TrackOptions(working_width=s.working_width or DEFAULT_WORKING_WIDTH,
+    opts = TrackOptions(working_width=s.working_width or DEFAULT_WORKING_WIDTH,
                         camera_height=s.camera_height_m,
                         nadir_mask_deg=float(s.track_nadir_mask_deg),
                         mask_path=None if mask is None else str(mask), force=True)
+    opts.tracking.full_res = bool(s.full_resolution)
+    return opts
 
 
 def track_params(project) -> dict:

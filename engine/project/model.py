@@ -273,6 +273,8 @@ class Settings(Document):
     A null in the file is the default too (``panocomp settings KEY=null`` restores one)."""
 
     working_width: Annotated[WholeNumber, Field(ge=1)] | None = None  # equirect width stages use
+    # the tracks refined at the video's own size (sfm.full_resolution): finer camera path, slower
+    full_resolution: bool = False
     camera_height_m: Annotated[Number, Field(gt=0)] | None = None  # fixes the metric scale
     probe_segments: Annotated[WholeNumber, Field(ge=1)] | None = None  # along the trajectory
     mask: Name | None = None              # mask image (white = usable), camera frame, as stored
