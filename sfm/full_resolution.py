@@ -15,13 +15,14 @@ deformation are fitted by an inverse-compositional affine Lucas–Kanade (bias a
 the contrast differs clearly), all observations of a frame at once (numpy; one ``cv2.remap`` per
 iteration).
 
-What keeps it cheap (about a fifth of the first version's time, same results): each reference
+What keeps it cheap (about a sixth of the first version's time, as accurate): each reference
 patch is sampled once, on its own tangent plane, when the track is anchored, and its part of the
 Gauss–Newton system is prepared then (:class:`_Pool`); the in-plane rotation between the current
 tangent plane carried to the reference and the reference's own is absorbed into the fitted affine
 matrix (exact: two bases of one plane). A window's tangent-plane → pixel map is evaluated exactly
 at 4 × 4 nodes and interpolated (:data:`NODES_PER_SIDE`); a point stops iterating once its step is
-below ``full_res_tolerance_px``.
+below ``full_res_tolerance_px``; the deformation is held to the one carried from the previous
+frame by a prior in the normal equations (not by damping each step), so 3 iterations suffice.
 
 A track's reference is where it was first seen; it is re-anchored when its deformation exceeds
 ``full_res_max_deform``, after ``full_res_anchor_age`` frames, or when a fit fails (correlation
@@ -173,9 +174,11 @@ def _templates(img, d, e1, e2, win: int, fw: int, fh: int, margin: int) -> np.nd
 
 
 def _gauss_newton(sd: np.ndarray, t: np.ndarray, damping: float):
-    """g (n, 8, P) (rows 0–5 the damped Gauss–Newton matrix applied to the steepest-descent
-    images ``sd``, made zero-mean here; row 6 the zero-mean template, row 7 ones), g·template
-    (n, 6), the template's energy and whether the fit is defined, over the pixels given."""
+    """g (n, 8, P) (rows 0–5 the Gauss–Newton matrix, with the deformation's prior of weight
+    λ = ``damping`` × its terms' mean curvature, applied to the steepest-descent images ``sd``,
+    made zero-mean here; row 6 the zero-mean template, row 7 ones), g·template (n, 6), the
+    template's energy, whether the fit is defined, and λ (H + λI)⁻¹'s deformation columns
+    (n, 6, 4: the prior's part of a step)."""
     f32 = np.float32
     tz = t - t.mean(axis=1, keepdims=True)
     tt = np.einsum("np,np->n", tz, tz).astype(np.float64)
@@ -186,11 +189,14 @@ def _gauss_newton(sd: np.ndarray, t: np.ndarray, damping: float):
     ok = (tt > 1e-6) & (np.linalg.det(hess[:, 4:, 4:]) > 1e-9 * np.maximum(diag[:, 4:].prod(axis=1), 1e-30))
     hess[~ok] = np.eye(6)
     g = np.empty((len(t), 8, t.shape[1]), f32)
-    g[:, :6] = np.matmul(np.linalg.inv(hess).astype(f32), sd)
+    hinv = np.linalg.inv(hess)
+    lam = damping * diag[:, :4].mean(axis=1) + 1e-6
+    hd = hinv[:, :, :4] * lam[:, None, None]
+    g[:, :6] = np.matmul(hinv.astype(f32), sd)
     g[:, 6] = tz
     g[:, 7] = 1.0
     gt = np.einsum("nkp,np->nk", g[:, :6], tz).astype(np.float64)
-    return g, gt, tt, ok
+    return g, gt, tt, ok, hd
 
 
 def _prepare(tiles: np.ndarray, damping: float) -> dict:
@@ -207,8 +213,8 @@ def _prepare(tiles: np.ndarray, damping: float) -> dict:
     gx = np.tile(w, w.size)             # column offset of every window pixel
     gy = np.repeat(w, w.size)           # row offset
     sd = np.stack([tx * gx, tx * gy, ty * gx, ty * gy, tx, ty], axis=1)     # (n, 6, P)
-    g, gt, tt, ok = _gauss_newton(sd, t, damping)
-    return {"g": g, "gt": gt, "tt": tt, "ok": ok}
+    g, gt, tt, ok, hd = _gauss_newton(sd, t, damping)
+    return {"g": g, "gt": gt, "tt": tt, "ok": ok, "hd": hd}
 
 
 def _affine_lk(cur_img, prep: dict, rows, frame, b0, iterations: int, gain_min: float = 0.1,
@@ -224,9 +230,10 @@ def _affine_lk(cur_img, prep: dict, rows, frame, b0, iterations: int, gain_min: 
     (n, 2, 2)) are fitted. A point stops once an iteration moves its position by less than
     ``tol_px`` (0: every point runs every iteration); ``stats`` counts the points and the
     patches sampled. Returns p (n, 2, tangent pixels from the prediction), B and the normalised
-    correlation of the last patch sampled (−1 where the fit is not defined). Each frame's change of the
-    deformation is a damped step (:func:`_prepare`): the deformation is a state carried from
-    frame to frame."""
+    correlation of the last patch sampled (−1 where the fit is not defined). The deformation is
+    a state carried from frame to frame: a prior (weight ``hd`` of :func:`_gauss_newton`) holds
+    the frame's change of it small, B (I − D) ≈ B0, i.e. D ≈ I − B⁻¹B0 in the step's normal
+    equations (H + λI) D = Jᵀe + λ (I − B⁻¹B0)."""
     d, e1, e2, fw, fh, margin = frame
     rows = np.asarray(rows)
     ok = prep["ok"][rows]
@@ -235,7 +242,8 @@ def _affine_lk(cur_img, prep: dict, rows, frame, b0, iterations: int, gain_min: 
     r = int(round(math.sqrt(npx))) // 2
     geom = _window(r, 0)
     p = np.zeros((n, 2))
-    b = np.array(b0, dtype=np.float64)
+    b0 = np.asarray(b0, dtype=np.float64)
+    b = b0.copy()
     cross = np.zeros(n)          # of the last patch sampled: Σ patch·template, Σ patch² (zero-mean)
     energy = np.ones(n)
     gain = None
@@ -270,6 +278,14 @@ def _affine_lk(cur_img, prep: dict, rows, frame, b0, iterations: int, gain_min: 
             gain = np.where(np.abs(np.log(np.maximum(gn, 1e-6))) > math.log(1.0 + gain_min),
                             np.clip(gn, 0.25, 4.0), 1.0)
         dp = prod[:, :6] / gain[act, None] - gt[act]
+        if it:    # the prior on the frame's change of the deformation (zero at the start)
+            ba, b0a = b[act], b0[act]
+            det_b = ba[:, 0, 0] * ba[:, 1, 1] - ba[:, 0, 1] * ba[:, 1, 0]
+            sane = np.abs(det_b) > 1e-6                  # a degenerate B: no prior term
+            det_b = np.where(sane, det_b, 1.0)
+            binv = np.stack([ba[:, 1, 1], -ba[:, 0, 1], -ba[:, 1, 0], ba[:, 0, 0]], axis=1).reshape(-1, 2, 2) / det_b[:, None, None]
+            target = np.where(sane[:, None], (np.eye(2) - binv @ b0a).reshape(-1, 4), 0.0)
+            dp += np.einsum("nij,nj->ni", prep["hd"][ra], target)
         # W ← W ∘ W(Δp)⁻¹:  B ← B (I + D)⁻¹,  p ← p − B_new Δt
         m00, m01, m10, m11 = 1.0 + dp[:, 0], dp[:, 1], dp[:, 2], 1.0 + dp[:, 3]
         det = m00 * m11 - m01 * m10

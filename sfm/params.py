@@ -180,9 +180,9 @@ class TrackingParams(Parameters):
     reference patch matched on the sphere's tangent planes through the camera rotation and an
     affine deformation fitted with the position (sfm.full_resolution,
     tests/test_sfm_full_resolution.py). On the 7 clips at 1920 of bench/results/sfm_fullres.md it
-    lowers the error on 6 (mean 0.560 → 0.398 mm, worst 1.221 → 0.661; a blurred tumble 0.358 →
-    0.508) at 1.3–3.0× decode for the refinement, the whole run 5.3–9.7× decode against the
-    ≤ 6× target (defaults 3.9–6.7×): off by default (issue 18)."""
+    lowers the error on 6 (mean 0.560 → 0.392 mm, worst 1.221 → 0.649; a blurred tumble 0.358 →
+    0.516) at 1.2–2.0× decode for the refinement, the whole run 5.1–8.1× decode against the
+    ≤ 6× target (defaults 3.7–5.7×): off by default (issue 18)."""
     full_res_budget_mb: float = Field(1200.0, gt=0.0)
     """Full-size grey frames kept for it: every frame while they fit, else every k-th."""
     full_res_win_size: OddWindow = 21
@@ -200,15 +200,20 @@ class TrackingParams(Parameters):
     """Observations beyond this |latitude| are not refined (a window's columns spread as
     1/cos(latitude) there); they are shifted by their track's refined offsets. 75° measured
     against 60°: mean over 7 clips 0.394 vs 0.438 mm (the harness of sfm_fullres.md)."""
-    full_res_iterations: int = Field(6, ge=1)
-    """Gauss–Newton iterations of the affine fit (position and deformation together), at most."""
+    full_res_iterations: int = Field(3, ge=1)
+    """Gauss–Newton iterations of the affine fit (position and deformation together), at most
+    (3 against 4 with the prior below: 7-clip harness mean 0.343 vs 0.348 mm)."""
     full_res_tolerance_px: float = Field(0.02, ge=0.0)
     """A point's fit stops once an iteration moves it by less than this (full-size pixels; 0:
     every point runs every iteration). 0.02 against 0.01 on the 7 clips of
-    bench/results/sfm_fullres.md (harness): mean 0.376 vs 0.382 mm, 3.8 vs 4.6 patches sampled
-    a fit (6 without)."""
-    full_res_deform_damping: float = Field(1.0, ge=0.0)
-    """Damping of each frame's update of the deformation (a share of its terms' mean curvature)."""
+    bench/results/sfm_fullres.md (harness, with 6 damped iterations then): mean 0.376 vs 0.382
+    mm, 3.8 vs 4.6 patches sampled a fit (6 without)."""
+    full_res_deform_damping: float = Field(0.1, ge=0.0)
+    """Weight of the prior that holds the deformation to the one carried from the previous frame
+    (a share of its terms' mean curvature; a Tikhonov term, so the fit converges in a few steps).
+    0.1 against 0.03 / 1.0 (7-clip harness: mean 0.343 / 0.369 mm; circle residual 0.143 /
+    0.134 / 0.236 px); the first version damped each step by 1.0 instead, over 6 iterations
+    (mean 0.376 mm, 26 % more time)."""
     full_res_min_correlation: float = Field(0.8, ge=-1.0, le=1.0)
     """A fit whose patch correlates less than this with the reference patch is refused."""
     full_res_max_deform: float = Field(0.5, gt=0.0)
