@@ -143,7 +143,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="target number of tracked features at 1024×512")
     s.add_argument("--full-res", action="store_true",
                    help="refine the tracks at the video's own size when it is larger than the working width "
-                        "(a finer camera path at about 1.3-3x the decode time more; bench/results/sfm_fullres.md)")
+                        "(a finer camera path for about 1.2-2x the decode time more; bench/results/sfm_fullres.md)")
     s.add_argument("--start", type=int, default=0, help="first frame")
     s.add_argument("--stop", type=int, default=None, help="frame after the last one")
     s.add_argument("--force", action="store_true", help="accept a video that is not 2:1")
