@@ -7,13 +7,13 @@ import functools
 import cv2
 import numpy as np
 
-from panocomp.engine.geometry import pixel_grid_bearings, pixel_to_bearing, rotate_equirect, rotation_from_rotvec
+from panocomp.engine.geometry import pixel_to_bearing, rotate_equirect, rotation_from_rotvec
 from panocomp.sfm import full_resolution as fr
 from panocomp.sfm.params import TrackingParams
 from panocomp.sfm.tracking import track_frames
 from panocomp.sfm.tracks import Tracks
 
-from test_tracking import BASE, W, H, _room_errors, _room_hit, errors_px, rotations, world
+from test_tracking import BASE, W, H, _room_errors, errors_px, room_video, world
 
 FULL = (2 * W, 2 * H)
 
@@ -27,21 +27,7 @@ def _room_video_full(n: int = 10):
     """A camera walking (0.9 m/s with a sideways drift) and turning inside a box room, ray cast at
     1024×512 (walls carry a finer 3-D band-limited texture than test_tracking's, 0.12–0.5 m, so
     that the full-size frames have detail the working ones lack)."""
-    rng = np.random.default_rng(7)
-    k = rng.normal(size=(24, 3))
-    k /= np.linalg.norm(k, axis=1, keepdims=True)
-    lam = rng.uniform(0.12, 0.5, 24)
-    phase = rng.uniform(0.0, 2.0 * np.pi, 24)
-    rots = rotations(1, 1.0, n)
-    centres = np.arange(n)[:, None] * np.array([0.03, 0.005, -0.06])
-    grid = pixel_grid_bearings(*FULL)
-    frames = []
-    for c, r in zip(centres, rots):
-        d = grid @ r.T
-        x = c + d * _room_hit(c, d)[..., None]
-        tex = (np.cos(x @ (k * (2.0 * np.pi / lam)[:, None]).T + phase) * lam).sum(axis=-1)
-        frames.append(np.clip(np.rint(127.5 + 120.0 * np.tanh(0.8 * tex / lam.mean())), 0, 255).astype(np.uint8))
-    return np.stack(frames), rots, centres
+    return room_video(n, FULL, waves=24, wavelengths=(0.12, 0.5), seed=7, step=(0.03, 0.005, -0.06), gain=None)
 
 
 def test_affine_fit_recovers_a_known_patch_warp():

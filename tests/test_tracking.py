@@ -292,25 +292,33 @@ def _room_hit(c: np.ndarray, d: np.ndarray) -> np.ndarray:
     return t.min(axis=-1)
 
 
-@functools.lru_cache(maxsize=None)
-def _room_video(n: int = 30):
-    """A camera walking (1.5 m/s at 30 fps) and turning inside a box room whose walls carry a
-    3-D band-limited texture; every pixel is ray cast along the exact mapping."""
-    rng = np.random.default_rng(5)
-    k = rng.normal(size=(48, 3))
+def room_video(n: int, size=(W, H), waves: int = 48, wavelengths=(0.25, 1.0), seed: int = 5,
+               step=(0.02, 0.005, -0.05), gain: float | None = 0.4):
+    """A camera walking (``step`` a frame) and turning inside a box room whose walls carry a 3-D
+    band-limited texture (``waves`` plane waves of ``wavelengths`` metres); every pixel is ray
+    cast along the exact mapping. ``gain`` None: 0.8 over the mean wavelength."""
+    rng = np.random.default_rng(seed)
+    k = rng.normal(size=(waves, 3))
     k /= np.linalg.norm(k, axis=1, keepdims=True)
-    lam = rng.uniform(0.25, 1.0, 48)
-    phase = rng.uniform(0.0, 2.0 * np.pi, 48)
+    lam = rng.uniform(*wavelengths, waves)
+    phase = rng.uniform(0.0, 2.0 * np.pi, waves)
+    gain = 0.8 / lam.mean() if gain is None else gain
     rots = rotations(1, 1.0, n)
-    centres = np.arange(n)[:, None] * np.array([0.02, 0.005, -0.05])
-    grid = pixel_grid_bearings(W, H)
+    centres = np.arange(n)[:, None] * np.array(step)
+    grid = pixel_grid_bearings(*size)
     frames = []
     for c, r in zip(centres, rots):
         d = grid @ r.T
         x = c + d * _room_hit(c, d)[..., None]
         tex = sum(l * np.cos(x @ (kk * 2 * np.pi / l) + p) for kk, l, p in zip(k, lam, phase))
-        frames.append(np.clip(np.rint(127.5 + 120.0 * np.tanh(0.4 * tex)), 0, 255).astype(np.uint8))
+        frames.append(np.clip(np.rint(127.5 + 120.0 * np.tanh(gain * tex)), 0, 255).astype(np.uint8))
     return np.stack(frames), rots, centres
+
+
+@functools.lru_cache(maxsize=None)
+def _room_video(n: int = 30):
+    """The room walked at 1.5 m/s at 30 fps."""
+    return room_video(n)
 
 
 def _room_errors(tracks: Tracks, rots, centres) -> np.ndarray:
