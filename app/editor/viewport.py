@@ -246,7 +246,9 @@ class Viewport(ViewportInput, QWidget):
         return self.surface.defaultFramebufferObject()
 
     def grabFramebuffer(self):
-        """What the surface shows, drawn afresh (after a swap its back buffer is undefined)."""
+        """What the surface shows once settled (the full frame), drawn afresh (after a swap its
+        back buffer is undefined)."""
+        self._settle.stop()
         self.makeCurrent()
         self.paintGL()
         return self.surface.grabFramebuffer()
@@ -301,7 +303,8 @@ class Viewport(ViewportInput, QWidget):
         self.update()
 
     def _shot_loaded(self, bundle) -> None:
-        self.scene.take(bundle)               # … and uploaded at the next paint
+        self.scene.take(bundle)               # … and uploaded at the next paint, a cheap frame:
+        self.interacting()                    # the upload and a full frame in one paint stall the UI
         self.update()
 
     def _results_changed(self) -> None:
