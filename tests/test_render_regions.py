@@ -4,6 +4,8 @@ objects and their plane change reach are the footage's own, and that region, the
 scissors and the perspective focus never cut anything off (seam, pole, the camera above the plane)."""
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from gl_skip import gl
 from render_inputs import env_probe, mesh_asset, primitive, translation, uv_sphere
@@ -151,3 +153,39 @@ def test_the_shadow_lookups_run_only_where_a_shadow_can_fall(renderer, ball, pro
         assert np.any(want.plane_change < -0.05)                                 # a shadow is there
         assert np.abs(got.plane_change - want.plane_change).max() < 1e-5
         assert np.abs(got.objects - want.objects).max() < 1e-5
+
+
+@settings(max_examples=150, deadline=None)
+@given(yaw=st.floats(-np.pi, np.pi), pitch=st.floats(-1.5707, 1.5707), fov=st.floats(0.3, 2.6),
+       q=st.tuples(*[st.floats(-1, 1)] * 4).filter(lambda q: np.linalg.norm(q) > 0.1))
+def test_a_perspective_view_reads_only_the_footage_it_uploads(yaw, pitch, fov, q):
+    """Every texel a perspective view's bilinear lookups read (engine.geometry's sample_equirect,
+    with its padding across the poles) lies in the footage region uploaded for it (seen_region):
+    at the seam, at the poles, from a tilted footage camera."""
+    from panocomp.engine.geometry import bearing_to_pixel, view_rotation
+    from panocomp.engine.render.regions import seen_region
+
+    w, h, fw, fh = 48, 30, 256, 128
+    to_camera = quat_to_matrix(np.asarray(q) / np.linalg.norm(q))
+    region = seen_region(w, h, view_rotation(yaw, pitch), np.tan(0.5 * fov), to_camera, fw, fh)
+    u, v = bearing_to_pixel(perspective_grid_bearings(yaw, pitch, fov, w, h).reshape(-1, 3) @ to_camera.T, fw, fh)
+    u0, v0 = np.floor(u - 0.5).astype(int), np.floor(v - 0.5).astype(int)
+    for du in (0, 1):
+        for dv in (0, 1):
+            col, row = u0 + du, v0 + dv
+            across = (row < 0) | (row >= fh)                   # the same row half a turn away
+            col, row = np.where(across, col - fw // 2, col) % fw, np.clip(row, 0, fh - 1)
+            assert np.all((row >= region.top) & (row < region.bottom))
+            assert np.all((col - region.first) % fw < region.count)
+
+
+@gl
+def test_a_perspective_view_of_another_frame_shows_that_frame(renderer, ball, probes):
+    """Only part of the footage is uploaded for a view: the next frame's view shows the next
+    frame, nothing of the one before (turned towards the seam and then the nadir)."""
+    sc = scene(ball, probes, [], TILT)
+    for k, (yaw, pitch) in enumerate([(np.pi - 0.2, 0.1), (np.pi - 0.2, 0.1), (0.5, -1.45)]):
+        video = frame(10 + k)
+        out = renderer.composite_perspective(sc, video, yaw, pitch, 1.4, 80, 48, to_camera=TILT.T)
+        want = sample_equirect(video, perspective_grid_bearings(yaw, pitch, 1.4, 80, 48) @ TILT)
+        assert np.abs(out.astype(int) - want).max() <= 1

@@ -21,7 +21,7 @@ from panocomp.engine.camera_response import SRGB, CameraResponse
 
 from .gl_program import gl_matrix, set_uniform, shader_source
 from .local_scene import MAX_OCCLUDERS, PlanePatch
-from .regions import Region
+from .regions import Region, full_region, seen_region
 from .views import CUBE_FACES
 
 SHADERS = ("render_brdf.glsl", "render_ibl.glsl", "render_lights.glsl", "render_shadow.glsl", "render_plane.glsl",
@@ -105,6 +105,8 @@ class CompositePass:
                  view_rot: np.ndarray | None = None, tan_half: float = 1.0) -> None:
         """The output image: its projection and size, its frame (output → world) and the eye."""
         self.projection = projection
+        self._view = (int(width), int(height), np.eye(3) if view_rot is None else np.asarray(view_rot, np.float64),
+                      float(tan_half))
         self.set("out_size", (int(width), int(height)))
         self.set("out_to_world", gl_matrix(out_to_world))
         self.set("eye", tuple(float(v) for v in np.asarray(eye, np.float64).reshape(3)))
@@ -138,6 +140,11 @@ class CompositePass:
 
     def _upload(self, frame: np.ndarray, first_row: int, rows: int) -> None:
         """Rows first_row … first_row + rows of the footage into its texture (texel row j = row first_row + j)."""
+        self._video_texture(frame)
+        data = np.ascontiguousarray(frame[first_row:first_row + rows, :, :3], np.uint8)
+        self._video.write(data, viewport=(0, 0, frame.shape[1], rows), alignment=1)
+
+    def _video_texture(self, frame: np.ndarray):
         import moderngl
 
         h, w = frame.shape[:2]
@@ -146,8 +153,19 @@ class CompositePass:
                 self._video.release()
             self._video = self.ctx.texture((w, h), 3, dtype="f1", alignment=1)
             self._video.filter = (moderngl.NEAREST, moderngl.NEAREST)
-        data = np.ascontiguousarray(frame[first_row:first_row + rows, :, :3], np.uint8)
-        self._video.write(data, viewport=(0, 0, w, rows), alignment=1)
+        return self._video
+
+    def _upload_seen(self, frame: np.ndarray, to_camera: np.ndarray) -> None:
+        """The footage into its texture at its own rows and columns (texel = pixel), in a
+        perspective view only the part it resamples (what the view's frustum reaches, with the
+        bilinear lookup's margin): the rest of a 360° frame is never read, and its upload was a
+        tenth of a viewport frame on a CPU rasteriser."""
+        h, w = frame.shape[:2]
+        tex = self._video_texture(frame)
+        region = full_region(w, h) if self.projection != "perspective" else seen_region(*self._view, to_camera, w, h)
+        for part in region.parts():
+            data = np.ascontiguousarray(frame[part.top:part.bottom, part.first:part.first + part.count, :3], np.uint8)
+            tex.write(data, viewport=(part.first, part.top, part.count, part.rows), alignment=1)
 
     def _defines(self, layers: bool, resample: bool, objects: str | None, plane: bool,
                  shadows: bool = True) -> frozenset:
@@ -210,7 +228,7 @@ class CompositePass:
             self._upload(frame, region.top, region.rows)
             self.set("video_row0", region.top)
         else:
-            self._upload(frame, 0, frame.shape[0])
+            self._upload_seen(frame, to_camera)
             self.set("out_to_camera", gl_matrix(to_camera))
         self._video.use(VIDEO_UNIT)
         self.lut.use(LUT_UNIT)

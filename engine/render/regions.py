@@ -229,6 +229,24 @@ def join_while_no_dearer(items: list, join, size) -> list:
     return out
 
 
+def seen_region(width: int, height: int, view_rot: np.ndarray, tan_half: float, to_camera: np.ndarray,
+                frame_width: int, frame_height: int) -> Region:
+    """The region of a frame_width × frame_height equirect footage frame that a perspective view
+    (width × height, horizontal tan(fov/2) ``tan_half``, view → output ``view_rot``, output →
+    footage camera ``to_camera``) resamples: its frustum's cross-section as a convex polygon,
+    holding the footage's zenith or nadir when the view sees it, with the bilinear margin."""
+    to_cam = np.asarray(to_camera, np.float64).reshape(3, 3) @ np.asarray(view_rot, np.float64).reshape(3, 3)
+    tx, ty = float(tan_half), float(tan_half) * height / width
+    corners = np.array([[-tx, ty, -1.0], [tx, ty, -1.0], [tx, -ty, -1.0], [-tx, -ty, -1.0]]) @ to_cam.T
+    poles = []
+    for up in (1.0, -1.0):                          # the footage's zenith and nadir in the view's frame
+        v = to_cam.T @ np.array([0.0, up, 0.0])
+        poles.append(bool(v[2] < 0 and abs(v[0]) <= -v[2] * tx and abs(v[1]) <= -v[2] * ty))
+    cover = Cover(frame_width, frame_height, MARGIN_PX + 1.0)
+    cover.polygon(corners, (poles[0], poles[1]))
+    return cover.region() or full_region(frame_width, frame_height)
+
+
 def box_scissor(corners_eye: np.ndarray, tan_x: float, tan_y: float, width: int,
                 height: int) -> tuple[int, int, int, int] | None:
     """(x, y, w, h) window rectangle (GL: y from the bottom) holding the projection of a box
@@ -265,5 +283,5 @@ def union_rect(rects) -> tuple[int, int, int, int] | None:
     return x0, y0, x1 - x0, y1 - y0
 
 
-__all__ = ["Region", "Cover", "full_region", "merged", "equirect_regions", "box_scissor", "merge_rects", "union_rect",
-           "MARGIN_PX"]
+__all__ = ["Region", "Cover", "full_region", "merged", "equirect_regions", "seen_region", "box_scissor", "merge_rects",
+           "union_rect", "MARGIN_PX"]
