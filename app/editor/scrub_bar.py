@@ -4,10 +4,11 @@ final one with ``dragging=False`` on release)."""
 from __future__ import annotations
 
 from PySide6.QtCore import QPointF, QRectF, Qt, Signal
-from PySide6.QtGui import QColor, QFont, QPainter, QPainterPath, QPen
+from PySide6.QtGui import QColor, QFont, QPainter, QPainterPath, QPen, QPixmap
 from PySide6.QtWidgets import QMenu, QSizePolicy, QWidget
 
 MARGIN = 12                  # px each side: the first and last frames' head stays visible
+RULER_H = 17                 # px: the frame ruler along the top
 _STEPS = (1, 2, 5, 10, 20, 25, 50, 100, 200, 250, 500, 1000, 2000, 5000, 10000, 20000, 50000)
 
 BACKGROUND = QColor(38, 40, 44)
@@ -43,6 +44,7 @@ class ScrubBar(QWidget):
         self.keys: list[int] = []
         self.in_out = (0, 0)
         self.dragging = False
+        self._static = None                 # (what it shows, the ruler and range drawn once): playback repaints every frame
 
     def sizeHint(self):
         from PySide6.QtCore import QSize
@@ -106,16 +108,32 @@ class ScrubBar(QWidget):
                 return step
         return _STEPS[-1]
 
-    def paintEvent(self, event):
-        p = QPainter(self)
-        p.setRenderHint(QPainter.Antialiasing)
-        w, h = self.width(), self.height()
-        ruler_h = 17
-        p.fillRect(self.rect(), BACKGROUND)
-        p.fillRect(QRectF(0, 0, w, ruler_h), RULER)
+    def _label_font(self) -> QFont:
         font = QFont(self.font())
         font.setPointSizeF(max(7.0, font.pointSizeF() * 0.85))
-        p.setFont(font)
+        return font
+
+    def _static_layer(self) -> QPixmap:
+        """The ruler, its labels and the export range (what changes with the frame count, the
+        range or the size, not with the play head), drawn into a pixmap kept until they change."""
+        ratio = self.devicePixelRatioF()
+        key = (self.width(), self.height(), ratio, self.frames, self.in_out, self.font().key())
+        if self._static is None or self._static[0] != key:
+            pixmap = QPixmap(max(1, round(self.width() * ratio)), max(1, round(self.height() * ratio)))
+            pixmap.setDevicePixelRatio(ratio)
+            p = QPainter(pixmap)
+            self._paint_static(p)
+            p.end()
+            self._static = (key, pixmap)
+        return self._static[1]
+
+    def _paint_static(self, p: QPainter) -> None:
+        p.setRenderHint(QPainter.Antialiasing)
+        w, h = self.width(), self.height()
+        ruler_h = RULER_H
+        p.fillRect(self.rect(), BACKGROUND)
+        p.fillRect(QRectF(0, 0, w, ruler_h), RULER)
+        p.setFont(self._label_font())
 
         step = self._tick_step()
         minor = max(1, step // 5) if step >= 5 else step
@@ -133,7 +151,6 @@ class ScrubBar(QWidget):
                 p.setPen(QPen(TICK, 1))
 
         lo, hi = self.in_out
-        track = QRectF(0, ruler_h, w, h - ruler_h)
         x0, x1 = self.x_of(lo) - 0.5, self.x_of(hi) + 0.5
         p.fillRect(QRectF(0, ruler_h, max(0.0, x0), h - ruler_h), OUTSIDE)
         p.fillRect(QRectF(x1, ruler_h, max(0.0, w - x1), h - ruler_h), OUTSIDE)
@@ -144,7 +161,14 @@ class ScrubBar(QWidget):
         p.setPen(QPen(TICK.darker(160), 1))
         p.drawLine(QPointF(0, ruler_h), QPointF(w, ruler_h))
 
-        cy = track.center().y() + 2
+    def paintEvent(self, event):
+        p = QPainter(self)
+        p.drawPixmap(0, 0, self._static_layer())
+        p.setRenderHint(QPainter.Antialiasing)
+        w, h = self.width(), self.height()
+        ruler_h = RULER_H
+        p.setFont(self._label_font())
+        cy = QRectF(0, ruler_h, w, h - ruler_h).center().y() + 2
         r = 5.5
         for f in self.keys:
             x = self.x_of(f)
