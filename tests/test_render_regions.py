@@ -4,7 +4,7 @@ objects and their plane change reach are the footage's own, and that region, the
 scissors and the perspective focus never cut anything off (seam, pole, the camera above the plane)."""
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from gl_skip import gl
@@ -156,6 +156,7 @@ def test_the_shadow_lookups_run_only_where_a_shadow_can_fall(renderer, ball, pro
 
 
 @settings(max_examples=150, deadline=None)
+@example(yaw=2.0, pitch=-1.5, fov=0.375, q=(0.0, 0.0, 0.09375, -0.875))   # the last row, padded half a turn away
 @given(yaw=st.floats(-np.pi, np.pi), pitch=st.floats(-1.5707, 1.5707), fov=st.floats(0.3, 2.6),
        q=st.tuples(*[st.floats(-1, 1)] * 4).filter(lambda q: np.linalg.norm(q) > 0.1))
 def test_a_perspective_view_reads_only_the_footage_it_uploads(yaw, pitch, fov, q):

@@ -234,7 +234,9 @@ def seen_region(width: int, height: int, view_rot: np.ndarray, tan_half: float, 
     """The region of a frame_width × frame_height equirect footage frame that a perspective view
     (width × height, horizontal tan(fov/2) ``tan_half``, view → output ``view_rot``, output →
     footage camera ``to_camera``) resamples: its frustum's cross-section as a convex polygon,
-    holding the footage's zenith or nadir when the view sees it, with the bilinear margin."""
+    holding the footage's zenith or nadir when the view sees it, with the bilinear margin; every
+    column when it reaches the first or last row (a lookup there pads with the row half a turn
+    away, engine.geometry.sample_equirect)."""
     to_cam = np.asarray(to_camera, np.float64).reshape(3, 3) @ np.asarray(view_rot, np.float64).reshape(3, 3)
     tx, ty = float(tan_half), float(tan_half) * height / width
     corners = np.array([[-tx, ty, -1.0], [tx, ty, -1.0], [tx, -ty, -1.0], [-tx, -ty, -1.0]]) @ to_cam.T
@@ -244,6 +246,8 @@ def seen_region(width: int, height: int, view_rot: np.ndarray, tan_half: float, 
         poles.append(bool(v[2] < 0 and abs(v[0]) <= -v[2] * tx and abs(v[1]) <= -v[2] * ty))
     cover = Cover(frame_width, frame_height, MARGIN_PX + 1.0)
     cover.polygon(corners, (poles[0], poles[1]))
+    if cover.top <= 0 or cover.bottom >= frame_height:
+        cover.longitudes(0.0, math.pi)
     return cover.region() or full_region(frame_width, frame_height)
 
 
