@@ -235,7 +235,7 @@ class Renderer:
                                         lambda vp: self.object_pass.draw_depth(prep.draws, vp), self.counters)
         where = np.zeros((MAX_LIGHTS, 4), np.float32)
         power = np.zeros((MAX_LIGHTS, 3), np.float32)
-        spec, on = np.zeros(MAX_LIGHTS, np.int32), np.zeros(MAX_LIGHTS, np.int32)
+        kinds = []                                          # (a lamp, with its highlight, its shadow map)
         mats = np.tile(np.eye(4, dtype=np.float32), (MAX_LIGHTS * 6, 1, 1))     # six per light: a cube's faces
         tiles = np.zeros((MAX_LIGHTS * 6, 4), np.float32)
         spans, texels = np.ones(MAX_LIGHTS, np.float32), np.full(MAX_LIGHTS, 1.0 / self.shadow_size, np.float32)
@@ -247,9 +247,10 @@ class Renderer:
             else:
                 where[i] = [*np.asarray(lt.position, np.float64), 1.0]
                 power[i] = lt.intensity
-            spec[i] = int(lt.specular)
+            kinds.append((not isinstance(lt, DirectionalLight), bool(lt.specular),
+                          0 if fr is None else 2 if fr.cube else 1))
             if fr is not None:
-                on[i], spans[i], texels[i] = 2 if fr.cube else 1, fr.span, fr.texel
+                spans[i], texels[i] = fr.span, fr.texel
                 for f, (frustum, tile) in enumerate(zip(fr.frusta, fr.tiles)):
                     mats[6 * i + f], tiles[6 * i + f] = frustum.matrix, tile
         edges, counts, floor_y, soft = patch_uniforms(lights)
@@ -263,7 +264,6 @@ class Renderer:
                             ("shadow_span", spans.tobytes()), ("shadow_texel", texels.tobytes())):
             self.object_pass.pbr.set(name, value)
             self.compose.set(name, value)
-        kinds = [(float(w[3]) > 0.5, bool(s), int(o)) for w, s, o in zip(where, spec, on[:len(lights)])]
         defines = light_defines(kinds, bool(counts.any()))
         self.object_pass.set_lights(defines)
         self.compose.lights = (defines, light_defines([(lamp, s, 0) for lamp, s, _ in kinds], bool(counts.any())))
